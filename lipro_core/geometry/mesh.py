@@ -1,0 +1,152 @@
+"""Triangle meshes: the component solids of a P3D model, plus STL I/O."""
+
+from __future__ import annotations
+
+import os
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from lipro_core.errors import ModelError
+
+
+@dataclass(frozen=True, eq=False)
+class Mesh:
+    """An indexed triangle mesh.
+
+    ``vertices`` is an (n, 3) float64 array, ``faces`` an (m, 3) int64 array of
+    vertex indices, counter-clockwise seen from outside (outward normals).
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+
+    def __post_init__(self) -> None:
+        v = np.ascontiguousarray(self.vertices, dtype=np.float64).reshape(-1, 3)
+        f = np.ascontiguousarray(self.faces, dtype=np.int64).reshape(-1, 3)
+        if not np.isfinite(v).all():
+            bad = int(np.argwhere(~np.isfinite(v))[0][0])
+            raise ModelError(f"mesh vertex {bad} has a NaN or infinite coordinate: {v[bad].tolist()}")
+        if f.size and (f.min() < 0 or f.max() >= len(v)):
+            raise ModelError(
+                f"mesh face index {int(f.max() if f.max() >= len(v) else f.min())} is out of range "
+                f"0..{len(v) - 1}"
+            )
+        object.__setattr__(self, "vertices", v)
+        object.__setattr__(self, "faces", f)
+
+    # -- construction -----------------------------------------------------
+    @classmethod
+    def from_triangles(cls, triangles: np.ndarray, decimals: int = 9) -> Mesh:
+        """Build a mesh from the paper's triangle-soup form, an (N, 3, 3) array."""
+        tri = np.asarray(triangles, dtype=np.float64).reshape(-1, 3, 3)
+        if not np.isfinite(tri).all():
+            bad = int(np.argwhere(~np.isfinite(tri))[0][0])
+            raise ModelError(f"triangle {bad} has a NaN or infinite coordinate")
+        return cls(tri.reshape(-1, 3), np.arange(len(tri) * 3).reshape(-1, 3)).merged(decimals)
+
+    def merged(self, decimals: int = 9) -> Mesh:
+        """Merge vertices equal after rounding to ``decimals``; drop degenerate faces."""
+        key = np.round(self.vertices, decimals) + 0.0  # +0.0 folds -0.0 into 0.0
+        uniq, inverse = np.unique(key, axis=0, return_inverse=True)
+        faces = inverse.reshape(-1)[self.faces]
+        keep = (faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2]) & (faces[:, 0] != faces[:, 2])
+        return Mesh(uniq, faces[keep])
+
+    # -- properties -------------------------------------------------------
+    @property
+    def triangles(self) -> np.ndarray:
+        """The (m, 3, 3) array of triangle corner coordinates."""
+        return self.vertices[self.faces]
+
+    @property
+    def volume(self) -> float:
+        """Signed volume (positive for a closed, outward-oriented mesh)."""
+        t = self.triangles
+        return float(np.einsum("ij,ij->i", t[:, 0], np.cross(t[:, 1], t[:, 2])).sum() / 6.0)
+
+    @property
+    def area(self) -> float:
+        t = self.triangles
+        return float(np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1).sum() / 2)
+
+    @property
+    def bounds(self) -> np.ndarray:
+        """[[xmin, ymin, zmin], [xmax, ymax, zmax]]."""
+        if not len(self.vertices):
+            return np.zeros((2, 3))
+        return np.array([self.vertices.min(axis=0), self.vertices.max(axis=0)])
+
+    def _edge_counts(self) -> tuple[np.ndarray, np.ndarray]:
+        """Undirected edges and how often each occurs, plus directed-edge multiplicity."""
+        e = self.faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+        und = np.sort(e, axis=1)
+        _, counts = np.unique(und, axis=0, return_counts=True)
+        _, dcounts = np.unique(e, axis=0, return_counts=True)
+        return counts, dcounts
+
+    @property
+    def boundary_edges(self) -> int:
+        """Number of edges used by fewer or more than two faces."""
+        if not len(self.faces):
+            return 0
+        counts, _ = self._edge_counts()
+        return int((counts != 2).sum())
+
+    @property
+    def is_closed(self) -> bool:
+        """Every edge is shared by exactly two faces, traversed in opposite directions."""
+        if not len(self.faces):
+            return False
+        counts, dcounts = self._edge_counts()
+        return bool((counts == 2).all() and (dcounts == 1).all())
+
+    def copy_with(self, vertices: np.ndarray) -> Mesh:
+        return Mesh(vertices, self.faces)
+
+    def __repr__(self) -> str:
+        return f"Mesh({len(self.vertices)} vertices, {len(self.faces)} faces)"
+
+    # -- STL --------------------------------------------------------------
+    def save_stl(self, path: str | os.PathLike, ascii: bool = False) -> None:
+        """Write the mesh as binary (default) or ASCII STL."""
+        from stl import Mode
+        from stl import mesh as stl_mesh
+
+        m = stl_mesh.Mesh(np.zeros(len(self.faces), dtype=stl_mesh.Mesh.dtype))
+        m.vectors[:] = self.triangles
+        m.update_normals()
+        m.save(str(path), mode=Mode.ASCII if ascii else Mode.BINARY)
+
+
+def load_stl(path: str | os.PathLike) -> Mesh:
+    """Read a binary or ASCII STL file; merge its vertices; check it is usable."""
+    from stl import mesh as stl_mesh
+
+    p = Path(path)
+    if not p.exists():
+        raise ModelError(f"{p}: no such file")
+    if p.is_dir():
+        raise ModelError(f"{p}: is a directory, expected an .stl file")
+    size = p.stat().st_size
+    if size == 0:
+        raise ModelError(f"{p}: the STL file is empty")
+    head = p.read_bytes()[:84]
+    if not head.lstrip().lower().startswith(b"solid") and size >= 84:
+        n = int(np.frombuffer(head[80:84], dtype="<u4")[0])
+        if size != 84 + 50 * n:
+            raise ModelError(
+                f"{p}: binary STL header says {n} triangles ({84 + 50 * n} bytes) "
+                f"but the file has {size} bytes; the file is truncated or corrupt"
+            )
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            m = stl_mesh.Mesh.from_file(str(p), calculate_normals=False)
+    except Exception as exc:  # numpy-stl raises a mix of types for broken files
+        raise ModelError(f"{p}: not a readable STL file ({exc})") from None
+    if len(m.vectors) == 0:
+        raise ModelError(f"{p}: the STL file has no triangles")
+    return Mesh.from_triangles(np.asarray(m.vectors, dtype=np.float64))

@@ -1,0 +1,1 @@
+"""LIPRO dlp technology plugin (placeholder)."""

@@ -1,0 +1,1 @@
+"""LIPRO fff technology plugin (placeholder)."""
