@@ -51,7 +51,9 @@ def lipro_open_port(url: str, settings: Settings) -> Any:
 
 
 @hookspec
-def lipro_process_section(section: Section, technology: Technology, settings: Settings) -> Section | None:
+def lipro_process_section(
+    section: Section, technology: Technology, settings: Settings
+) -> Section | None:
     """Optionally post-process a layer's Section before it is planned.
 
     Return a new Section to replace it, or None to leave it. Called for
@@ -60,7 +62,9 @@ def lipro_process_section(section: Section, technology: Technology, settings: Se
 
 
 @hookspec
-def lipro_process_layer(layer: LayerPlan, technology: Technology, settings: Settings) -> LayerPlan | None:
+def lipro_process_layer(
+    layer: LayerPlan, technology: Technology, settings: Settings
+) -> LayerPlan | None:
     """Optionally post-process a LayerPlan before it reaches the sink.
 
     Return a new LayerPlan to replace it, or None to leave it. Must not move

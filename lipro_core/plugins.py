@@ -1,9 +1,18 @@
-"""The plugin manager: loads every plugin of the ``lipro`` entry-point group."""
+"""The plugin manager: loads every plugin of the ``lipro`` entry-point group.
+
+A plugin that fails to import, or whose hook raises, does not break the
+others: the failure is recorded in ``problems()`` (``lipro plugins`` shows it)
+and reported as a clear error only when its technology is asked for.
+"""
 
 from __future__ import annotations
 
 import functools
+import importlib
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
 from importlib import metadata
+from typing import Any
 
 import pluggy
 
@@ -17,54 +26,186 @@ GROUP = "lipro"
 DEFAULT_PLUGINS = ("lipro_core.sinks",)
 
 
+@dataclass(frozen=True)
+class Origin:
+    """Where a registered plugin comes from."""
+
+    plugin: str  # the plugin's name in the manager (the entry-point name)
+    distribution: str  # the installed distribution that declares it
+    version: str
+    entry_point: bool  # True when found through the ``lipro`` entry-point group
+
+
+@dataclass(frozen=True)
+class Registration:
+    """One technology and the plugin that registered it."""
+
+    technology: Technology
+    origin: Origin
+
+
+def _entry_points() -> Iterable[tuple[Any, str, str]]:
+    """(entry point, distribution name, version) for every entry point of the group."""
+    for ep in metadata.entry_points(group=GROUP):
+        dist = getattr(ep, "dist", None)
+        name = dist.metadata["Name"] if dist is not None else "?"
+        yield ep, name, dist.version if dist is not None else "?"
+
+
+def _core_version() -> str:
+    try:
+        return metadata.version("lipro")
+    except metadata.PackageNotFoundError:
+        return "?"
+
+
+_origins: dict[str, Origin] = {}
+_problems: dict[str, str] = {}
+
+
 @functools.cache
 def manager() -> pluggy.PluginManager:
     """The process-wide PluginManager with the core's and all installed plugins."""
     pm = pluggy.PluginManager(GROUP)
     pm.add_hookspecs(hookspecs)
-    import importlib
-
+    _origins.clear()
+    _problems.clear()
     for name in DEFAULT_PLUGINS:
         pm.register(importlib.import_module(name), name=name)
-    pm.load_setuptools_entrypoints(GROUP)
+        _origins[name] = Origin(name, "lipro", _core_version(), False)
+    for ep, dist, version in _entry_points():
+        if pm.has_plugin(ep.name) or ep.name in _problems:
+            continue  # the same distribution found twice on sys.path
+        try:
+            plugin = ep.load()
+        except Exception as exc:
+            _problems[ep.name] = f"cannot import {ep.value} ({type(exc).__name__}: {exc})"
+            continue
+        try:
+            pm.register(plugin, name=ep.name)
+        except Exception as exc:  # pluggy refuses bad hook signatures and duplicates
+            _problems[ep.name] = f"cannot register {ep.value} ({type(exc).__name__}: {exc})"
+            continue
+        _origins[ep.name] = Origin(ep.name, dist, version, True)
     return pm
+
+
+def reset() -> None:
+    """Forget the loaded plugins; the next call to ``manager()`` loads them again."""
+    manager.cache_clear()
+
+
+def problems() -> dict[str, str]:
+    """Plugin name -> why it could not be loaded or its hooks failed."""
+    manager()
+    return dict(_problems)
+
+
+def call_each(hook_name: str, **kwargs: Any) -> list[tuple[str, Any]]:
+    """Call every implementation of a hook separately: [(plugin name, result)].
+
+    Implementations are called in pluggy's order; one that raises is recorded
+    in ``problems()`` and skipped.
+    """
+    pm = manager()
+    results = []
+    for impl in reversed(getattr(pm.hook, hook_name).get_hookimpls()):
+        try:
+            result = impl.function(**{k: kwargs[k] for k in impl.argnames})
+        except Exception as exc:
+            _problems[impl.plugin_name] = f"{hook_name} failed ({type(exc).__name__}: {exc})"
+            continue
+        results.append((impl.plugin_name, result))
+    return results
+
+
+def registrations() -> list[Registration]:
+    """Every registered technology with its origin, in plugin order."""
+    found: dict[str, Registration] = {}
+    for plugin_name, batch in call_each("lipro_technologies"):
+        for tech in batch or ():
+            if tech.name in found:
+                other = found[tech.name].origin.plugin
+                raise LiproError(
+                    f"two plugins register the technology {tech.name!r}: {other} and {plugin_name}"
+                )
+            found[tech.name] = Registration(tech, origin_of(plugin_name))
+    return list(found.values())
+
+
+def origin_of(plugin_name: str) -> Origin:
+    """The Origin of a registered plugin, by its name in the manager."""
+    manager()
+    return _origins.get(plugin_name, Origin(plugin_name, "?", "?", False))
 
 
 def technologies() -> dict[str, Technology]:
     """Every registered Technology by name."""
-    found: dict[str, Technology] = {}
-    for batch in manager().hook.lipro_technologies():
-        for tech in batch or ():
-            if tech.name in found:
-                raise LiproError(f"two plugins register the technology {tech.name!r}")
-            found[tech.name] = tech
-    return found
+    return {r.technology.name: r.technology for r in registrations()}
 
 
 def technology(name: str) -> Technology:
     """The Technology called ``name``, or a clear error listing the valid names."""
     techs = technologies()
     if name not in techs:
-        raise LiproError(f"unknown technology {name!r}; installed: {', '.join(sorted(techs)) or 'none'}")
+        broken = problems()
+        if name in broken:
+            raise LiproError(f"the plugin {name!r} is installed but broken: {broken[name]}")
+        raise LiproError(
+            f"unknown technology {name!r}; installed: {', '.join(sorted(techs)) or 'none'}"
+        )
     return techs[name]
 
 
 def sinks() -> dict[str, type[Sink]]:
-    """Every registered Sink class by name."""
+    """Every registered Sink class by name (the first plugin to offer a name wins)."""
     found: dict[str, type[Sink]] = {}
-    for batch in manager().hook.lipro_sinks():
+    for _plugin, batch in call_each("lipro_sinks"):
         for sink in batch or ():
             found.setdefault(sink.name, sink)
     return found
 
 
+def sink_origins() -> dict[str, Origin]:
+    """Sink name -> Origin of the plugin that provides it."""
+    found: dict[str, Origin] = {}
+    for plugin_name, batch in call_each("lipro_sinks"):
+        for sink in batch or ():
+            found.setdefault(sink.name, origin_of(plugin_name))
+    return found
+
+
+def process_layer_chain() -> list[Callable[..., Any]]:
+    """The ``lipro_process_layer`` implementations, in call order (empty when none)."""
+    impls = reversed(manager().hook.lipro_process_layer.get_hookimpls())
+    return [_bind(impl) for impl in impls]
+
+
+def process_section(section: Any, technology: Technology, settings: Any) -> Any:
+    """Pass a Section through every ``lipro_process_section`` implementation, in order.
+
+    Technologies that plan from Sections call this for each layer.
+    """
+    for impl in reversed(manager().hook.lipro_process_section.get_hookimpls()):
+        new = _bind(impl)(section=section, technology=technology, settings=settings)
+        if new is not None:
+            section = new
+    return section
+
+
+def _bind(impl: Any) -> Callable[..., Any]:
+    def call(**kwargs: Any) -> Any:
+        return impl.function(**{k: kwargs[k] for k in impl.argnames})
+
+    call.__name__ = impl.plugin_name
+    return call
+
+
 def origin(plugin: object) -> tuple[str, str]:
     """(distribution name, version) a registered plugin comes from."""
     pm = manager()
-    for dist_plugin, dist in pm.list_plugin_distinfo():
-        if dist_plugin is plugin:
-            return dist.project_name, dist.version
-    try:
-        return "lipro", metadata.version("lipro")
-    except metadata.PackageNotFoundError:
-        return "lipro", "?"
+    name = pm.get_name(plugin)
+    if name is not None and name in _origins:
+        o = _origins[name]
+        return o.distribution, o.version
+    return "lipro", _core_version()

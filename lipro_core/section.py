@@ -2,18 +2,56 @@
 
 ``dissect(mesh, z)`` cuts one mesh with the plane z; ``modify(C, P, op)``
 applies one Boolean operation; ``xsect(PL, OL, z)`` is Algorithm 1.
-The result is a Section: a list of ExPolygons (outer contour + holes).
+The result is a Section: a tree of ExPolygons (outer contour + holes).
+
+Robustness rules (see docs/slicing.md):
+
+* A vertex with ``z >= h - eps`` counts as *above* the plane (symbolic
+  perturbation: the cut is really taken at ``h - 0``), so every crossed edge
+  has one vertex strictly below and one above; on-plane vertices, in-plane
+  edges and horizontal faces need no special case and a face lying in the
+  plane contributes nothing.
+* Segments are chained by the id of the crossed mesh *edge* (its two vertex
+  indices), never by comparing coordinates, so chaining is exact: there is no
+  snapping tolerance in the plane (EPS only decides which side of the plane
+  a vertex is on).
+* Booleans run in pyclipper on integers: 1 unit = ``1e-6`` mm (``SCALE``),
+  with the non-zero fill rule on both operands.
 """
 
 from __future__ import annotations
 
+import warnings
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+import pyclipper
+
+from lipro_core.errors import ModelError
+from lipro_core.geometry.mesh import Mesh
 
 #: Operation codes in OL (the paper's Ψ, plus intersection).
 UNION, DIFFERENCE, INTERSECTION = 1, -1, 2
 OPS = {UNION: "union", DIFFERENCE: "difference", INTERSECTION: "intersection"}
+
+#: Clipper integer units per millimetre (1 unit = 1 nm).
+SCALE = 1e6
+#: Vertices this close below the plane count as on it (mm).
+EPS = 1e-9
+#: Polygons smaller than this (mm²) left over by a repair are dropped.
+_SPECK = 1e-9
+
+_CLIP_TYPE = {
+    UNION: pyclipper.CT_UNION,
+    DIFFERENCE: pyclipper.CT_DIFFERENCE,
+    INTERSECTION: pyclipper.CT_INTERSECTION,
+}
+_NZ = pyclipper.PFT_NONZERO
+
+
+class OpenMeshWarning(UserWarning):
+    """A mesh cut left open chains (the mesh has holes); they were dropped."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -27,6 +65,19 @@ class ExPolygon:
     contour: np.ndarray
     holes: tuple[np.ndarray, ...] = ()
 
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "contour", _ring(self.contour))
+        object.__setattr__(self, "holes", tuple(_ring(h) for h in self.holes))
+
+    @property
+    def area(self) -> float:
+        return ring_area(self.contour) + sum(ring_area(h) for h in self.holes)
+
+    def to_shapely(self):
+        from shapely.geometry import Polygon
+
+        return Polygon(self.contour, self.holes)
+
 
 @dataclass(frozen=True, eq=False)
 class Section:
@@ -34,22 +85,387 @@ class Section:
 
     ``expolygons`` are disjoint; an island inside a hole is an ExPolygon of its
     own, and ``depth[i]`` says how deep it sits (0 = outermost, 1 = an island
-    in a hole of a depth-0 part, ...), so the section is a tree of any depth.
+    in a hole of a depth-0 part, ...), ``parent[i]`` is the index of the
+    ExPolygon whose hole holds it (-1 for a root), so the section is a tree of
+    any depth. Parents come before their children.
     """
 
     z: float
     index: int
     expolygons: tuple[ExPolygon, ...] = ()
     depth: tuple[int, ...] = field(default=())
+    parent: tuple[int, ...] = field(default=())
+
+    def __post_init__(self) -> None:
+        n = len(self.expolygons)
+        object.__setattr__(self, "expolygons", tuple(self.expolygons))
+        object.__setattr__(self, "depth", tuple(self.depth) or (0,) * n)
+        object.__setattr__(self, "parent", tuple(self.parent) or (-1,) * n)
+        if not len(self.depth) == len(self.parent) == n:
+            raise ValueError(f"Section: {n} expolygons need {n} depth and parent entries")
+
+    @property
+    def area(self) -> float:
+        """Filled area in mm²."""
+        return float(sum(e.area for e in self.expolygons))
+
+    @property
+    def is_empty(self) -> bool:
+        return not self.expolygons
+
+    @property
+    def bounds(self) -> np.ndarray:
+        """[[xmin, ymin], [xmax, ymax]]; zeros for an empty section."""
+        if not self.expolygons:
+            return np.zeros((2, 2))
+        pts = np.concatenate([e.contour for e in self.expolygons])
+        return np.array([pts.min(axis=0), pts.max(axis=0)])
+
+    def rings(self) -> list[np.ndarray]:
+        """All contours and holes, oriented (CCW outer, CW holes)."""
+        return [r for e in self.expolygons for r in (e.contour, *e.holes)]
+
+    def to_shapely(self):
+        """A shapely MultiPolygon (empty if the section is)."""
+        from shapely.geometry import MultiPolygon
+
+        return MultiPolygon([e.to_shapely() for e in self.expolygons])
+
+    @classmethod
+    def from_shapely(cls, geom, z: float, index: int = 0) -> Section:
+        """Build a Section from a shapely (Multi)Polygon or GeometryCollection."""
+        import shapely
+
+        rings = []
+        for poly in shapely.get_parts(geom):
+            if poly.geom_type != "Polygon" or poly.is_empty:
+                continue
+            rings.append(np.asarray(poly.exterior.coords)[:-1, :2])
+            rings.extend(np.asarray(i.coords)[:-1, :2] for i in poly.interiors)
+        # a shapely polygon's rings are read even-odd (holes may have any orientation)
+        return cls.from_rings(rings, z, index, fill=pyclipper.PFT_EVENODD)
+
+    @classmethod
+    def from_rings(
+        cls,
+        rings: Iterable[np.ndarray],
+        z: float,
+        index: int = 0,
+        fill: int = pyclipper.PFT_NONZERO,
+    ) -> Section:
+        """The union of rings (non-zero fill unless told otherwise) as a Section."""
+        paths = [_to_int(r) for r in rings]
+        return _tree_section(_clip(paths, [], UNION, tree=True, fill=fill), z, index)
 
 
-def dissect(mesh, z):  # PLACEHOLDER: being implemented (issue 3)
-    raise NotImplementedError
+def _ring(r) -> np.ndarray:
+    a = np.asarray(r, dtype=np.float64)
+    if a.ndim != 2 or a.shape[1] != 2:
+        raise ValueError(f"a ring must be an (n, 2) array, got shape {a.shape}")
+    return a
 
 
-def modify(C, P, op):  # PLACEHOLDER: being implemented (issue 3)
-    raise NotImplementedError
+# -- dissect ------------------------------------------------------------------
+def ring_area(ring: np.ndarray) -> float:
+    """Signed shoelace area (positive for counter-clockwise)."""
+    x, y = ring[:, 0], ring[:, 1]
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
 
 
-def xsect(PL, OL, z, index=0):  # PLACEHOLDER: being implemented (issue 3)
-    raise NotImplementedError
+def dissect(mesh, z: float) -> list[np.ndarray]:
+    """C := dissect(s, z): the closed rings where the plane z cuts a mesh (eq. 6).
+
+    Rings are (n, 2) arrays oriented as the mesh is: an outward mesh gives
+    counter-clockwise outer contours and clockwise holes. ``mesh`` is a Mesh
+    (anything with ``vertices`` and ``faces``) or an (N, 3, 3) triangle soup.
+    Open chains (a mesh with holes) are dropped with an OpenMeshWarning,
+    never an exception.
+    """
+    if not hasattr(mesh, "faces"):  # the paper's triangle soup, (N, 3, 3)
+        mesh = Mesh.from_triangles(mesh)
+    rings, n_open = cut(mesh.vertices, mesh.faces, float(z))
+    if n_open:
+        warnings.warn(
+            f"the mesh is open at z={float(z):g}: {n_open} chain(s) of the cut do not close "
+            "and were dropped",
+            OpenMeshWarning,
+            stacklevel=2,
+        )
+    return rings
+
+
+def cut(
+    vertices: np.ndarray, faces: np.ndarray, h: float, eps: float = EPS
+) -> tuple[list[np.ndarray], int]:
+    """Vectorised plane cut of the triangles ``faces``: (closed rings, open chain count)."""
+    faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    if not len(faces):
+        return [], 0
+    zv = vertices[:, 2]
+    above = zv[faces] >= h - eps  # (m, 3)
+    n_above = above.sum(axis=1)
+    f = faces[(n_above > 0) & (n_above < 3)]
+    if not len(f):
+        return [], 0
+    a = above[(n_above > 0) & (n_above < 3)]
+    a1 = np.roll(a, -1, axis=1)  # is the end of edge j (v_j -> v_j+1) above?
+    rows = np.arange(len(f))
+    j_down = np.argmax(a & ~a1, axis=1)  # edge leaving the upper side: segment start
+    j_up = np.argmax(~a & a1, axis=1)  # edge entering the upper side: segment end
+    hi_s, lo_s = f[rows, j_down], f[rows, (j_down + 1) % 3]
+    lo_e, hi_e = f[rows, j_up], f[rows, (j_up + 1) % 3]
+    nv = len(vertices)
+    start = np.minimum(hi_s, lo_s) * nv + np.maximum(hi_s, lo_s)
+    end = np.minimum(hi_e, lo_e) * nv + np.maximum(hi_e, lo_e)
+    # the start point of each segment, on the crossed edge lo_s -> hi_s
+    z_lo, z_hi = zv[lo_s], zv[hi_s]
+    t = np.clip((h - z_lo) / (z_hi - z_lo), 0.0, 1.0)[:, None]
+    xy_lo = vertices[lo_s, :2]
+    pts = xy_lo + t * (vertices[hi_s, :2] - xy_lo)
+    return _chain(start, end, pts)
+
+
+def _chain(start: np.ndarray, end: np.ndarray, pts: np.ndarray) -> tuple[list[np.ndarray], int]:
+    """Link segment i to the segment that starts on the edge where i ends.
+
+    Edges shared by more than two crossing triangles (non-manifold meshes) are
+    paired in order, so every segment has at most one predecessor. Chains are
+    ordered by pointer jumping (O(n log n), no per-segment Python loop).
+    """
+    n = len(start)
+    idx = np.arange(n)
+    s_order = np.argsort(start, kind="stable")
+    s_sorted = start[s_order]
+    e_order = np.argsort(end, kind="stable")
+    e_sorted = end[e_order]
+    rank = np.empty(n, dtype=np.int64)
+    rank[e_order] = idx - np.searchsorted(e_sorted, e_sorted, "left")
+    pos = np.searchsorted(s_sorted, end, "left") + rank
+    ok = pos < n
+    ok[ok] = s_sorted[pos[ok]] == end[ok]
+    nxt = np.full(n, -1, dtype=np.int64)
+    nxt[ok] = s_order[pos[ok]]
+
+    steps = max(1, n.bit_length())
+    term = nxt < 0
+    p = np.where(term, idx, nxt)
+    lowest = idx.copy()
+    for _ in range(steps):  # min index over each node's 2**steps successors
+        lowest = np.minimum(lowest, lowest[p])
+        p = p[p]
+    on_cycle = ~term[p]
+    cut_here = on_cycle & (nxt == lowest)  # the predecessor of each cycle's head
+    nxt[cut_here] = -1
+    term = nxt < 0
+    p = np.where(term, idx, nxt)
+    dist = (~term).astype(np.int64)
+    for _ in range(steps):  # list ranking: distance to the chain's last segment
+        dist = dist + dist[p]
+        p = p[p]
+    order = np.lexsort((-dist, p))
+    last = p[order]
+    cuts = np.flatnonzero(last[1:] != last[:-1]) + 1
+    bounds = np.concatenate(([0], cuts, [n]))
+    closed = cut_here[last[bounds[:-1]]]
+    rings, n_open = [], 0
+    for b0, b1, c in zip(bounds[:-1], bounds[1:], closed, strict=True):
+        if not c:
+            n_open += 1
+        elif b1 - b0 >= 3:
+            r = pts[order[b0:b1]]
+            r = r[np.any(r != np.roll(r, 1, axis=0), axis=1)]  # on-plane vertices repeat
+            if len(r) >= 3:
+                rings.append(r)
+    return rings, n_open
+
+
+# -- Booleans -------------------------------------------------------------------
+def _to_int(ring: np.ndarray) -> np.ndarray:
+    return np.round(np.asarray(ring, dtype=np.float64)[:, :2] * SCALE).astype(np.int64)
+
+
+def _clip(subject: list, clip: list, op: int, tree: bool = False, fill: int = _NZ):
+    """One pyclipper operation, non-zero fill on both operands by default.
+
+    Returns a list of integer paths, or a PolyTree (None if empty) with ``tree``.
+    """
+    pc = pyclipper.Pyclipper()
+    has_subject = _add(pc, subject, pyclipper.PT_SUBJECT)
+    has_clip = _add(pc, clip, pyclipper.PT_CLIP)
+    if op == UNION and has_clip and not has_subject:  # ∅ ∪ P = P
+        pc.Clear()
+        has_subject = _add(pc, clip, pyclipper.PT_SUBJECT)
+    if not has_subject:
+        return None if tree else []
+    if tree:  # the final result: no self-touching rings (shapely-valid)
+        pc.StrictlySimple = True
+        return pc.Execute2(_CLIP_TYPE[op], fill, fill)
+    return pc.Execute(_CLIP_TYPE[op], fill, fill)
+
+
+def _add(pc: pyclipper.Pyclipper, paths: list, kind: int) -> bool:
+    """Add closed paths; degenerate ones (fewer than 3 distinct points) are skipped."""
+    paths = [p for p in paths if len(p) >= 3]
+    if not paths:
+        return False
+    try:
+        pc.AddPaths(paths, kind, True)
+    except pyclipper.ClipperException:  # every path was degenerate
+        return False
+    return True
+
+
+def _rings_of(obj) -> list[np.ndarray]:
+    """A Section, ExPolygon, ring, or sequence of those, as a list of rings."""
+    if isinstance(obj, Section):
+        return obj.rings()
+    if isinstance(obj, ExPolygon):
+        return [obj.contour, *obj.holes]
+    if isinstance(obj, np.ndarray) and obj.ndim == 2:
+        return [obj]
+    out: list[np.ndarray] = []
+    for item in obj:
+        if isinstance(item, (Section, ExPolygon)):
+            out.extend(_rings_of(item))
+        else:
+            a = np.asarray(item, dtype=np.float64)
+            if a.ndim == 2:
+                out.append(a)
+            else:
+                out.extend(_rings_of(list(a)))
+    return out
+
+
+def _check_op(op, where: str) -> int:
+    if op not in OPS or isinstance(op, bool):
+        valid = ", ".join(f"{k} ({v})" for k, v in OPS.items())
+        raise ModelError(f"{where}: operation {op!r} is not allowed; use {valid}")
+    return int(op)
+
+
+def modify(C, P, op: int) -> list[np.ndarray]:
+    """C' := modify(C, P, ψ): apply the Boolean ψ of polygon(s) P to section C (eq. 7–10).
+
+    C and P may be rings, lists of rings, ExPolygons or Sections; both are read
+    with the non-zero rule. Returns the oriented rings of the result (CCW
+    outer, CW holes). Polygons of C that miss P pass through unchanged, as in
+    eq. 9–10 (Clipper does this selection itself).
+    """
+    op = _check_op(op, "modify")
+    res = _clip([_to_int(r) for r in _rings_of(C)], [_to_int(r) for r in _rings_of(P)], op)
+    return [np.asarray(r, dtype=np.float64) / SCALE for r in res]
+
+
+def combine(cuts: Iterable[tuple[list[np.ndarray], int]], z: float, index: int = 0) -> Section:
+    """Algorithm 1 on already-dissected components: ``cuts`` is ``(rings, op)`` in PL order.
+
+    Each component's rings are applied as one polygon set (non-zero), not
+    ring by ring, so a hollow component's hole ring is never mistaken for a
+    solid. The last operation builds the PolyTree directly.
+    """
+    steps = [(rings, op) for rings, op in cuts]
+    q: list = []
+    for i, (rings, op) in enumerate(steps):
+        c = [_to_int(r) for r in rings]
+        last = i == len(steps) - 1
+        if i == 0:
+            q = _clip(c, [], UNION, tree=last)
+        elif op == UNION:
+            q = _clip(q, c, UNION, tree=last)
+        elif not q:  # difference or intersection of nothing
+            q = _clip([], [], UNION, tree=last)
+        else:
+            q = _clip(q, c, op, tree=last)
+        if last:
+            return _tree_section(q, z, index)
+    return Section(float(z), int(index))
+
+
+def xsect(PL: Sequence, OL: Sequence[int], z: float, index: int = 0) -> Section:  # noqa: N803
+    """C := xsect(S, Ψ, z): the model's cross-section at z (eq. 11, Algorithm 1).
+
+    ``PL`` are meshes, ``OL`` their operations (1 union, -1 difference,
+    2 intersection) applied in PL order; the first must be a union.
+    """
+    if len(PL) != len(OL):
+        raise ModelError(f"xsect: PL has {len(PL)} meshes but OL has {len(OL)} operations")
+    ops = [_check_op(op, f"xsect: OL[{i}]") for i, op in enumerate(OL)]
+    if ops and ops[0] != UNION:
+        raise ModelError(f"xsect: OL[0] is {ops[0]}, but the first component must be a union (1)")
+    return combine(((dissect(m, z), op) for m, op in zip(PL, ops, strict=True)), z, index)
+
+
+# -- PolyTree -> Section -----------------------------------------------------------
+def _oriented(ring: np.ndarray, ccw: bool) -> np.ndarray:
+    return ring if (ring_area(ring) > 0) == ccw else ring[::-1].copy()
+
+
+def _tree_section(tree, z: float, index: int) -> Section:
+    """The Section of a pyclipper PolyTree, made shapely-valid (see ``_valid``)."""
+    sec = _walk(tree, z, index)
+    if _is_valid(sec):
+        return sec
+    # Clipper 1 now and then leaves two pieces sharing an edge, or a sub-unit
+    # self-crossing; a second union pass usually merges them ...
+    again = _walk(_clip([_to_int(r) for r in sec.rings()], [], UNION, tree=True), z, index)
+    if _is_valid(again):
+        return again
+    return _from_valid_polygons(_make_valid(again), z, index)  # ... else GEOS repairs it
+
+
+def _walk(tree, z: float, index: int) -> Section:
+    """Outer nodes become ExPolygons with their hole children; holes' children go deeper."""
+    expolys: list[ExPolygon] = []
+    depth: list[int] = []
+    parent: list[int] = []
+    level = [(node, 0, -1) for node in tree.Childs] if tree is not None else []
+    while level:  # breadth first, so parents precede children
+        nxt_level = []
+        for node, d, par in level:
+            holes = tuple(_oriented(_float(h.Contour), ccw=False) for h in node.Childs)
+            expolys.append(ExPolygon(_oriented(_float(node.Contour), ccw=True), holes))
+            depth.append(d)
+            parent.append(par)
+            me = len(expolys) - 1
+            nxt_level.extend((isl, d + 1, me) for h in node.Childs for isl in h.Childs)
+        level = nxt_level
+    return Section(float(z), int(index), tuple(expolys), tuple(depth), tuple(parent))
+
+
+def _float(path) -> np.ndarray:
+    return np.asarray(path, dtype=np.float64) / SCALE
+
+
+def _is_valid(sec: Section) -> bool:
+    import shapely
+
+    return not sec.expolygons or bool(shapely.is_valid(sec.to_shapely()))
+
+
+def _make_valid(sec: Section) -> list:
+    import shapely
+
+    fixed = shapely.make_valid(sec.to_shapely(), method="structure", keep_collapsed=False)
+    return [p for p in shapely.get_parts(fixed) if p.geom_type == "Polygon" and p.area > _SPECK]
+
+
+def _from_valid_polygons(polys: list, z: float, index: int) -> Section:
+    """ExPolygons from disjoint shapely polygons; depth = how many others contain each."""
+    import shapely
+
+    shells = np.array([shapely.Polygon(p.exterior) for p in polys], dtype=object)
+    inside = shapely.contains(shells[None, :], np.array(polys, dtype=object)[:, None])
+    np.fill_diagonal(inside, False)  # inside[i, j]: polygon i lies in polygon j's shell
+    depth = inside.sum(axis=1)
+    order = np.argsort(depth, kind="stable")
+    pos = {int(i): k for k, i in enumerate(order)}
+    expolys, parents = [], []
+    for i in order:
+        p = polys[i]
+        outer = _oriented(np.asarray(p.exterior.coords)[:-1, :2], ccw=True)
+        holes = tuple(_oriented(np.asarray(h.coords)[:-1, :2], ccw=False) for h in p.interiors)
+        expolys.append(ExPolygon(outer, holes))
+        cands = np.flatnonzero(inside[i])  # the deepest container is the parent
+        parents.append(pos[int(cands[np.argmax(depth[cands])])] if len(cands) else -1)
+    d = tuple(int(depth[i]) for i in order)
+    return Section(float(z), int(index), tuple(expolys), d, tuple(parents))

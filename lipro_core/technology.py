@@ -46,7 +46,9 @@ class Technology:
         """How many layers ``plan`` yields for this (placed) model."""
         raise NotImplementedError
 
-    def plan(self, model: Model, settings: Settings, layers: range | None = None) -> Iterator[LayerPlan]:
+    def plan(
+        self, model: Model, settings: Settings, layers: range | None = None
+    ) -> Iterator[LayerPlan]:
         """Yield one LayerPlan per layer, in order, lazily (layer k is computed when asked for).
 
         ``model`` is already placed in the build volume; ``layers`` restricts the
@@ -57,6 +59,16 @@ class Technology:
     def prologue(self, model: Model, settings: Settings) -> list[str]:
         """Machine commands sent once before the first layer (start G-code, homing)."""
         return []
+
+    def resume_prologue(self, model: Model, settings: Settings, layer: int) -> list[str]:
+        """Commands sent instead of ``prologue`` when a job restarts at ``layer``
+        (``--resume-from LAYER``): heat, home X/Y only, set Z and E, continue.
+
+        The default refuses: a technology that can resume overrides this.
+        """
+        from lipro_core.errors import LiproError
+
+        raise LiproError(f"technology {self.name!r} cannot resume a job (--resume-from)")
 
     def epilogue(self, model: Model, settings: Settings) -> list[str]:
         """Machine commands sent once after the last layer (end G-code)."""

@@ -12,8 +12,17 @@ from dataclasses import dataclass, field
 import numpy as np
 
 #: Path kinds, as a viewer colours them.
-PATH_KINDS = ("perimeter", "external_perimeter", "infill", "solid_infill", "top_skin",
-              "bottom_skin", "travel", "skirt", "support")
+PATH_KINDS = (
+    "perimeter",
+    "external_perimeter",
+    "infill",
+    "solid_infill",
+    "top_skin",
+    "bottom_skin",
+    "travel",
+    "skirt",
+    "support",
+)
 
 
 @dataclass(frozen=True, eq=False)

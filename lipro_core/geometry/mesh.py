@@ -12,6 +12,10 @@ import numpy as np
 from lipro_core.errors import ModelError
 
 
+class MeshWarning(UserWarning):
+    """A mesh was usable but repaired or suspicious (zero-area faces, open edges)."""
+
+
 @dataclass(frozen=True, eq=False)
 class Mesh:
     """An indexed triangle mesh.
@@ -28,7 +32,9 @@ class Mesh:
         f = np.ascontiguousarray(self.faces, dtype=np.int64).reshape(-1, 3)
         if not np.isfinite(v).all():
             bad = int(np.argwhere(~np.isfinite(v))[0][0])
-            raise ModelError(f"mesh vertex {bad} has a NaN or infinite coordinate: {v[bad].tolist()}")
+            raise ModelError(
+                f"mesh vertex {bad} has a NaN or infinite coordinate: {v[bad].tolist()}"
+            )
         if f.size and (f.min() < 0 or f.max() >= len(v)):
             raise ModelError(
                 f"mesh face index {int(f.max() if f.max() >= len(v) else f.min())} is out of range "
@@ -39,20 +45,68 @@ class Mesh:
 
     # -- construction -----------------------------------------------------
     @classmethod
-    def from_triangles(cls, triangles: np.ndarray, decimals: int = 9) -> Mesh:
-        """Build a mesh from the paper's triangle-soup form, an (N, 3, 3) array."""
-        tri = np.asarray(triangles, dtype=np.float64).reshape(-1, 3, 3)
+    def from_triangles(cls, triangles: np.ndarray, decimals: int = 9, source: str = "mesh") -> Mesh:
+        """Build a mesh from the paper's triangle-soup form, an (N, 3, 3) array.
+
+        Vertices are merged (see ``merged``) and the result is ``validated``.
+        """
+        try:
+            tri = np.asarray(triangles, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ModelError(f"{source}: triangles are not an array of numbers") from None
+        if tri.size % 9 or (tri.ndim and tri.shape[-1] != 3):
+            raise ModelError(
+                f"{source}: triangles of shape {tri.shape} are not valid; expected (N, 3, 3)"
+            )
+        tri = tri.reshape(-1, 3, 3)
         if not np.isfinite(tri).all():
             bad = int(np.argwhere(~np.isfinite(tri))[0][0])
-            raise ModelError(f"triangle {bad} has a NaN or infinite coordinate")
-        return cls(tri.reshape(-1, 3), np.arange(len(tri) * 3).reshape(-1, 3)).merged(decimals)
+            raise ModelError(f"{source}: triangle {bad} has a NaN or infinite coordinate")
+        mesh = cls(tri.reshape(-1, 3), np.arange(len(tri) * 3).reshape(-1, 3)).merged(decimals)
+        return mesh.validated(source, _dropped=len(tri) - len(mesh.faces))
+
+    def validated(self, source: str = "mesh", _dropped: int = 0) -> Mesh:
+        """Drop zero-area faces (warning how many) and warn if the mesh is open.
+
+        Warnings are ``MeshWarning`` via ``warnings.warn``; an open mesh is kept (the
+        slicer's non-zero rule copes) and the warning gives its boundary-edge count.
+        ``load_stl`` and ``from_triangles`` call this; a sweep is closed by construction.
+        """
+        mesh = self
+        if len(self.faces):
+            t = self.triangles
+            area2 = np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1)
+            diag = float(np.linalg.norm(np.ptp(self.vertices, axis=0))) or 1.0
+            keep = area2 > 2e-12 * diag * diag
+            if not keep.all():
+                mesh = Mesh(self.vertices, self.faces[keep])
+            _dropped += int((~keep).sum())
+        if _dropped:
+            warnings.warn(
+                f"{source}: dropped {_dropped} zero-area faces", MeshWarning, stacklevel=2
+            )
+        if not len(mesh.faces):
+            raise ModelError(f"{source}: the mesh has no faces with a non-zero area")
+        open_edges = mesh.boundary_edges
+        if open_edges:
+            warnings.warn(
+                f"{source}: the mesh is not closed: {open_edges} edges are not shared by exactly "
+                "two faces; it is sliced anyway with the non-zero rule",
+                MeshWarning,
+                stacklevel=2,
+            )
+        return mesh
 
     def merged(self, decimals: int = 9) -> Mesh:
         """Merge vertices equal after rounding to ``decimals``; drop degenerate faces."""
         key = np.round(self.vertices, decimals) + 0.0  # +0.0 folds -0.0 into 0.0
-        uniq, inverse = np.unique(key, axis=0, return_inverse=True)
-        faces = inverse.reshape(-1)[self.faces]
-        keep = (faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2]) & (faces[:, 0] != faces[:, 2])
+        uniq, inverse = _unique_rows(key)
+        faces = inverse[self.faces]
+        keep = (
+            (faces[:, 0] != faces[:, 1])
+            & (faces[:, 1] != faces[:, 2])
+            & (faces[:, 0] != faces[:, 2])
+        )
         return Mesh(uniq, faces[keep])
 
     # -- properties -------------------------------------------------------
@@ -64,13 +118,15 @@ class Mesh:
     @property
     def volume(self) -> float:
         """Signed volume (positive for a closed, outward-oriented mesh)."""
-        t = self.triangles
-        return float(np.einsum("ij,ij->i", t[:, 0], np.cross(t[:, 1], t[:, 2])).sum() / 6.0)
+        v, f = self.vertices, self.faces
+        return float(np.einsum("ij,ij->", v[f[:, 0]], np.cross(v[f[:, 1]], v[f[:, 2]])) / 6.0)
 
     @property
     def area(self) -> float:
         t = self.triangles
-        return float(np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1).sum() / 2)
+        return float(
+            np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1).sum() / 2
+        )
 
     @property
     def bounds(self) -> np.ndarray:
@@ -80,11 +136,12 @@ class Mesh:
         return np.array([self.vertices.min(axis=0), self.vertices.max(axis=0)])
 
     def _edge_counts(self) -> tuple[np.ndarray, np.ndarray]:
-        """Undirected edges and how often each occurs, plus directed-edge multiplicity."""
+        """How often each undirected edge occurs, and each directed edge."""
         e = self.faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
-        und = np.sort(e, axis=1)
-        _, counts = np.unique(und, axis=0, return_counts=True)
-        _, dcounts = np.unique(e, axis=0, return_counts=True)
+        n = max(len(self.vertices), 1)
+        und = np.minimum(e[:, 0], e[:, 1]) * n + np.maximum(e[:, 0], e[:, 1])
+        _, counts = np.unique(und, return_counts=True)
+        _, dcounts = np.unique(e[:, 0] * n + e[:, 1], return_counts=True)
         return counts, dcounts
 
     @property
@@ -121,6 +178,19 @@ class Mesh:
         m.save(str(path), mode=Mode.ASCII if ascii else Mode.BINARY)
 
 
+def _unique_rows(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Sorted unique rows of a 2D array and the inverse index (faster than np.unique(axis=0))."""
+    if not len(a):
+        return a, np.zeros(0, dtype=np.int64)
+    order = np.lexsort(a.T[::-1])
+    rows = a[order]
+    new = np.ones(len(a), dtype=bool)
+    new[1:] = (rows[1:] != rows[:-1]).any(axis=1)
+    inverse = np.empty(len(a), dtype=np.int64)
+    inverse[order] = np.cumsum(new) - 1
+    return rows[new], inverse
+
+
 def load_stl(path: str | os.PathLike) -> Mesh:
     """Read a binary or ASCII STL file; merge its vertices; check it is usable."""
     from stl import mesh as stl_mesh
@@ -149,4 +219,4 @@ def load_stl(path: str | os.PathLike) -> Mesh:
         raise ModelError(f"{p}: not a readable STL file ({exc})") from None
     if len(m.vectors) == 0:
         raise ModelError(f"{p}: the STL file has no triangles")
-    return Mesh.from_triangles(np.asarray(m.vectors, dtype=np.float64))
+    return Mesh.from_triangles(np.asarray(m.vectors, dtype=np.float64), source=str(p))

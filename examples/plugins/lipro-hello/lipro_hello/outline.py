@@ -1,0 +1,82 @@
+"""The ``hello`` technology and the ``outline`` sink."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import numpy as np
+
+from lipro_core import plugins
+from lipro_core.settings import Schema, Setting, Settings
+from lipro_core.slicing import Slicer
+from lipro_core.technology import Sink, Technology
+from lipro_core.toolpath import LayerPlan, Path
+
+
+class OutlineTechnology(Technology):
+    """Slices the model and hands every layer's contours and holes on as closed paths."""
+
+    name = "hello"
+    description = "each layer's outline (contours and holes) as text; the plugin-guide example"
+    settings = Schema(
+        [
+            Setting("layer_height", "float", 0.5, "mm", "layer thickness", 0.01, 10.0),
+            Setting(
+                "bed_size", "list", [200.0, 200.0], "mm", "width and depth of the bed", 1, 2000
+            ),
+            Setting("max_height", "float", 200.0, "mm", "tallest part the machine makes", 1, 2000),
+            Setting("decimals", "int", 3, "", "digits after the point in the text", 0, 6),
+        ]
+    )
+    outputs = frozenset({"paths"})
+    default_suffix = ".txt"
+    port_sink = None  # no machine: it only writes files
+    default_profile = None  # the schema defaults are the profile
+
+    def build_volume(self, settings: Settings) -> np.ndarray:
+        width, depth = settings.bed_size[:2]
+        return np.array([[0.0, 0.0, 0.0], [width, depth, settings.max_height]])
+
+    def layer_count(self, model, settings: Settings) -> int:
+        return len(Slicer(model, settings.layer_height))
+
+    def plan(self, model, settings: Settings, layers: range | None = None) -> Iterator[LayerPlan]:
+        slicer = Slicer(model, settings.layer_height)
+        for k in range(len(slicer)) if layers is None else layers:
+            section = plugins.process_section(slicer.section(k), self, settings)
+            paths = []
+            for ex in section.expolygons:
+                paths.append(Path("external_perimeter", ex.contour, closed=True))
+                paths.extend(Path("perimeter", hole, closed=True) for hole in ex.holes)
+            yield LayerPlan(k, slicer.top(k), slicer.height(k), paths=tuple(paths))
+
+
+class OutlineSink(Sink):
+    """Writes one block of lines per layer: ``layer K z=Z`` then one line per ring."""
+
+    name = "outline"
+    description = "layer outlines as text"
+    suffixes = (".txt",)
+    needs = frozenset({"paths"})
+
+    def open(self, prologue: list[str]) -> None:
+        self.file = open(self.target, "w", encoding="utf-8")  # noqa: SIM115
+        self.rings = 0
+        self.file.write(f"# outline of {self.model.source or 'a model'}\n")
+
+    def write(self, layer: LayerPlan) -> None:
+        d = self.settings.decimals
+        self.file.write(f"layer {layer.index} z={layer.z:.{d}f}\n")
+        for p in layer.paths:
+            points = " ".join(f"{x:.{d}f},{y:.{d}f}" for x, y in p.points)
+            kind = "contour" if p.kind == "external_perimeter" else "hole"
+            self.file.write(f"  {kind} {points}\n")
+            self.rings += 1
+
+    def close(self, epilogue: list[str]) -> dict:
+        self.file.close()
+        return {"output": self.target, "rings": self.rings}
+
+    def abort(self, reason: str) -> None:
+        if getattr(self, "file", None) is not None:
+            self.file.close()

@@ -1,0 +1,147 @@
+"""Safety limits checked on every line before it reaches a machine.
+
+``Limits.from_settings(technology, settings)`` reads the build volume from the technology
+and ``max_nozzle_temperature``, ``max_bed_temperature`` and ``max_speed`` (mm/s) from the
+settings (a check is skipped when its setting is absent). ``check(line)`` follows the
+machine state (G90/G91, G92 offsets, G28) so absolute positions are known, and raises
+MachineError for a move outside the volume, a temperature or a feed rate above the limit.
+Arcs (G2/G3) are checked at their end point.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from lipro_core.errors import MachineError
+from lipro_core.printer.gcode import parse
+
+AXES = ("X", "Y", "Z")
+MOVES = frozenset({"G0", "G1", "G2", "G3"})
+NOZZLE = frozenset({"M104", "M109"})
+BED = frozenset({"M140", "M190"})
+#: Tolerance on the build volume, mm (rounding in printed coordinates).
+EPS = 1e-4
+
+
+@dataclass
+class Limits:
+    """The machine's limits and the position state needed to check absolute moves."""
+
+    volume: np.ndarray
+    max_nozzle: float | None = None
+    max_bed: float | None = None
+    max_feed: float | None = None  # mm/min
+    absolute: bool = True
+    position: dict[str, float | None] = field(default_factory=lambda: dict.fromkeys(AXES))
+    offset: dict[str, float] = field(default_factory=lambda: dict.fromkeys(AXES, 0.0))
+
+    @classmethod
+    def from_settings(cls, technology: Any, settings: Mapping[str, Any]) -> Limits:
+        volume = np.asarray(technology.build_volume(settings), dtype=float).reshape(2, 3)
+        speed = settings.get("max_speed")
+        return cls(
+            volume=volume,
+            max_nozzle=settings.get("max_nozzle_temperature"),
+            max_bed=settings.get("max_bed_temperature"),
+            max_feed=None if speed is None else float(speed) * 60.0,
+        )
+
+    def check_all(self, lines: Iterable[str], where: str = "") -> None:
+        """Check every line in order (the state advances as it goes)."""
+        for i, line in enumerate(lines, 1):
+            self.check(line, f"{where} line {i}" if where else "")
+
+    def check(self, line: str, where: str = "") -> None:
+        """Raise MachineError if ``line`` would break a limit; otherwise update the state."""
+        code, p = parse(line)
+        if not code:
+            return
+        at = f"{where}: " if where else ""
+        for letter, value in p.items():
+            if not math.isnan(value) and not math.isfinite(value):
+                raise MachineError(f"{at}refused {line.strip()!r}: {letter} is not a finite number")
+        if code in MOVES:
+            self._move(line, p, at)
+        elif code == "G90":
+            self.absolute = True
+        elif code == "G91":
+            self.absolute = False
+        elif code == "G92":
+            self._set_position(p)
+        elif code == "G28":
+            self._home(p)
+        elif code == "G20":
+            raise MachineError(f"{at}refused {line.strip()!r}: inch units (G20) are not supported")
+        elif code in NOZZLE:
+            self._temperature(line, p, self.max_nozzle, "max_nozzle_temperature", at)
+        elif code in BED:
+            self._temperature(line, p, self.max_bed, "max_bed_temperature", at)
+
+    def _move(self, line: str, p: dict[str, float], at: str) -> None:
+        feed = p.get("F")
+        if feed is not None and (math.isnan(feed) or feed <= 0):
+            raise MachineError(f"{at}refused {line.strip()!r}: F needs a positive feed rate")
+        if feed is not None and self.max_feed is not None and feed > self.max_feed + EPS:
+            raise MachineError(
+                f"{at}refused {line.strip()!r}: feed rate F{feed:g} mm/min is above max_speed "
+                f"{self.max_feed / 60:g} mm/s (F{self.max_feed:g})"
+            )
+        for i, axis in enumerate(AXES):
+            value = p.get(axis)
+            if value is None:
+                continue
+            if math.isnan(value):
+                raise MachineError(f"{at}refused {line.strip()!r}: {axis} has no number")
+            if self.absolute:
+                target = value + self.offset[axis]
+            else:
+                current = self.position[axis]
+                target = None if current is None else current + value
+            self.position[axis] = target
+            if target is None:
+                continue
+            lo, hi = self.volume[0, i], self.volume[1, i]
+            if target < lo - EPS or target > hi + EPS:
+                raise MachineError(
+                    f"{at}refused {line.strip()!r}: {axis} would go to {target:g} mm, outside the "
+                    f"build volume {axis} {lo:g}..{hi:g} mm"
+                )
+
+    def _set_position(self, p: dict[str, float]) -> None:
+        for axis in AXES:
+            value = p.get(axis)
+            if value is None:
+                continue
+            current = self.position[axis]
+            if current is None:
+                # Not homed: the line declares where the machine is (e.g. a resume's G92 Z).
+                self.offset[axis] = 0.0
+                self.position[axis] = value
+            else:
+                self.offset[axis] = current - value
+
+    def _home(self, p: dict[str, float]) -> None:
+        axes = [a for a in AXES if a in p] or list(AXES)
+        for axis in axes:
+            self.position[axis] = 0.0
+            self.offset[axis] = 0.0
+
+    @staticmethod
+    def _temperature(line: str, p: dict[str, float], limit: float | None, name: str, at: str):
+        for letter in ("S", "R"):
+            value = p.get(letter)
+            if value is None:
+                continue
+            if math.isnan(value) or value < 0:
+                raise MachineError(
+                    f"{at}refused {line.strip()!r}: {letter} needs a temperature >= 0"
+                )
+            if limit is not None and value > limit:
+                raise MachineError(
+                    f"{at}refused {line.strip()!r}: {value:g} °C is above {name} {limit:g} °C"
+                )

@@ -1,0 +1,132 @@
+"""PrinterSink: stream a job's G-code to a Marlin printer (sink ``printer``, ``--port``)."""
+
+from __future__ import annotations
+
+import copy
+import logging
+import time
+from collections import deque
+from typing import Any, ClassVar
+
+from lipro_core.errors import MachineError
+from lipro_core.printer.guard import Limits
+from lipro_core.printer.port import open_port
+from lipro_core.printer.sender import LineSender
+from lipro_core.technology import Sink
+from lipro_core.toolpath import LayerPlan
+
+log = logging.getLogger("lipro.printer")
+
+
+class PrinterSink(Sink):
+    """Checks every line with the guard before sending it, then streams it with LineSender.
+
+    Each layer is checked as a whole before its first line goes out. ``last_layer`` is the
+    last layer whose lines were all acknowledged; ``abort`` reports the resume point.
+    """
+
+    name = "printer"
+    description = "stream G-code to a Marlin printer over a serial port (--port)"
+    needs = frozenset({"gcode"})
+    #: Keyword arguments for LineSender (tests use short timeouts).
+    sender_options: ClassVar[dict[str, Any]] = {}
+
+    def __init__(self, target, technology, settings, model):
+        super().__init__(target, technology, settings, model)
+        self.sender: LineSender | None = None
+        self.limits: Limits | None = None
+        self.last_layer: int | None = None
+        self.first_layer: int | None = None
+        self._layer_ends: deque[tuple[int, int]] = deque()
+        self._started = time.monotonic()
+
+    def open(self, prologue: list[str]) -> None:
+        self.limits = Limits.from_settings(self.technology, self.settings)
+        self.limits.check_all(prologue, "start G-code")
+        port = open_port(self.target, self.settings)
+        self.sender = LineSender(port, name=self.target, **self.sender_options)
+        try:
+            self.sender.connect()
+        except BaseException:
+            self.sender.close()
+            raise
+        self._started = time.monotonic()
+        for line in prologue:
+            self.sender.send(line)
+
+    def write(self, layer: LayerPlan) -> None:
+        assert self.sender is not None and self.limits is not None, "open() first"
+        self.limits.check_all(layer.gcode, f"layer {layer.index}")
+        if self.first_layer is None:
+            self.first_layer = layer.index
+        for line in layer.gcode:
+            self.sender.send(line)
+        self._layer_ends.append((self.sender.sent, layer.index))
+        self._note_acknowledged()
+
+    def close(self, epilogue: list[str]) -> dict:
+        assert self.sender is not None and self.limits is not None, "open() first"
+        self.limits.check_all(epilogue, "end G-code")
+        for line in epilogue:
+            self.sender.send(line)
+        self.sender.wait_idle()
+        self._note_acknowledged()
+        self.sender.close()
+        return self.summary()
+
+    def summary(self) -> dict:
+        s = self.sender.stats if self.sender else None
+        return {
+            "port": self.target,
+            "lines": s.lines if s else 0,
+            "resends": s.resends if s else 0,
+            "resent_lines": s.resent_lines if s else 0,
+            "errors": s.errors if s else 0,
+            "pokes": s.pokes if s else 0,
+            "time_s": round(time.monotonic() - self._started, 3),
+            "last_layer": self.last_layer,
+        }
+
+    @property
+    def resume_from(self) -> int:
+        """The first layer not fully acknowledged (what ``--resume-from`` should get)."""
+        if self.last_layer is not None:
+            return self.last_layer + 1
+        return self.first_layer or 0
+
+    def abort(self, reason: str) -> dict:
+        """Make the printer safe if it still answers; log and return the resume point."""
+        safe = False
+        skipped: list[str] = []
+        try:
+            if self.sender is not None:
+                self._note_acknowledged()
+                lines = list(self.technology.abort(self.settings))
+                guard = copy.deepcopy(self.limits)
+                allowed = []
+                for line in lines:
+                    try:
+                        if guard is not None:
+                            guard.check(line)
+                        allowed.append(line)
+                    except MachineError:
+                        skipped.append(line)
+                safe = self.sender.send_now(allowed)
+                self.sender.close()
+        except Exception as e:  # abort must never raise: it runs while handling another error
+            log.debug("abort: %s", e)
+        state = ("the printer confirmed the safe-stop commands (heaters off, nozzle lifted)"
+                 if safe else "the printer did not confirm the safe-stop commands: check it now, "
+                 "its heaters may still be on")
+        message = (f"printer job stopped ({reason}); {state}; resume with --resume-from "
+                   f"{self.resume_from}")
+        log.warning(message)
+        summary = self.summary()
+        summary.update(stopped=reason, safe=safe, resume_from=self.resume_from,
+                       skipped_abort_lines=skipped, message=message)
+        return summary
+
+    def _note_acknowledged(self) -> None:
+        confirmed = self.sender.confirmed if self.sender else 0
+        while self._layer_ends and self._layer_ends[0][0] <= confirmed:
+            self.last_layer = self._layer_ends.popleft()[1]

@@ -1,0 +1,169 @@
+"""Slicer: one Section per layer, straight from the model's component meshes.
+
+Layer k spans ``[bottom_k, top_k]`` with ``top_0 = first_layer_height`` and
+``top_k = top_{k-1} + layer_height``; it is cut at its mid-height. A layer is
+produced only while its cut plane lies below the model's top (the highest
+point of its union components), so the top is rounded to the nearest layer
+boundary: a layer is printed when more than half of it is inside the part.
+
+Each component keeps its triangles sorted by their lowest z (an interval
+index in the spirit of Minetto et al.'s slicing): a layer at height h looks at
+the triangles with ``zmin < h`` found by ``searchsorted`` and keeps those with
+``zmax >= h``; components whose z-range misses the layer are skipped.
+Building the index is one argsort per component.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections import OrderedDict
+from collections.abc import Iterable, Iterator
+
+import numpy as np
+
+from lipro_core.errors import ModelError, SettingsError
+from lipro_core.section import (
+    EPS,
+    OPS,
+    UNION,
+    OpenMeshWarning,
+    Section,
+    combine,
+    cut,
+)
+
+
+class _Index:
+    """One component's triangles sorted by zmin, with their zmax."""
+
+    def __init__(self, mesh, op: int):
+        self.vertices = np.asarray(mesh.vertices, dtype=np.float64)
+        faces = np.asarray(mesh.faces, dtype=np.int64).reshape(-1, 3)
+        tz = self.vertices[:, 2][faces]
+        zmin, zmax = tz.min(axis=1), tz.max(axis=1)
+        order = np.argsort(zmin, kind="stable")
+        self.faces = faces[order]
+        self.zmin = zmin[order]
+        self.zmax = zmax[order]
+        self.lo = float(self.zmin[0]) if len(faces) else math.inf
+        self.hi = float(self.zmax.max()) if len(faces) else -math.inf
+        self.op = op
+        self.warned = False
+
+    def faces_at(self, h: float) -> np.ndarray:
+        """The triangles that can cross the plane h (strictly below and at/above h - eps)."""
+        c = h - EPS
+        if not self.lo < c <= self.hi:
+            return self.faces[:0]
+        n = int(np.searchsorted(self.zmin, c, "left"))
+        return self.faces[:n][self.zmax[:n] >= c]
+
+
+class Slicer:
+    """Lazy per-layer cross-sections of a model (anything with ``.components``,
+    each with ``.mesh`` and ``.op``).
+
+    ``section(k)`` keeps the last few Sections (skins look at neighbours).
+    """
+
+    cache_size = 16
+
+    def __init__(self, model, layer_height: float, first_layer_height: float | None = None):
+        self.layer_height = _positive("layer_height", layer_height)
+        self.first_layer_height = (
+            self.layer_height
+            if first_layer_height is None
+            else _positive("first_layer_height", first_layer_height)
+        )
+        comps = list(getattr(model, "components", ()))
+        if not comps:
+            raise ModelError("the model has no components to slice")
+        self._index = []
+        for i, c in enumerate(comps):
+            op = c.op
+            if op not in OPS or isinstance(op, bool):
+                raise ModelError(f"component {i} has operation {op!r}; use 1, -1 or 2")
+            if i == 0 and op != UNION:
+                raise ModelError(f"component 0 has operation {op}; the first must be a union (1)")
+            self._index.append(_Index(c.mesh, int(op)))
+        tops = [ix.hi for ix in self._index if ix.op == UNION]
+        self.z_max = max(tops)
+        self._n = self._count(self.z_max)
+        self._cache: OrderedDict[int, Section] = OrderedDict()
+
+    def _count(self, z_max: float) -> int:
+        """Number of layers whose cut plane lies below z_max."""
+        fl, lh = self.first_layer_height, self.layer_height
+        if not z_max > fl / 2:
+            return 0
+        x = (z_max - fl) / lh + 0.5  # layers k >= 1 with cut_z(k) < z_max: k < x
+        return 1 + max(0, math.ceil(x - 1e-9) - 1)
+
+    def __len__(self) -> int:
+        return self._n
+
+    def _check(self, k: int) -> int:
+        if not 0 <= k < self._n:
+            raise IndexError(f"layer {k} is out of range 0..{self._n - 1}")
+        return int(k)
+
+    def top(self, k: int) -> float:
+        """Top of layer k (where the nozzle goes)."""
+        k = self._check(k)
+        return self.first_layer_height + k * self.layer_height
+
+    def height(self, k: int) -> float:
+        """Thickness of layer k."""
+        return self.first_layer_height if self._check(k) == 0 else self.layer_height
+
+    def cut_z(self, k: int) -> float:
+        """Height of the plane that cuts layer k (its mid-height)."""
+        return self.top(k) - self.height(k) / 2
+
+    def section(self, k: int) -> Section:
+        """The Section of layer k (cached: the last ``cache_size`` are kept)."""
+        k = self._check(k)
+        hit = self._cache.get(k)
+        if hit is not None:
+            self._cache.move_to_end(k)
+            return hit
+        s = self._compute(k)
+        self._cache[k] = s
+        if len(self._cache) > self.cache_size:
+            self._cache.popitem(last=False)
+        return s
+
+    def _compute(self, k: int) -> Section:
+        h = self.cut_z(k)
+        return combine((self._cut(i, ix, h) for i, ix in enumerate(self._index)), h, k)
+
+    def _cut(self, i: int, ix: _Index, h: float):
+        rings, n_open = cut(ix.vertices, ix.faces_at(h), h)
+        if n_open and not ix.warned:
+            ix.warned = True
+            warnings.warn(
+                f"component {i} is not a closed mesh (first seen at z={h:g}): open chains of "
+                "its cut were dropped",
+                OpenMeshWarning,
+                stacklevel=4,
+            )
+        return rings, ix.op
+
+    def __iter__(self) -> Iterator[Section]:
+        return self.sections()
+
+    def sections(self, layers: Iterable[int] | None = None) -> Iterator[Section]:
+        """Yield the Sections of ``layers`` (default: all) one at a time, in order given."""
+        for k in range(self._n) if layers is None else layers:
+            yield self.section(k)
+
+
+def _positive(name: str, value) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise SettingsError(f"{name} = {value!r} is not a number; use a height in mm > 0") from None
+    if not (math.isfinite(v) and v > 0):
+        raise SettingsError(f"{name} = {value!r} is invalid; use a height in mm > 0")
+    return v

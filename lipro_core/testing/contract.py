@@ -1,0 +1,273 @@
+"""``TechnologyContract``: the tests every technology plugin must pass.
+
+Subclass it in a test module and name the technology::
+
+    class TestHello(TechnologyContract):
+        technology_name = "hello"
+
+Class attributes tune it: ``profile`` and ``overrides`` (the settings used),
+``model_size`` (the test cube, mm), ``lookahead`` (how many layers beyond the
+one asked for a technology may slice, e.g. for skins). Override
+``make_model()`` to test with another model.
+"""
+
+from __future__ import annotations
+
+import threading
+from typing import Any, ClassVar
+
+import numpy as np
+import pytest
+
+from lipro_core import plugins, profiles, runner
+from lipro_core.errors import LiproError, ModelError, SettingsError
+from lipro_core.hookspecs import hookimpl
+from lipro_core.settings import Settings
+from lipro_core.technology import Technology
+from lipro_core.testing.helpers import RecordingSink, cube_model
+from lipro_core.toolpath import LayerPlan
+
+OUTPUT_KINDS = frozenset({"gcode", "image", "paths"})
+SETTING_TYPES = ("int", "float", "bool", "str", "list")
+
+
+def fingerprint(layer: LayerPlan) -> tuple:
+    """Everything a sink could see of a layer, as comparable values."""
+    image = None if layer.image is None else (layer.image.shape, layer.image.tobytes())
+    paths = tuple(
+        (p.kind, p.width, p.height, p.speed, p.closed, np.asarray(p.points, float).tobytes())
+        for p in layer.paths
+    )
+    return (
+        layer.index,
+        layer.z,
+        layer.height,
+        tuple(layer.gcode),
+        paths,
+        image,
+        layer.exposure,
+        layer.time,
+        layer.material,
+    )
+
+
+def _work(layer: LayerPlan) -> tuple:
+    """A layer without what depends on where the previous layer ended (travel, G-code)."""
+    f = fingerprint(layer)
+    return (*f[:3], tuple(p for p in f[4] if p[0] != "travel"), f[5], layer.exposure)
+
+
+class _Watch:
+    """Counts the layers a technology slices or plans, through the Slicer and the hooks."""
+
+    def __init__(self) -> None:
+        self.sections: set[int] = set()
+        self.layers = 0
+
+    @hookimpl
+    def lipro_process_section(self, section, technology, settings):
+        self.sections.add(int(section.index))
+
+    @hookimpl
+    def lipro_process_layer(self, layer, technology, settings):
+        self.layers += 1
+
+    @property
+    def furthest(self) -> int:
+        """The highest layer index sliced so far (-1: none)."""
+        return max(self.sections, default=-1)
+
+
+class TechnologyContract:
+    """Registration, settings schema, laziness, order, determinism, cancellation,
+    build volume and clean errors of one technology."""
+
+    technology_name: ClassVar[str] = ""
+    profile: ClassVar[str | None] = None
+    overrides: ClassVar[tuple[str, ...]] = ()
+    model_size: ClassVar[tuple[float, float, float]] = (10.0, 10.0, 4.0)
+    lookahead: ClassVar[int] = 12
+
+    # -- fixtures -----------------------------------------------------------
+
+    def make_model(self) -> Any:
+        return cube_model(self.model_size, source="contract cube")
+
+    @pytest.fixture
+    def technology(self) -> Technology:
+        return plugins.technology(self.technology_name)
+
+    @pytest.fixture
+    def settings(self, technology: Technology) -> Settings:
+        return profiles.resolve(technology, self.profile, self.overrides)
+
+    @pytest.fixture
+    def model(self, technology: Technology, settings: Settings) -> Any:
+        volume = technology.build_volume(settings)
+        return runner.place(self.make_model(), volume, bool(settings["center"]))
+
+    @pytest.fixture
+    def watch(self, monkeypatch: pytest.MonkeyPatch):
+        """Record which layers get sliced (Slicer.section or the section hook) and planned."""
+        w = _Watch()
+        pm = plugins.manager()
+        pm.register(w, name="lipro-contract-watch")
+        try:
+            from lipro_core import slicing
+        except ImportError:
+            slicing = None
+        if slicing is not None:
+            original = slicing.Slicer.section
+
+            def section(slicer, k):
+                w.sections.add(int(k))
+                return original(slicer, k)
+
+            monkeypatch.setattr(slicing.Slicer, "section", section)
+        yield w
+        pm.unregister(name="lipro-contract-watch")
+
+    # -- registration ---------------------------------------------------------
+
+    def test_registered_through_an_entry_point(self, technology):
+        regs = {r.technology.name: r for r in plugins.registrations()}
+        assert technology.name == self.technology_name
+        assert regs[technology.name].origin.entry_point, "register it in the 'lipro' entry points"
+        assert isinstance(technology, Technology)
+        assert isinstance(technology.description, str) and technology.description
+
+    def test_declares_outputs_and_sinks(self, technology):
+        assert technology.outputs and technology.outputs <= OUTPUT_KINDS
+        assert technology.default_suffix.startswith(".")
+        sink = runner.choose_sink(technology, output="part" + technology.default_suffix)
+        assert sink.needs <= technology.outputs
+        if technology.port_sink is not None:
+            assert technology.port_sink in plugins.sinks()
+
+    # -- settings -------------------------------------------------------------
+
+    def test_schema_is_valid(self, technology):
+        assert technology.settings, "a technology declares its settings"
+        for s in technology.settings.values():
+            assert s.type in SETTING_TYPES, s.name
+            assert s.help.strip(), f"setting {s.name!r} has no help line"
+            if s.type == "float":
+                assert s.unit.strip(), f"setting {s.name!r} has no unit"
+            s.check(s.default, "the schema default")
+            if s.choices is not None:
+                assert s.default in s.choices, s.name
+        assert set(profiles.schema_for(technology).resolve()) >= set(technology.settings)
+        assert set(profiles.resolve(technology)) >= set(technology.settings)  # default profile
+
+    def test_schema_is_enforced(self, technology):
+        for s in technology.settings.values():
+            if s.type not in ("int", "float", "list"):
+                continue
+            bad = []
+            if s.minimum is not None:
+                bad.append(s.minimum - max(1.0, abs(s.minimum)))
+            if s.maximum is not None:
+                bad.append(s.maximum + max(1.0, abs(s.maximum)))
+            for value in bad:
+                text = str(int(value)) if s.type == "int" else repr(float(value))
+                with pytest.raises(SettingsError, match=s.name):
+                    profiles.resolve(technology, self.profile, [f"{s.name}={text}"])
+        with pytest.raises(SettingsError, match="no_such_setting"):
+            profiles.resolve(technology, self.profile, ["no_such_setting=1"])
+        numeric = [s for s in technology.settings.values() if s.type in ("int", "float")]
+        if numeric:
+            with pytest.raises(SettingsError, match=numeric[0].name):
+                profiles.resolve(technology, self.profile, [f"{numeric[0].name}=abc"])
+
+    # -- planning -------------------------------------------------------------
+
+    def test_layers_come_in_order(self, technology, model, settings):
+        n = technology.layer_count(model, settings)
+        layers = list(technology.plan(model, settings))
+        assert len(layers) == n >= 3
+        assert all(isinstance(layer, LayerPlan) for layer in layers)
+        assert [layer.index for layer in layers] == list(range(n))
+        z = np.array([layer.z for layer in layers])
+        assert np.all(np.diff(z) > 0)
+        assert all(layer.height > 0 for layer in layers)
+        assert z[-1] == pytest.approx(self.model_size[2], abs=max(layers[-1].height, 1e-6))
+        part = list(technology.plan(model, settings, range(1, 3)))
+        assert [layer.index for layer in part] == [1, 2]
+        # A job that starts at layer 1 may enter it differently (travel, G-code), but the
+        # layers themselves are the same.
+        assert [_work(layer) for layer in part] == [_work(x) for x in layers[1:3]]
+
+    def test_plan_is_lazy(self, technology, model, settings, watch):
+        n = technology.layer_count(model, settings)
+        gen = technology.plan(model, settings)
+        assert iter(gen) is gen, "plan() must return an iterator (a generator), not a list"
+        first = next(gen)
+        assert first.index == 0
+        if n > self.lookahead + 1:
+            assert watch.furthest <= self.lookahead, (
+                f"taking layer 0 sliced up to layer {watch.furthest} of {n}"
+            )
+        gen.close()
+
+    def test_output_is_deterministic(self, technology, model, settings):
+        a = [fingerprint(x) for x in technology.plan(model, settings)]
+        b = [fingerprint(x) for x in technology.plan(model, settings)]
+        assert a == b
+        assert technology.prologue(model, settings) == technology.prologue(model, settings)
+
+    def test_closing_the_plan_stops_it(self, technology, model, settings, watch):
+        gen = technology.plan(model, settings)
+        next(gen)
+        next(gen)
+        sliced = set(watch.sections)
+        gen.close()
+        with pytest.raises(StopIteration):
+            next(gen)
+        assert watch.sections == sliced
+
+    def test_runner_stops_the_planner_on_a_fault(self, technology, model, settings, watch):
+        class Failing(RecordingSink):
+            def write(self, layer):
+                super().write(layer)
+                if len(self.layers) == 2:
+                    raise LiproError("the test sink failed")
+
+        sink = Failing("fault", technology, settings, model)
+        n = technology.layer_count(model, settings)
+        job = runner.Job(technology, settings, model, sink, range(n), n)
+        with pytest.raises(LiproError, match="the test sink failed"):
+            runner.execute(job)
+        assert sink.events[-1][0] == "abort"
+        assert not [t for t in threading.enumerate() if t.name == "lipro-planner" and t.is_alive()]
+        assert watch.layers <= 2 + runner.QUEUE_SIZE + 1
+
+    def test_everything_is_inside_the_build_volume(self, technology, model, settings):
+        volume = np.asarray(technology.build_volume(settings), dtype=float)
+        assert volume.shape == (2, 3) and np.all(volume[1] > volume[0])
+        lines = list(technology.prologue(model, settings))
+        for layer in technology.plan(model, settings):
+            assert volume[0, 2] <= layer.z <= volume[1, 2] + 1e-9
+            for p in layer.paths:
+                pts = np.asarray(p.points, dtype=float)
+                assert np.all(pts >= volume[0, :2] - 1e-6), (layer.index, p.kind)
+                assert np.all(pts <= volume[1, :2] + 1e-6), (layer.index, p.kind)
+            if layer.image is not None:
+                assert layer.image.ndim == 2 and layer.image.dtype == np.uint8
+            lines += layer.gcode
+        lines += technology.epilogue(model, settings)
+        lines += technology.abort(settings)
+        if lines:
+            from lipro_core.printer.guard import Limits
+
+            Limits.from_settings(technology, settings).check_all(lines, technology.name)
+
+    # -- errors -----------------------------------------------------------
+
+    def test_clean_errors(self, technology, settings):
+        volume = np.asarray(technology.build_volume(settings), dtype=float)
+        huge = cube_model(tuple((volume[1] - volume[0]) * 2 + 1), source="huge cube")
+        with pytest.raises(ModelError, match="build volume"):
+            runner.place(huge, volume, True)
+        model = runner.place(self.make_model(), volume, True)
+        n = technology.layer_count(model, settings)
+        assert list(technology.plan(model, settings, range(n, n))) == []

@@ -1,0 +1,210 @@
+"""Section -> projector bitmap by exact pixel-centre scan conversion (non-zero rule).
+
+Pixel/mm convention (docs/dlp.md, docs/img/dlp-pixels.svg), for the landscape image of
+``resolution_y`` rows (H) by ``resolution_x`` columns (W), before ``mirror_*``/``rotate``:
+pixel (i, j) — row i from the top, column j from the left — has its centre at
+
+    x = (j + 0.5) * pixel_size,   y = (H - i - 0.5) * pixel_size
+
+so the image is the top view of the build plate with y up. A pixel is lit when its centre
+lies inside the section; a centre exactly on an edge is lit on left/top edges and dark on
+right/bottom ones, so two abutting parts never share or miss a pixel.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from lipro_core.errors import SettingsError
+from lipro_core.section import Section
+from lipro_core.settings import Settings
+
+
+def section_edges(section: Section) -> np.ndarray:
+    """All ring edges of a Section as an (m, 4) array of x0, y0, x1, y1 in mm."""
+    rings = [r for ep in section.expolygons for r in (ep.contour, *ep.holes) if len(r) >= 3]
+    if not rings:
+        return np.empty((0, 4))
+    pts = np.concatenate(rings).astype(np.float64, copy=False)
+    lens = np.fromiter((len(r) for r in rings), np.int64, len(rings))
+    ends = np.cumsum(lens)
+    nxt = np.arange(1, len(pts) + 1)
+    nxt[ends - 1] = ends - lens
+    return np.hstack([pts, pts[nxt]])
+
+
+def crossings(u0, v0, u1, v1, rows: int):
+    """Where edges (pixel units: u across, v down) cross the row centre lines v = i + 0.5.
+
+    Returns (i, x, d): row index, u of the crossing, and +1/-1 for a downward/upward edge.
+    A row centre on an edge's lower end counts, on its upper end not (half-open).
+    """
+    vmin, vmax = np.minimum(v0, v1), np.maximum(v0, v1)
+    i_lo = np.clip(np.ceil(vmin - 0.5), 0, rows).astype(np.int64)
+    i_hi = np.clip(np.ceil(vmax - 0.5), 0, rows).astype(np.int64)
+    n = i_hi - i_lo
+    keep = n > 0
+    u0, v0, u1, v1, i_lo, n = u0[keep], v0[keep], u1[keep], v1[keep], i_lo[keep], n[keep]
+    edge = np.repeat(np.arange(len(n)), n)
+    first = np.cumsum(n) - n
+    i = i_lo[edge] + (np.arange(len(edge)) - first[edge])
+    slope = (u1 - u0) / (v1 - v0)
+    x = u0[edge] + (i + 0.5 - v0[edge]) * slope[edge]
+    d = np.where(v1 > v0, 1, -1).astype(np.int16)[edge]
+    return i, x, d
+
+
+def winding_block(u0, v0, u1, v1, rows: int, cols: int):
+    """Pixels of a rows×cols grid (centres at integer + 0.5) whose centre has non-zero winding.
+
+    Returns ``(r0, c0, mask)``: the boolean ``mask`` covers rows r0.. and columns c0.. (its
+    bounding block), or None if nothing is lit.
+    """
+    i, x, d = crossings(u0, v0, u1, v1, rows)
+    if not len(i):
+        return None
+    j = np.clip(np.ceil(x - 0.5), 0, cols).astype(np.int64)
+    r0, c0 = int(i.min()), int(j.min())
+    acc = np.zeros((int(i.max()) + 1 - r0, int(j.max()) + 1 - c0), np.int16)
+    np.add.at(acc, (i - r0, j - c0), d)
+    np.cumsum(acc, axis=1, out=acc)
+    return r0, c0, acc[:, :-1] != 0
+
+
+def coverage_block(u0, v0, u1, v1, rows: int, cols: int, samples: int):
+    """Area coverage 0..1 of each pixel: ``samples`` sub-rows per pixel row, exact along a row.
+
+    ``v`` is in sub-row units (pixel v times ``samples``). Along each sub-row the covered
+    length of every pixel is exact: a crossing at u adds ``1 - frac(u)`` to the pixel it
+    falls in and ``frac(u)`` to the next, and a running sum along the row integrates them.
+    The sub-rows of a pixel row share one accumulator (the running sum is linear), so the
+    cost is that of the binary image plus the extra crossings. Assumes the winding is 0 or
+    ±1 everywhere, as for the disjoint ExPolygons of a Section. Returns (r0, c0, coverage).
+    """
+    i, x, d = crossings(u0, v0, u1, v1, rows * samples)
+    if not len(i):
+        return None
+    i //= samples
+    x = np.clip(x, 0.0, cols)
+    m = np.minimum(np.floor(x), cols - 1).astype(np.int64)
+    frac = (x - m).astype(np.float32)
+    w = d.astype(np.float32) / np.float32(samples)  # same dtype as acc: np.add.at's fast path
+    r0, c0 = int(i.min()), int(m.min())
+    acc = np.zeros((int(i.max()) + 1 - r0, int(m.max()) + 2 - c0), np.float32)
+    np.add.at(acc, (i - r0, m - c0), w * (1.0 - frac))
+    np.add.at(acc, (i - r0, m + 1 - c0), w * frac)
+    np.cumsum(acc, axis=1, out=acc)
+    cover = np.abs(acc[:, :-1])  # mirrored rings wind the other way
+    np.minimum(cover, 1.0, out=cover)
+    return r0, c0, cover
+
+
+class Rasterizer:
+    """Turns Sections into the (H, W) uint8 images a projector shows, for one Settings.
+
+    Mirroring and rotation are applied to the edge coordinates, not to the image, so the
+    scan conversion runs straight in the final frame (no transposed copy of the bitmap).
+    """
+
+    def __init__(self, settings: Settings):
+        self.width = int(settings.resolution_x)
+        self.height = int(settings.resolution_y)
+        self.pixel_size = float(settings.pixel_size)
+        self.samples = int(settings.antialias)
+        self.rotate = int(settings.rotate)
+        self.mirror_x = bool(settings.mirror_x)
+        self.mirror_y = bool(settings.mirror_y)
+        self.gamma = float(settings.gamma)
+        self.lut = np.round(255.0 * (np.arange(256) / 255.0) ** self.gamma).astype(np.uint8)
+        mask = load_mask(settings.uniformity_mask, self.width, self.height)
+        self.mask = None if mask is None else self.orient(mask)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(rows, columns) of the final image, after rotation."""
+        if self.rotate in (90, 270):
+            return self.width, self.height
+        return self.height, self.width
+
+    def to_pixels(self, edges: np.ndarray):
+        """Edges in mm -> (u0, v0, u1, v1) in the final image's pixel units (u across, v down)."""
+        scale = 1.0 / self.pixel_size
+        w, h = self.width, self.height
+        u0, u1 = edges[:, 0] * scale, edges[:, 2] * scale
+        v0, v1 = h - edges[:, 1] * scale, h - edges[:, 3] * scale
+        if self.mirror_x:
+            u0, u1 = w - u0, w - u1
+        if self.mirror_y:
+            v0, v1 = h - v0, h - v1
+        for _ in range(self.rotate // 90):  # np.rot90: new (u, v) = (v, w - u)
+            u0, v0, u1, v1 = v0, w - u0, v1, w - u1
+            w, h = h, w
+        return u0, v0, u1, v1
+
+    def __call__(self, section: Section) -> np.ndarray:
+        rows, cols = self.shape
+        out = np.zeros((rows, cols), np.uint8)
+        e = section_edges(section)
+        if not len(e):
+            return out
+        s = self.samples
+        u0, v0, u1, v1 = self.to_pixels(e)
+        if s > 1:
+            found = coverage_block(u0, v0 * s, u1, v1 * s, rows, cols, s)
+        else:
+            found = winding_block(u0, v0, u1, v1, rows, cols)
+        if found is None:
+            return out
+        r0, c0, block = found
+        if s > 1:
+            block = (block * np.float32(255.0) + np.float32(0.5)).astype(np.uint8)
+            if self.gamma != 1.0:
+                block = np.take(self.lut, block)
+        else:
+            block = block.view(np.uint8) * np.uint8(255)
+        h, w = block.shape
+        if self.mask is not None:
+            m = self.mask[r0 : r0 + h, c0 : c0 + w]
+            block = ((block.astype(np.uint16) * m + 127) // 255).astype(np.uint8)
+        out[r0 : r0 + h, c0 : c0 + w] = block
+        return out
+
+    def orient(self, image: np.ndarray) -> np.ndarray:
+        return orient(image, self.rotate, self.mirror_x, self.mirror_y)
+
+
+def orient(image: np.ndarray, rotate: int, mirror_x: bool, mirror_y: bool) -> np.ndarray:
+    """Flip left-right (mirror_x), top-bottom (mirror_y), then rotate counter-clockwise."""
+    if mirror_x:
+        image = image[:, ::-1]
+    if mirror_y:
+        image = image[::-1]
+    if rotate:
+        image = np.rot90(image, rotate // 90)
+    return np.ascontiguousarray(image)
+
+
+def load_mask(path: str, width: int, height: int) -> np.ndarray | None:
+    """The uniformity mask as an (height, width) uint8 array, or None when ``path`` is empty."""
+    if not path:
+        return None
+    from PIL import Image
+
+    try:
+        with Image.open(path) as img:
+            mask = np.asarray(img.convert("L"))
+    except OSError as exc:
+        raise SettingsError(
+            f"setting 'uniformity_mask': cannot read {path!r} as an image ({exc})"
+        ) from None
+    if mask.shape != (height, width):
+        raise SettingsError(
+            f"setting 'uniformity_mask': {path!r} is {mask.shape[1]}×{mask.shape[0]} px, "
+            f"expected resolution_x × resolution_y = {width}×{height}"
+        )
+    return mask
+
+
+def rasterize(section: Section, settings: Settings) -> np.ndarray:
+    """One Section as the final projector image (see Rasterizer for repeated use)."""
+    return Rasterizer(settings)(section)

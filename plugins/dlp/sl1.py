@@ -1,0 +1,242 @@
+"""Layer images into zip archives: a plain PNG stack (``pngzip``) and a Prusa SL1 job (``sl1``).
+
+An SL1 archive (as PrusaSlicer writes it) holds ``config.ini`` (what the printer reads:
+exposure, layer height, counts, material, time), ``prusaslicer.ini`` (the printer, print
+and material settings; here the display geometry) and one 8-bit greyscale PNG per layer
+named ``jobDir`` + five-digit index + ``.png``. PNGs are encoded on worker threads (zlib
+releases the GIL) while the archive is written in layer order.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import struct
+import time
+import zipfile
+import zlib
+from collections import deque
+from concurrent.futures import Future, ThreadPoolExecutor
+from pathlib import Path
+from typing import ClassVar
+
+import numpy as np
+from lipro_dlp.raster import orient
+
+from lipro_core.errors import LiproError
+from lipro_core.technology import Sink
+from lipro_core.toolpath import LayerPlan
+
+#: zlib level for layer PNGs: 1 is several times faster than 6 and only a little larger.
+PNG_LEVEL = 1
+_AHEAD = 4
+
+
+def _chunk(kind: bytes, data: bytes) -> bytes:
+    return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+
+def encode_png(image: np.ndarray) -> bytes:
+    """An (H, W) uint8 image as an 8-bit greyscale PNG (filter type 0 on every row).
+
+    Written with zlib directly: about twice as fast as Pillow's adaptive filtering for
+    these mostly-black layers, and zlib releases the GIL, so encoder threads overlap.
+    """
+    h, w = image.shape
+    rows = np.zeros((h, w + 1), np.uint8)  # each scanline starts with its filter byte
+    rows[:, 1:] = image
+    z = zlib.compressobj(PNG_LEVEL)
+    data = z.compress(rows.data) + z.flush()
+    header = struct.pack(">IIBBBBB", w, h, 8, 0, 0, 0, 0)
+    return (
+        b"\x89PNG\r\n\x1a\n"
+        + _chunk(b"IHDR", header)
+        + _chunk(b"IDAT", data)
+        + _chunk(b"IEND", b"")
+    )
+
+
+def job_name(target: str) -> str:
+    """The archive's stem with anything but letters, digits, '-', '_' and '.' made '_'."""
+    return re.sub(r"[^A-Za-z0-9._-]", "_", Path(target).stem) or "job"
+
+
+class PngZipSink(Sink):
+    """A zip of layer PNGs named job00000.png, job00001.png, ... in layer order."""
+
+    name: ClassVar[str] = "pngzip"
+    description: ClassVar[str] = "zip of 8-bit greyscale PNG layer images"
+    suffixes: ClassVar[tuple[str, ...]] = (".zip",)
+    needs: ClassVar[frozenset[str]] = frozenset({"image"})
+
+    def open(self, prologue: list[str]) -> None:
+        self.job = job_name(self.target)
+        try:
+            self.zip = zipfile.ZipFile(self.target, "w", zipfile.ZIP_STORED)
+        except OSError as exc:
+            raise LiproError(f"cannot write {self.target!r}: {exc.strerror or exc}") from None
+        self.pool = ThreadPoolExecutor(max_workers=max(1, min(4, os.cpu_count() or 1)))
+        self.pending: deque[tuple[str, Future]] = deque()
+        self.count = 0
+        self.print_time = 0.0
+        self.material = 0.0
+        self.slow = 0
+        self.shape: tuple[int, int] | None = None
+        self.started = time.monotonic()
+
+    def write(self, layer: LayerPlan) -> None:
+        image = layer.image
+        if image is None or image.dtype != np.uint8 or image.ndim != 2:
+            raise LiproError(f"layer {layer.index} has no (H, W) uint8 image to write")
+        if self.shape is None:
+            self.shape = image.shape
+        elif image.shape != self.shape:
+            raise LiproError(
+                f"layer {layer.index} image is {image.shape}, earlier ones {self.shape}"
+            )
+        name = f"{self.job}{self.count:05d}.png"
+        self.pending.append((name, self.pool.submit(encode_png, image)))
+        while len(self.pending) > _AHEAD:
+            self._store_one()
+        self.count += 1
+        self.print_time += layer.time
+        self.material += layer.material
+        fill = 100.0 * np.count_nonzero(image) / image.size
+        self.slow += fill > float(self.settings.area_fill)
+
+    def _store_one(self) -> None:
+        name, future = self.pending.popleft()
+        self.zip.writestr(name, future.result())
+
+    def extra_files(self) -> dict[str, str]:
+        """Text files added after the layers (the SL1 sink's ini files)."""
+        return {}
+
+    def close(self, epilogue: list[str]) -> dict:
+        while self.pending:
+            self._store_one()
+        for name, text in self.extra_files().items():
+            self.zip.writestr(name, text, compress_type=zipfile.ZIP_DEFLATED)
+        self.zip.close()
+        self.pool.shutdown()
+        return {
+            "file": self.target,
+            "layers": self.count,
+            "print_time_s": round(self.print_time, 1),
+            "material_ml": round(self.material / 1000.0, 3),
+            "export_s": round(time.monotonic() - self.started, 2),
+        }
+
+    def abort(self, reason: str) -> None:
+        """Drop the unfinished archive."""
+        pool = getattr(self, "pool", None)
+        if pool is not None:
+            pool.shutdown(cancel_futures=True)
+        archive = getattr(self, "zip", None)
+        if archive is not None:
+            archive.close()
+            Path(self.target).unlink(missing_ok=True)
+
+
+def prusa_display(rotate: int, mirror_x: bool, mirror_y: bool) -> tuple[str, bool, bool]:
+    """PrusaSlicer's (display_orientation, display_mirror_x, display_mirror_y) for our image trafo.
+
+    PrusaSlicer maps the top view to the PNG as: landscape, the view (y up) mirrored in x if
+    display_mirror_x and in y if display_mirror_y; portrait, x and y swapped (model x
+    along the rows, y along the columns) with mirror_x and mirror_y inverted. The combination
+    that equals ours is found by applying both to a small asymmetric array.
+    """
+    probe = np.arange(6).reshape(2, 3)
+    ours = orient(probe, rotate, mirror_x, mirror_y)
+    for orientation in ("landscape", "portrait"):
+        for mx in (False, True):
+            for my in (False, True):
+                if np.array_equal(_prusa_image(probe, orientation, mx, my), ours):
+                    return orientation, mx, my
+    raise AssertionError("every rotate/mirror combination has a PrusaSlicer equivalent")
+
+
+def _prusa_image(view: np.ndarray, orientation: str, mx: bool, my: bool) -> np.ndarray:
+    if orientation == "portrait":
+        image = view[::-1].T
+        mx, my = not mx, not my
+    else:
+        image = view
+    if mx:
+        image = image[:, ::-1]
+    if my:
+        image = image[::-1]
+    return image
+
+
+def _num(value: float) -> str:
+    return f"{value:.6g}"
+
+
+class Sl1Sink(PngZipSink):
+    """A Prusa SL1 print job (.sl1): config.ini, prusaslicer.ini and the layer PNGs."""
+
+    name: ClassVar[str] = "sl1"
+    description: ClassVar[str] = "Prusa SL1 archive (config.ini, prusaslicer.ini, layer PNGs)"
+    suffixes: ClassVar[tuple[str, ...]] = (".sl1",)
+
+    def config_ini(self) -> dict[str, str]:
+        s = self.settings
+        return {
+            "action": "print",
+            "expTime": _num(s.exposure_time),
+            "expTimeFirst": _num(s.bottom_exposure_time),
+            "expUserProfile": "0",
+            "fileCreationTimestamp": time.strftime("%Y-%m-%d at %H:%M:%S UTC", time.gmtime()),
+            "hollow": "0",
+            "jobDir": self.job,
+            "layerHeight": _num(s.layer_height),
+            "materialName": s.material_name,
+            "numFade": str(s.fade_layers),
+            "numFast": str(self.count - self.slow),
+            "numSlow": str(self.slow),
+            "printProfile": s.print_profile,
+            "printTime": f"{self.print_time:.1f}",
+            "printerModel": s.printer_model,
+            "printerProfile": s.printer_profile,
+            "printerVariant": s.printer_variant,
+            "prusaSlicerVersion": "LIPRO",
+            "usedMaterial": f"{self.material / 1000.0:.6f}",
+        }
+
+    def prusaslicer_ini(self) -> dict[str, str]:
+        s = self.settings
+        orientation, mx, my = prusa_display(s.rotate, s.mirror_x, s.mirror_y)
+        p = float(s.pixel_size)
+        return {
+            "area_fill": _num(s.area_fill),
+            "display_height": _num(s.resolution_y * p),
+            "display_mirror_x": str(int(mx)),
+            "display_mirror_y": str(int(my)),
+            "display_orientation": orientation,
+            "display_pixels_x": str(s.resolution_x),
+            "display_pixels_y": str(s.resolution_y),
+            "display_width": _num(s.resolution_x * p),
+            "exposure_time": _num(s.exposure_time),
+            "faded_layers": str(s.fade_layers),
+            "gamma_correction": _num(s.gamma),
+            "initial_exposure_time": _num(s.bottom_exposure_time),
+            "initial_layer_height": _num(s.first_layer_height),
+            "layer_height": _num(s.layer_height),
+            "max_print_height": _num(s.max_height),
+            "printer_model": s.printer_model,
+            "printer_settings_id": s.printer_profile,
+            "printer_technology": "SLA",
+            "printer_variant": s.printer_variant,
+            "sla_material_settings_id": s.material_name,
+            "sla_print_settings_id": s.print_profile,
+        }
+
+    def extra_files(self) -> dict[str, str]:
+        def ini(values: dict[str, str]) -> str:
+            return "".join(f"{k} = {v}\n" for k, v in values.items())
+
+        return {
+            "config.ini": ini(self.config_ini()),
+            "prusaslicer.ini": ini(self.prusaslicer_ini()),
+        }

@@ -1,0 +1,155 @@
+"""The ``dlp`` technology: each layer's Section as a bitmap, Z-stage moves between exposures.
+
+Paper, end of section III.C: the whole cross-section at an elevation becomes one bitmap
+sent to the projector; no tool paths (Step 5 of Algorithm 1 is skipped).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator
+from typing import TYPE_CHECKING, ClassVar
+
+import numpy as np
+from lipro_dlp.raster import Rasterizer
+from lipro_dlp.settings import SCHEMA
+
+from lipro_core import plugins
+from lipro_core.errors import SettingsError
+from lipro_core.section import Section
+from lipro_core.settings import Schema, Settings
+from lipro_core.technology import Technology
+from lipro_core.toolpath import LayerPlan
+
+if TYPE_CHECKING:
+    from lipro_core.model import Model
+
+
+def layer_top(k: int, settings: Settings) -> float:
+    """Top of layer k in mm: first_layer_height, then one layer_height per layer."""
+    return float(settings.first_layer_height) + k * float(settings.layer_height)
+
+
+def layer_height(k: int, settings: Settings) -> float:
+    return float(settings.first_layer_height if k == 0 else settings.layer_height)
+
+
+def exposure(k: int, settings: Settings) -> float:
+    """Seconds of light for layer k: bottom layers, then a linear fade, then exposure_time."""
+    bottom, normal = float(settings.bottom_exposure_time), float(settings.exposure_time)
+    nb, nf = int(settings.bottom_layers), int(settings.fade_layers)
+    if k < nb:
+        return bottom
+    if k < nb + nf:
+        return bottom + (normal - bottom) * (k - nb + 1) / (nf + 1)
+    return normal
+
+
+def _feed(speed: float) -> str:
+    return f"{speed * 60:.0f}"
+
+
+def stage_gcode(top: float, settings: Settings) -> tuple[str, ...]:
+    """Z-stage commands for a layer whose top is ``top``: peel lift, return, wait for the stop.
+
+    The lift starts at the previous layer's top, so it also moves the plate to the new
+    layer height; M400's ``ok`` comes back once the stage has stopped.
+    """
+    lift = float(settings.lift_distance)
+    lines = []
+    if lift > 0:
+        lines.append(f"G1 Z{top + lift:.3f} F{_feed(settings.lift_speed)}")
+    lines += [f"G1 Z{top:.3f} F{_feed(settings.retract_speed)}", "M400"]
+    return tuple(lines)
+
+
+def stage_time(top: float, previous_top: float, settings: Settings) -> float:
+    """Seconds the stage moves and settles for a layer (constant speeds, no acceleration)."""
+    lift = float(settings.lift_distance)
+    up = max(top + lift - previous_top, 0.0) / float(settings.lift_speed)
+    down = lift / float(settings.retract_speed)
+    return up + down + float(settings.settle_time)
+
+
+def _template(name: str, settings: Settings) -> list[str]:
+    values = dict(settings)
+    values["lift_feed"] = _feed(settings.lift_speed)
+    values["retract_feed"] = _feed(settings.retract_speed)
+    try:
+        text = settings[name].format(**values)
+    except (KeyError, IndexError, ValueError) as exc:
+        raise SettingsError(
+            f"setting {name!r}: bad placeholder {exc}; use {{setting_name}}, {{lift_feed}} "
+            f"or {{retract_feed}}"
+        ) from None
+    return [line.strip() for line in text.splitlines() if line.strip()]
+
+
+class DlpTechnology(Technology):
+    """Masked-stereolithography (DLP/LCD) printer: one bitmap and one exposure per layer."""
+
+    name: ClassVar[str] = "dlp"
+    description: ClassVar[str] = "DLP resin printer: layer bitmaps for a projector, SL1 export"
+    settings: ClassVar[Schema] = SCHEMA
+    outputs: ClassVar[frozenset[str]] = frozenset({"image", "gcode"})
+    default_suffix: ClassVar[str] = ".sl1"
+    port_sink: ClassVar[str | None] = "projector"
+    default_profile: ClassVar[str | None] = "generic-dlp"
+
+    def build_volume(self, settings: Settings) -> np.ndarray:
+        p = float(settings.pixel_size)
+        return np.array(
+            [
+                [0.0, 0.0, 0.0],
+                [settings.resolution_x * p, settings.resolution_y * p, float(settings.max_height)],
+            ]
+        )
+
+    def _slicer(self, model: Model, settings: Settings):
+        from lipro_core.slicing import Slicer
+
+        return Slicer(model, settings.layer_height, settings.first_layer_height)
+
+    def layer_count(self, model: Model, settings: Settings) -> int:
+        return len(self._slicer(model, settings))
+
+    def plan(
+        self, model: Model, settings: Settings, layers: range | None = None
+    ) -> Iterator[LayerPlan]:
+        slicer = self._slicer(model, settings)
+        wanted = range(len(slicer)) if layers is None else layers
+        yield from self.plan_sections(slicer.sections(wanted), settings)
+
+    def plan_sections(self, sections: Iterable[Section], settings: Settings) -> Iterator[LayerPlan]:
+        """LayerPlans for Sections given in order (their ``index`` is the layer number)."""
+        raster = Rasterizer(settings)
+        pixel_area = float(settings.pixel_size) ** 2
+        for section in sections:
+            section = plugins.process_section(section, self, settings)
+            k = section.index
+            top, height = layer_top(k, settings), layer_height(k, settings)
+            previous = layer_top(k - 1, settings) if k > 0 else 0.0
+            image = raster(section)
+            lit = float(np.count_nonzero(image)) if raster.samples == 1 else image.sum() / 255.0
+            area = lit * pixel_area
+            seconds = exposure(k, settings)
+            yield LayerPlan(
+                index=k,
+                z=top,
+                height=height,
+                gcode=stage_gcode(top, settings),
+                image=image,
+                exposure=seconds,
+                time=stage_time(top, previous, settings) + seconds,
+                material=area * height,
+                info={"lit_area": area},
+            )
+
+    def prologue(self, model: Model, settings: Settings) -> list[str]:
+        return _template("start_gcode", settings)
+
+    def epilogue(self, model: Model, settings: Settings) -> list[str]:
+        return _template("end_gcode", settings)
+
+    def abort(self, settings: Settings) -> list[str]:
+        """Stop the Z stage at once (the projector sink blanks the image before sending this)."""
+        return ["M410"]

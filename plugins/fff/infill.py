@@ -1,0 +1,163 @@
+"""Rectilinear infill: parallel lines clipped to a region, joined into zig-zags.
+
+Lines lie at ``(j + ½)·S`` across the direction ``angle`` in a frame fixed to
+the bed (so they line up from layer to layer). Clipping is a vectorised
+scanline crossing of every region edge (even-odd pairing); neighbouring lines
+are joined at their ends where the short connector stays inside the region,
+alternating sides so each run is a zig-zag.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import shapely
+from lipro_fff.clip import Region, islands, offset, to_mm
+
+#: a connector may be at most this many line spacings long
+MAX_JOIN = 5.0
+
+
+def _rotation(angle: float) -> np.ndarray:
+    a = math.radians(angle)
+    return np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
+
+
+def scan(rings: list[np.ndarray], spacing: float, angle: float) -> tuple[np.ndarray, np.ndarray]:
+    """Clip the lines to the rings (mm): (j, (m, 3) [x_left, x_right, y]) in the rotated frame.
+
+    The frame is the bed frame turned by ``-angle``; segments are sorted by
+    line index j, then x.
+    """
+    if not rings:
+        return np.zeros(0, np.int64), np.zeros((0, 3))
+    rot = _rotation(angle)  # rows: world = rot @ local, so local = world @ rot
+    p0 = np.concatenate(rings) @ rot
+    p1 = np.concatenate([np.roll(r, -1, axis=0) for r in rings]) @ rot
+    y0, y1 = p0[:, 1], p1[:, 1]
+    lo, hi = np.minimum(y0, y1), np.maximum(y0, y1)
+    j_lo = np.ceil(lo / spacing - 0.5).astype(np.int64)
+    j_hi = np.ceil(hi / spacing - 0.5).astype(np.int64)  # exclusive: y in [lo, hi)
+    counts = np.maximum(j_hi - j_lo, 0)
+    total = int(counts.sum())
+    if total == 0:
+        return np.zeros(0, np.int64), np.zeros((0, 3))
+    edge = np.repeat(np.arange(len(p0)), counts)
+    start = np.cumsum(counts) - counts
+    j = j_lo[edge] + (np.arange(total) - start[edge])
+    y = (j + 0.5) * spacing
+    t = (y - y0[edge]) / (y1[edge] - y0[edge])
+    x = p0[edge, 0] + t * (p1[edge, 0] - p0[edge, 0])
+    order = np.lexsort((x, j))
+    x, j, y = x[order], j[order], y[order]
+    seg = np.column_stack([x[0::2], x[1::2], y[0::2]])
+    return j[0::2], seg
+
+
+def _nearest(keys: np.ndarray, query: np.ndarray, line: np.ndarray, want: np.ndarray) -> np.ndarray:
+    """Index of the segment on line ``want`` whose key is nearest ``query`` (-1 if none)."""
+    idx = np.searchsorted(keys, query)
+    best = np.full(len(query), -1)
+    dist = np.full(len(query), np.inf)
+    for c in (idx - 1, idx):
+        ok = (c >= 0) & (c < len(keys))
+        cc = np.where(ok, c, 0)
+        ok &= line[cc] == want
+        d = np.where(ok, np.abs(keys[cc] - query), np.inf)
+        better = d < dist
+        best = np.where(better, cc, best)
+        dist = np.where(better, d, dist)
+    return best
+
+
+def _links(j: np.ndarray, seg: np.ndarray, spacing: float) -> np.ndarray:
+    """Candidate zig-zag links: nxt[a] = b on line j+1 (mutual nearest on the joining side)."""
+    n = len(j)
+    if n < 2:
+        return np.full(n, -1)
+    span = float(np.ptp(seg[:, :2])) + 4 * spacing * MAX_JOIN + 1.0
+    base = (j - j.min()) * span
+    right = j % 2 == 0  # even lines end on the right and join line j+1 there
+    side = np.where(right, 1, 0)
+    kl, kr = base + seg[:, 0], base + seg[:, 1]
+    x_side = seg[np.arange(n), side]
+    up = np.where(
+        right,
+        _nearest(kr, x_side + base + span, j, j + 1),
+        _nearest(kl, x_side + base + span, j, j + 1),
+    )
+    has = up >= 0
+    b = np.where(has, up, 0)
+    # b's nearest on line j (same side) must be a
+    back = np.where(
+        right,
+        _nearest(kr, seg[b, 1] + base[b] - span, j, j[b] - 1),
+        _nearest(kl, seg[b, 0] + base[b] - span, j, j[b] - 1),
+    )
+    has &= back == np.arange(n)
+    dx = np.abs(seg[b, side] - x_side)
+    has &= dx <= MAX_JOIN * spacing
+    return np.where(has, b, -1)
+
+
+def _chains(nxt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(root, depth) of every node of the linked lists ``nxt`` (pointer jumping)."""
+    n = len(nxt)
+    prev = np.full(n, -1)
+    src = np.nonzero(nxt >= 0)[0]
+    prev[nxt[src]] = src
+    parent = np.where(prev >= 0, prev, np.arange(n))
+    depth = (prev >= 0).astype(np.int64)
+    while True:
+        grand = parent[parent]
+        if np.array_equal(grand, parent):
+            return parent, depth
+        depth = depth + depth[parent]
+        parent = grand
+
+
+def _connectors_inside(
+    starts: np.ndarray, ends: np.ndarray, region: Region, slack: float
+) -> np.ndarray:
+    """Whether each straight connector stays inside ``region`` grown by ``slack`` mm."""
+    if not len(starts):
+        return np.zeros(0, bool)
+    polys = [
+        shapely.Polygon(to_mm(isl[0]), [to_mm(h) for h in isl[1:]])
+        for isl in islands(offset(region, slack))
+    ]
+    geom = shapely.MultiPolygon(polys) if len(polys) > 1 else polys[0]
+    shapely.prepare(geom)
+    lines = shapely.linestrings(np.stack([starts, ends], axis=1))
+    return shapely.covers(geom, lines)
+
+
+def fill(
+    region: Region, spacing: float, angle: float, zigzag: bool = True, min_length: float = 0.0
+) -> list[np.ndarray]:
+    """Infill polylines (each (n, 2) in mm) covering ``region`` with lines ``spacing`` apart."""
+    rings = [to_mm(r) for r in region]
+    j, seg = scan(rings, spacing, angle)
+    if not len(j):
+        return []
+    n = len(j)
+    even = j % 2 == 0  # even lines run left to right, odd ones right to left
+    first = np.where(even, seg[:, 0], seg[:, 1])
+    last = np.where(even, seg[:, 1], seg[:, 0])
+    ends = np.stack([np.column_stack([first, seg[:, 2]]), np.column_stack([last, seg[:, 2]])], 1)
+    nxt = np.full(n, -1)
+    if zigzag:
+        cand = _links(j, seg, spacing)
+        a = np.nonzero(cand >= 0)[0]
+        rot = _rotation(angle)
+        ok = _connectors_inside(ends[a, 1] @ rot.T, ends[cand[a], 0] @ rot.T, region, spacing / 4)
+        nxt[a[ok]] = cand[a[ok]]
+    root, depth = _chains(nxt)
+    order = np.lexsort((depth, root))
+    pts = ends[order].reshape(-1, 2) @ _rotation(angle).T
+    cuts = np.nonzero(np.diff(root[order]))[0] + 1
+    out = np.split(pts, cuts * 2)
+    if min_length > 0:
+        out = [p for p in out if np.linalg.norm(np.diff(p, axis=0), axis=1).sum() >= min_length]
+    return out

@@ -1,0 +1,168 @@
+"""The fff technology's settings: names, units, defaults (paper Table 2) and ranges."""
+
+from __future__ import annotations
+
+from lipro_core.errors import SettingsError
+from lipro_core.settings import Schema, Setting, Settings
+
+DEFAULT_START_GCODE = """\
+M140 S{bed_temperature}
+M104 S{first_layer_nozzle_temperature}
+M190 S{bed_temperature}
+M109 S{first_layer_nozzle_temperature}
+G28
+G90
+M83
+G92 E0
+G0 Z5 F3000
+"""
+
+DEFAULT_END_GCODE = """\
+M104 S0
+M140 S0
+M107
+G0 Z{park_z} F600
+G0 X0 Y{bed_size_y} F3000
+M84
+"""
+
+
+def _s(name, type_, default, unit="", help_="", lo=None, hi=None, choices=None) -> Setting:
+    return Setting(name, type_, default, unit, help_, lo, hi, choices)
+
+
+SCHEMA = Schema(
+    [
+        _s("layer_height", "float", 0.1, "mm", "layer thickness (paper: Δz)", 0.01, 1.0),
+        _s("first_layer_height", "float", 0.2, "mm", "thickness of the first layer", 0.01, 1.0),
+        _s(
+            "line_width",
+            "float",
+            0.0,
+            "mm",
+            "extrusion width; 0 = auto, 1.125 × nozzle_diameter",
+            0.0,
+            3.0,
+        ),
+        _s("perimeters", "int", 5, "", "number of shells (paper Table 2: 5)", 0, 50),
+        _s("infill_density", "float", 30.0, "%", "sparse infill density (paper: 30 %)", 0, 100),
+        _s(
+            "infill_angle",
+            "float",
+            45.0,
+            "°",
+            "infill direction on even layers; odd layers add 90°",
+            -360,
+            360,
+        ),
+        _s(
+            "infill_overlap",
+            "float",
+            10.0,
+            "%",
+            "how far infill reaches into the innermost perimeter, % of line_width",
+            0,
+            100,
+        ),
+        _s("top_layers", "int", 6, "", "solid layers under every top surface", 0, 100),
+        _s("bottom_layers", "int", 4, "", "solid layers over every bottom surface", 0, 100),
+        _s("print_speed", "float", 30.0, "mm/s", "extrusion speed (paper: 1800 mm/min)", 1, 500),
+        _s("first_layer_speed", "float", 15.0, "mm/s", "extrusion speed on layer 0", 1, 500),
+        _s("travel_speed", "float", 120.0, "mm/s", "speed of non-printing moves", 1, 1000),
+        _s("retract_length", "float", 1.0, "mm", "filament pulled back on a retraction", 0, 20),
+        _s("retract_speed", "float", 40.0, "mm/s", "filament speed while retracting", 1, 200),
+        _s(
+            "retract_before_travel",
+            "float",
+            2.0,
+            "mm",
+            "travels longer than this always retract (so do travels leaving the part)",
+            0,
+            1000,
+        ),
+        _s("z_hop", "float", 0.0, "mm", "lift during retracted travels (0 = off)", 0, 10),
+        _s("nozzle_temperature", "float", 210.0, "°C", "hot-end temperature", 0, 400),
+        _s(
+            "first_layer_nozzle_temperature",
+            "float",
+            215.0,
+            "°C",
+            "hot-end temperature on layer 0",
+            0,
+            400,
+        ),
+        _s("bed_temperature", "float", 60.0, "°C", "heated bed temperature (0 = off)", 0, 150),
+        _s("fan_speed", "float", 100.0, "%", "part cooling fan", 0, 100),
+        _s("fan_from_layer", "int", 1, "", "first layer with the fan on", 0, 100000),
+        _s("nozzle_diameter", "float", 0.4, "mm", "nozzle bore (paper: 2ρ = 0.4)", 0.05, 3.0),
+        _s("filament_diameter", "float", 1.75, "mm", "filament diameter", 0.5, 5.0),
+        _s("filament_density", "float", 1.24, "g/cm³", "for the mass estimate (PLA 1.24)", 0.1, 25),
+        _s("bed_size", "list", [220.0, 220.0], "mm", "bed size [x, y]", 1, 10000),
+        _s("max_height", "float", 250.0, "mm", "highest reachable z", 1, 10000),
+        _s("acceleration", "float", 1000.0, "mm/s²", "for the time estimate", 1, 100000),
+        _s("max_speed", "float", 300.0, "mm/s", "the printer guard refuses faster moves", 1, 10000),
+        _s(
+            "max_nozzle_temperature",
+            "float",
+            260.0,
+            "°C",
+            "the printer guard refuses hotter M104/M109",
+            0,
+            500,
+        ),
+        _s(
+            "max_bed_temperature",
+            "float",
+            110.0,
+            "°C",
+            "the printer guard refuses hotter M140/M190",
+            0,
+            200,
+        ),
+        _s("baudrate", "int", 115200, "baud", "serial speed with --port", 300, 4000000),
+        _s(
+            "start_gcode",
+            "str",
+            DEFAULT_START_GCODE,
+            "",
+            "sent before layer 0; {placeholders} are settings (see docs/fff.md)",
+        ),
+        _s("end_gcode", "str", DEFAULT_END_GCODE, "", "sent after the last layer"),
+    ]
+)
+
+
+def line_width(settings: Settings) -> float:
+    """The extrusion width in mm: ``line_width``, or 1.125 × nozzle when it is 0 (auto)."""
+    w = float(settings["line_width"])
+    return w if w > 0 else 1.125 * float(settings["nozzle_diameter"])
+
+
+def check(settings: Settings) -> None:
+    """Raise SettingsError for combinations the ranges alone cannot catch."""
+    w = line_width(settings)
+    for key in ("layer_height", "first_layer_height"):
+        if settings[key] >= w:
+            raise SettingsError(
+                f"setting {key!r}: {settings[key]} mm must be smaller than the line width "
+                f"{w:.3f} mm (set line_width or nozzle_diameter)"
+            )
+    if len(settings["bed_size"]) != 2:
+        raise SettingsError(
+            f"setting 'bed_size': {settings['bed_size']!r} must be two numbers [x, y] in mm"
+        )
+    for key in ("print_speed", "first_layer_speed", "travel_speed", "retract_speed"):
+        if settings[key] > settings["max_speed"]:
+            raise SettingsError(
+                f"setting {key!r}: {settings[key]} mm/s is above max_speed "
+                f"{settings['max_speed']} mm/s"
+            )
+    for key, limit in (
+        ("nozzle_temperature", "max_nozzle_temperature"),
+        ("first_layer_nozzle_temperature", "max_nozzle_temperature"),
+        ("bed_temperature", "max_bed_temperature"),
+    ):
+        if settings[key] > settings[limit]:
+            raise SettingsError(
+                f"setting {key!r}: {settings[key]} °C is above {limit} {settings[limit]} °C"
+            )

@@ -1,0 +1,127 @@
+"""FFFTechnology: the paper's FFF path-planning agent as a LIPRO Technology."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from typing import TYPE_CHECKING
+
+import numpy as np
+from lipro_fff.settings import SCHEMA
+
+from lipro_core.settings import Settings
+from lipro_core.technology import Technology
+
+if TYPE_CHECKING:
+    from lipro_core.model import Model
+    from lipro_core.toolpath import LayerPlan
+
+#: abort() lifts the nozzle this far (mm); a resumed job assumes it is still there.
+ABORT_LIFT = 5.0
+
+
+def _slicer(model: Model, settings: Settings):
+    from lipro_core.slicing import Slicer
+
+    return Slicer(model, settings["layer_height"], settings["first_layer_height"])
+
+
+def _model_top(model: Model) -> float:
+    bounds = getattr(model, "bounds", None)
+    if bounds is not None:
+        return float(np.asarray(bounds)[1][2])
+    return max((float(c.mesh.vertices[:, 2].max()) for c in model.components), default=0.0)
+
+
+def _layer_top(settings: Settings, k: int) -> float:
+    """Top of layer k, as the slicer defines it (first_layer_height + k·layer_height)."""
+    return settings["first_layer_height"] + k * settings["layer_height"]
+
+
+class FFFTechnology(Technology):
+    """Shells, infill and skins from each Section, written as Marlin G-code."""
+
+    name = "fff"
+    description = "fused filament fabrication: shells, infill, skins, Marlin G-code"
+    settings = SCHEMA
+    outputs = frozenset({"gcode", "paths"})
+    default_suffix = ".gcode"
+    port_sink = "printer"
+    default_profile = "generic-marlin"
+
+    def build_volume(self, settings: Settings) -> np.ndarray:
+        bx, by = settings["bed_size"]
+        return np.array([[0.0, 0.0, 0.0], [bx, by, settings["max_height"]]])
+
+    def layer_count(self, model: Model, settings: Settings) -> int:
+        return len(_slicer(model, settings))
+
+    def plan(
+        self, model: Model, settings: Settings, layers: range | None = None
+    ) -> Iterator[LayerPlan]:
+        from lipro_fff.planner import plan_layers
+
+        yield from plan_layers(
+            _slicer(model, settings), settings, layers, self, self.build_volume(settings)
+        )
+
+    def prologue(self, model: Model, settings: Settings, layers: range | None = None) -> list[str]:
+        """Header and start G-code; a job whose ``layers`` start above 0 gets a resume prologue.
+
+        Resuming at layer N heats up, homes X and Y only, declares the nozzle to
+        be where ``abort()`` left it (``G92 Z`` = top of layer N + ABORT_LIFT)
+        and lets layer N travel over the part before going down.
+        """
+        from lipro_fff import gcode
+
+        gcode_settings = [*gcode.header(settings)]
+        start = layers.start if layers is not None else 0
+        fan_on = settings["fan_speed"] > 0
+        if start <= 0:
+            values = gcode.template_values(settings, park_z=self._park_z(model, settings))
+            lines = gcode_settings + gcode.render("start_gcode", settings["start_gcode"], values)
+            lines += ["G90", "M83", "G92 E0"]
+            lines.append(
+                "M107"
+                if settings["fan_from_layer"] > 0 or not fan_on
+                else f"M106 S{gcode.fan_pwm(settings)}"
+            )
+            return lines
+        temp = settings["nozzle_temperature"]
+        z = min(_layer_top(settings, start) + ABORT_LIFT, settings["max_height"])
+        f = gcode._fmt
+        bed = settings["bed_temperature"]
+        heat_bed = [f"M140 S{f(bed)}"] if bed > 0 else []
+        wait_bed = [f"M190 S{f(bed)}"] if bed > 0 else []
+        lines = [
+            *gcode_settings,
+            f";RESUME_FROM_LAYER:{start}",
+            *heat_bed,
+            f"M104 S{f(temp)}",
+            *wait_bed,
+            f"M109 S{f(temp)}",
+            "G90",
+            "M83",
+            f"G92 Z{z:.3f} E0",
+            "G28 X0 Y0",
+        ]
+        if fan_on and start >= settings["fan_from_layer"]:
+            lines.append(f"M106 S{gcode.fan_pwm(settings)}")
+        return lines
+
+    def _park_z(self, model: Model, settings: Settings) -> float:
+        return round(min(_model_top(model) + 10.0, settings["max_height"]), 3)
+
+    def epilogue(self, model: Model, settings: Settings) -> list[str]:
+        from lipro_fff import gcode
+
+        values = gcode.template_values(settings, park_z=self._park_z(model, settings))
+        lines = [";END"]
+        if settings["retract_length"] > 0:
+            lines.append(
+                f"G1 E{-settings['retract_length']:.5f} "
+                f"F{int(round(settings['retract_speed'] * 60))}"
+            )
+        return lines + gcode.render("end_gcode", settings["end_gcode"], values)
+
+    def abort(self, settings: Settings) -> list[str]:
+        return ["M104 S0", "M140 S0", "M107", "G91", f"G1 Z{ABORT_LIFT:g} F600", "G90", "M84"]

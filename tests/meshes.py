@@ -1,0 +1,116 @@
+"""Closed, outward-oriented test meshes built with numpy only (shared test helper).
+
+Every mesh is a ``lipro_core.geometry.mesh.Mesh`` whose faces are
+counter-clockwise seen from outside. Polygonal areas are exact:
+a regular n-gon of circumradius r has area ``ngon_area(r, n)``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from lipro_core.geometry.mesh import Mesh
+
+
+def ngon(r: float, n: int, center=(0.0, 0.0), start_angle: float = 0.0) -> np.ndarray:
+    """A regular n-gon ring, counter-clockwise (angle in degrees)."""
+    a = np.radians(start_angle) + np.arange(n) * (2 * np.pi / n)
+    return np.c_[center[0] + r * np.cos(a), center[1] + r * np.sin(a)]
+
+
+def ngon_area(r: float, n: int) -> float:
+    return 0.5 * n * r * r * np.sin(2 * np.pi / n)
+
+
+def _walls(base: int, n: int, levels: int) -> np.ndarray:
+    """Quads between consecutive rings (indices base + level*n + j), outward for CCW rings."""
+    i, j = np.meshgrid(np.arange(levels - 1), np.arange(n), indexing="ij")
+    a = base + i * n + j
+    b = base + i * n + (j + 1) % n
+    c, d = b + n, a + n
+    return np.concatenate([np.stack([a, b, c], -1), np.stack([a, c, d], -1)]).reshape(-1, 3)
+
+
+def loft(rings, zs) -> Mesh:
+    """Stack rings (k, n, 2) at heights zs (increasing); caps are fans from their centroids.
+
+    Topologically closed for any rings; a true solid when each cap is
+    star-shaped about its centroid. Self-intersecting rings give a
+    self-intersecting (but closed and consistently oriented) mesh.
+    """
+    rings = np.asarray(rings, dtype=np.float64)
+    k, n = rings.shape[:2]
+    zs = np.asarray(zs, dtype=np.float64)
+    v = np.c_[rings.reshape(-1, 2), np.repeat(zs, n)]
+    cb = np.r_[rings[0].mean(axis=0), zs[0]]
+    ct = np.r_[rings[-1].mean(axis=0), zs[-1]]
+    ib, it = k * n, k * n + 1
+    j = np.arange(n)
+    bottom = np.c_[np.full(n, ib), (j + 1) % n, j]
+    top = np.c_[np.full(n, it), (k - 1) * n + j, (k - 1) * n + (j + 1) % n]
+    return Mesh(np.vstack([v, cb, ct]), np.vstack([_walls(0, n, k), bottom, top]))
+
+
+def prism(ring, z0: float, z1: float) -> Mesh:
+    """Extrude a CCW ring from z0 to z1."""
+    return loft([ring, ring], [z0, z1])
+
+
+def box(x0: float, y0: float, z0: float, x1: float, y1: float, z1: float) -> Mesh:
+    return prism(np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], dtype=float), z0, z1)
+
+
+def cylinder(r: float, h: float, n: int = 32, center=(0.0, 0.0), z0: float = 0.0) -> Mesh:
+    """An n-sided prism inscribed in the cylinder of radius r (area ``ngon_area(r, n)``)."""
+    return prism(ngon(r, n, center), z0, z0 + h)
+
+
+def twisted(ring, h: float, twist: float, steps: int) -> Mesh:
+    """Extrude a ring about the z axis while rotating it by ``twist`` degrees in total."""
+    ring = np.asarray(ring, dtype=np.float64)
+    a = np.radians(np.linspace(0.0, twist, steps + 1))
+    c, s = np.cos(a)[:, None], np.sin(a)[:, None]
+    rings = np.stack([c * ring[:, 0] - s * ring[:, 1], s * ring[:, 0] + c * ring[:, 1]], -1)
+    return loft(rings, np.linspace(0.0, h, steps + 1))
+
+
+def tube(
+    r_out: float,
+    r_in: float,
+    h: float,
+    n: int = 32,
+    center=(0.0, 0.0),
+    z0: float = 0.0,
+    levels: int = 2,
+) -> Mesh:
+    """A single closed mesh: an n-gon ring of radii r_out > r_in, ``levels`` vertex rows."""
+    zs = np.linspace(z0, z0 + h, levels)
+    outer, inner = ngon(r_out, n, center), ngon(r_in, n, center)[::-1]  # inner wall faces in
+    v = np.vstack([np.c_[np.tile(ring, (levels, 1)), np.repeat(zs, n)] for ring in (outer, inner)])
+    io = levels * n  # first inner vertex
+    # the reversed inner ring has angle j at index n - 1 - j
+    j = np.arange(n)
+    o0, o1 = j, (j + 1) % n
+    i0, i1 = io + (n - 1 - j) % n, io + (n - 2 - j) % n
+    top = (levels - 1) * n
+    caps = [
+        np.c_[o1, o0, i0],
+        np.c_[o1, i0, i1],  # bottom, facing down
+        np.c_[top + o0, top + o1, top + i1],
+        np.c_[top + o0, top + i1, top + i0],  # top, up
+    ]
+    return Mesh(v, np.vstack([_walls(0, n, levels), _walls(io, n, levels), *caps]))
+
+
+def concat(*meshes: Mesh) -> Mesh:
+    """All shells in one mesh (overlaps are kept: a self-intersecting mesh)."""
+    offs = np.cumsum([0] + [len(m.vertices) for m in meshes[:-1]])
+    return Mesh(
+        np.vstack([m.vertices for m in meshes]),
+        np.vstack([m.faces + o for m, o in zip(meshes, offs, strict=True)]),
+    )
+
+
+def swap_yz(mesh: Mesh) -> Mesh:
+    """Exchange the y and z axes, keeping the faces outward (an odd permutation flips them)."""
+    return Mesh(mesh.vertices[:, [0, 2, 1]], mesh.faces[:, ::-1])

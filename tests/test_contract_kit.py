@@ -1,0 +1,108 @@
+"""The contract kit catches broken technologies: each flaw fails exactly the check meant for it."""
+
+from __future__ import annotations
+
+import re
+
+pytest_plugins = ["pytester"]
+
+BROKEN = """
+import itertools
+from dataclasses import replace
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from lipro_core.hookspecs import hookimpl
+from lipro_core.settings import Schema, Setting
+from lipro_core.testing import TechnologyContract, installed
+from lipro_core.testing.box import BoxTechnology
+from lipro_core.testing.helpers import RecordingSink
+
+
+class Eager(BoxTechnology):
+    name = "eager"
+
+    def plan(self, model, settings, layers=None):
+        yield from list(super().plan(model, settings, layers))
+
+
+class Swapped(BoxTechnology):
+    name = "swapped"
+
+    def plan(self, model, settings, layers=None):
+        held = None
+        for layer in super().plan(model, settings, layers):
+            if layer.index == 3:
+                held = layer
+                continue
+            yield layer
+            if held is not None:
+                yield held
+                held = None
+
+
+class Noisy(BoxTechnology):
+    name = "noisy"
+    runs = itertools.count()
+
+    def plan(self, model, settings, layers=None):
+        run = next(self.runs)
+        for layer in super().plan(model, settings, layers):
+            yield replace(layer, gcode=(*layer.gcode, f"; run {run}"))
+
+
+class Wandering(BoxTechnology):
+    name = "wandering"
+
+    def plan(self, model, settings, layers=None):
+        for layer in super().plan(model, settings, layers):
+            p = layer.paths[0]
+            yield replace(layer, paths=(replace(p, points=p.points + [1000.0, 0.0]),))
+
+
+class Undocumented(BoxTechnology):
+    name = "undocumented"
+    settings = BoxTechnology.settings + [Setting("flow", "float", 1.0, "", "", 0.1, 2.0)]
+
+
+def plugin_for(tech):
+    return SimpleNamespace(
+        lipro_technologies=hookimpl(lambda: [tech()]),
+        lipro_sinks=hookimpl(lambda: [RecordingSink]),
+    )
+
+
+def contract(tech):
+    class Contract(TechnologyContract):
+        technology_name = tech.name
+
+        @pytest.fixture(autouse=True)
+        def _installed(self):
+            with installed(plugin_for(tech), tech.name, "broken", "0"):
+                yield
+
+    return Contract
+
+
+TestEager = contract(Eager)
+TestSwapped = contract(Swapped)
+TestNoisy = contract(Noisy)
+TestWandering = contract(Wandering)
+TestUndocumented = contract(Undocumented)
+"""
+
+
+def test_each_flaw_fails_its_own_check(pytester):
+    pytester.makepyfile(test_broken=BROKEN)
+    result = pytester.runpytest_inprocess("-q", "-rf", "-p", "no:cacheprovider")
+    failed = set(re.findall(r"^FAILED test_broken\.py::(\w+)::(\w+)", result.stdout.str(), re.M))
+    assert failed == {
+        ("TestEager", "test_plan_is_lazy"),
+        ("TestSwapped", "test_layers_come_in_order"),
+        ("TestNoisy", "test_output_is_deterministic"),
+        ("TestWandering", "test_everything_is_inside_the_build_volume"),
+        ("TestUndocumented", "test_schema_is_valid"),
+    }
+    result.assert_outcomes(failed=5, passed=5 * 11 - 5)

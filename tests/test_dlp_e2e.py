@@ -1,0 +1,52 @@
+"""End to end: examples/impeller.p3d through the runner into an SL1 archive."""
+
+from __future__ import annotations
+
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from lipro_core import model as models
+from lipro_core import plugins, profiles, runner
+
+IMPELLER = Path(__file__).resolve().parents[1] / "examples" / "impeller.p3d"
+CONFIG_KEYS = {"action", "jobDir", "expTime", "expTimeFirst", "numFade", "layerHeight",
+               "printTime", "usedMaterial", "numFast", "numSlow", "printerModel",
+               "printProfile", "materialName"}
+
+
+def test_impeller_sl1_has_the_right_keys_layer_count_and_image_size(tmp_path):
+    params = {"diameter": 50.0, "height": 30.0}
+    overrides = ["layer_height=0.25", "first_layer_height=0.25"]
+    out = tmp_path / "impeller.sl1"
+    summary = runner.run(IMPELLER, "dlp", params, "prusa-sl1", overrides, output=out)
+
+    tech = plugins.technology("dlp")
+    s = profiles.resolve(tech, "prusa-sl1", overrides)
+    placed = runner.place(models.load(IMPELLER, params), tech.build_volume(s), True)
+    count = tech.layer_count(placed, s)
+    assert count == 120  # 30 mm in 0.25 mm layers
+
+    with zipfile.ZipFile(out) as z:
+        assert z.testzip() is None
+        names = z.namelist()
+        pngs = sorted(n for n in names if n.endswith(".png"))
+        assert pngs == [f"impeller{k:05d}.png" for k in range(count)]
+        config = dict(line.split(" = ", 1) for line in z.read("config.ini").decode().splitlines())
+        assert CONFIG_KEYS <= set(config)
+        with z.open(pngs[count // 2]) as f:
+            middle = Image.open(f)
+            middle.load()
+    assert middle.mode == "L" and middle.size == (1440, 2560)
+    lit = np.asarray(middle) > 127
+    # the part is centred on the plate: its lit pixels straddle the image centre
+    rows, cols = np.nonzero(lit)
+    assert abs((rows.min() + rows.max()) / 2 - 1280) < 40
+    assert abs((cols.min() + cols.max()) / 2 - 720) < 40
+    ml = float(config["usedMaterial"])
+    assert ml == pytest.approx(summary["material_ml"], abs=1e-3)
+    assert 0 < ml < np.pi * 25**2 * 30 / 1000  # less than the enclosing cylinder
+    assert summary["layers"] == count

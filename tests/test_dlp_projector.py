@@ -1,0 +1,241 @@
+"""Projector: pygame display read back headless, layer cycle, abort order, virtual projector."""
+
+from __future__ import annotations
+
+import os
+import time
+
+os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+
+import numpy as np
+import pytest
+from lipro_dlp import projector
+from lipro_dlp.display import ALLOW_ENV, PygameDisplay, check_mode
+from lipro_dlp.settings import SCHEMA
+from lipro_dlp.technology import DlpTechnology
+from lipro_sim.projector import VirtualProjector
+
+from lipro_core.errors import MachineError
+from lipro_core.section import ExPolygon, Section
+from lipro_core.toolpath import LayerPlan
+
+
+@pytest.fixture(autouse=True)
+def headless(monkeypatch):
+    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
+    monkeypatch.setenv(ALLOW_ENV, "1")
+
+
+def settings(**values):
+    base = dict(
+        resolution_x=64,
+        resolution_y=48,
+        pixel_size=1.0,
+        settle_time=0.02,
+        bottom_layers=1,
+        bottom_exposure_time=0.08,
+        exposure_time=0.03,
+        fade_layers=0,
+        lift_distance=2.0,
+    )
+    return SCHEMA.resolve(("test", {**base, **values}))
+
+
+def plans(s, n=3):
+    def square(k):
+        a = 10 + 4 * k
+        return np.array([[a, 10], [a + 12, 10], [a + 12, 30 - k], [a, 30 - k]], float)
+
+    sections = [Section(0.025 + 0.05 * k, k, (ExPolygon(square(k)),), (0,)) for k in range(n)]
+    return list(DlpTechnology().plan_sections(sections, s))
+
+
+class FakeStage:
+    """Records what a LineSender would send, with the time of each call."""
+
+    def __init__(self, log):
+        self.log = log
+
+    def send(self, line):
+        self.log.append(("send", line, time.monotonic()))
+
+    def wait_idle(self, timeout=None):
+        self.log.append(("idle", None, time.monotonic()))
+        return True
+
+    def send_now(self, lines, timeout=3.0):
+        self.log.append(("send_now", tuple(lines), time.monotonic()))
+        return True
+
+    def close(self):
+        self.log.append(("close stage", None, time.monotonic()))
+
+
+class SpyDisplay(PygameDisplay):
+    """The real pygame display, reading the screen back after every flip."""
+
+    def __init__(self, size, log):
+        self.log = log
+        self.shown = []
+        super().__init__(size)
+
+    def show(self, image):
+        import pygame
+
+        t = super().show(image)
+        self.shown.append(pygame.surfarray.array3d(self.screen).transpose(1, 0, 2))
+        self.log.append(("show", len(self.shown) - 1, t))
+        return t
+
+    def blank(self):
+        super().blank()
+        self.log.append(("blank", None, time.monotonic()))
+
+
+def test_pygame_display_shows_the_bitmap_pixel_for_pixel():
+    rng = np.random.default_rng(7)
+    image = rng.integers(0, 256, (48, 64), dtype=np.uint8)
+    import pygame
+
+    display = PygameDisplay((64, 48))
+    try:
+        assert display.size == (64, 48)
+        display.show(image)
+        back = pygame.surfarray.array3d(display.screen).transpose(1, 0, 2)
+        for channel in range(3):
+            np.testing.assert_array_equal(back[..., channel], image)
+        display.blank()
+        assert not pygame.surfarray.array3d(display.screen).any()
+        with pytest.raises(MachineError, match="does not fit the 64×48 projector"):
+            display.show(image.T.copy())
+    finally:
+        display.close()
+
+
+def test_headless_sdl_drivers_are_refused_outside_tests(monkeypatch):
+    monkeypatch.delenv(ALLOW_ENV)
+    with pytest.raises(MachineError, match="driver 'dummy' shows nothing"):
+        PygameDisplay((64, 48))
+
+
+def test_a_display_in_another_mode_is_refused():
+    check_mode((1920, 1080), (1920, 1080), 0)
+    with pytest.raises(MachineError, match="display 1 runs at 1280×720 px .* 1920×1080 px"):
+        check_mode((1280, 720), (1920, 1080), 1)
+
+
+def test_open_display_hook_sim_is_virtual_anything_else_pygame():
+    s = settings(rotate=90)
+    virtual = projector.open_display("sim", s)
+    assert isinstance(virtual, VirtualProjector) and virtual.size == (48, 64)
+    real = projector.open_display("/dev/ttyACM0", s)
+    try:
+        assert isinstance(real, PygameDisplay) and real.size == (48, 64)
+    finally:
+        real.close()
+
+
+def run_job(monkeypatch, s, layer_plans, display):
+    log = display.log
+    monkeypatch.setattr(projector, "open_stage", lambda target, settings: FakeStage(log))
+    monkeypatch.setattr(projector, "open_display", lambda target, settings: display)
+    tech = DlpTechnology()
+    sink = projector.ProjectorSink("/dev/ttyACM0", tech, s, None)
+    sink.open(tech.prologue(None, s))
+    for plan in layer_plans:
+        sink.write(plan)
+    return sink, sink.close(tech.epilogue(None, s))
+
+
+def test_layer_cycle_moves_waits_settles_exposes_and_blanks_in_order(monkeypatch):
+    s = settings()
+    layer_plans = plans(s, 3)
+    display = SpyDisplay((64, 48), [])
+    sink, summary = run_job(monkeypatch, s, layer_plans, display)
+    log = display.log
+    sent = [entry[1] for entry in log if entry[0] == "send"]
+    tech = DlpTechnology()
+    expected = tech.prologue(None, s) + [g for p in layer_plans for g in p.gcode]
+    assert sent == expected + tech.epilogue(None, s)
+    # the frames, read back from the screen, are the bitmaps, in order
+    assert len(display.shown) == 3
+    for frame, plan in zip(display.shown, layer_plans, strict=True):
+        np.testing.assert_array_equal(frame[..., 0], plan.image)
+    kinds = [entry[0] for entry in log]
+    for k, plan in enumerate(layer_plans):
+        show = [i for i, e in enumerate(log) if e[0] == "show"][k]
+        idle = max(i for i in range(show) if kinds[i] == "idle")
+        last_move = max(i for i in range(show) if kinds[i] == "send")
+        assert log[last_move][1] == "M400" and last_move < idle < show
+        assert kinds[show + 1] == "blank"
+        assert log[show][2] - log[idle][2] >= s.settle_time  # settled before the flip
+        assert log[show + 1][2] - log[show][2] >= plan.exposure  # exposed from the flip
+    assert [round(e, 2) for e in (p.exposure for p in layer_plans)] == [0.08, 0.03, 0.03]
+    assert all(m >= p.exposure for m, p in zip(sink.exposures, layer_plans, strict=True))
+    assert summary["layers"] == 3
+    assert kinds[-1] == "close stage"
+
+
+def test_abort_blanks_the_projector_before_stopping_the_stage(monkeypatch):
+    log = []
+
+    class LoggingProjector(VirtualProjector):
+        def blank(self):
+            super().blank()
+            log.append(("blank", None, time.monotonic()))
+
+        def close(self):
+            super().close()
+            log.append(("close display", None, time.monotonic()))
+
+    display = LoggingProjector((64, 48))
+    display.log = log
+    s = settings()
+    monkeypatch.setattr(projector, "open_stage", lambda target, settings: FakeStage(log))
+    monkeypatch.setattr(projector, "open_display", lambda target, settings: display)
+    sink = projector.ProjectorSink("sim", DlpTechnology(), s, None)
+    sink.open([])
+    display.show(plans(s, 1)[0].image)  # as if interrupted mid-exposure
+    log.clear()
+    sink.abort("Ctrl-C")
+    assert [e[0] for e in log] == ["blank", "send_now", "close stage", "close display"]
+    assert log[1][1] == ("M410",)
+    assert not display.is_lit and display.frames[0].duration is not None
+
+
+def test_wrong_display_size_or_bad_line_sends_nothing(monkeypatch):
+    log = []
+    monkeypatch.setattr(projector, "open_stage", lambda target, settings: FakeStage(log))
+    monkeypatch.setattr(projector, "open_display", lambda t, s: VirtualProjector((32, 32)))
+    s = settings()
+    sink = projector.ProjectorSink("sim", DlpTechnology(), s, None)
+    with pytest.raises(MachineError, match="32×32 px but the job's images are 64×48 px"):
+        sink.open(["G28 Z"])
+    assert log == []
+    monkeypatch.setattr(projector, "open_display", lambda t, s: VirtualProjector((64, 48)))
+    sink.open([])
+    with pytest.raises(MachineError):
+        sink.write(LayerPlan(0, 0.05, 0.05, gcode=("G1 Z999 F60",), image=plans(s, 1)[0].image))
+    assert not any(e[0] == "send" and "Z999" in e[1] for e in log)
+
+
+def test_virtual_projector_records_frames_and_durations():
+    s = settings(rotate=270)
+    vp = VirtualProjector.for_settings(s, keep_images=True)
+    assert vp.size == (48, 64)
+    a = np.zeros((64, 48), np.uint8)
+    a[3:5, 7] = 255
+    t0 = vp.show(a)
+    time.sleep(0.02)
+    vp.blank()
+    vp.show(np.zeros((64, 48), np.uint8))
+    vp.close()
+    first, second = vp.frames
+    assert first.shown == t0 and first.duration >= 0.02 and first.lit_pixels == 2
+    np.testing.assert_array_equal(first.image, a)
+    assert second.duration is not None and second.lit_pixels == 0
+    assert first.digest != second.digest and vp.blanks == 1
+    with pytest.raises(MachineError, match="closed"):
+        vp.show(a)
+    with pytest.raises(MachineError, match="does not fit the 48×64"):
+        VirtualProjector((48, 64)).show(a.T.copy())

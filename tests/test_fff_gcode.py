@@ -1,0 +1,126 @@
+"""fff G-code read back: plastic volume, build volume, flavour, templates, resume and abort."""
+
+import math
+
+import numpy as np
+import pytest
+from meshes import box
+
+from lipro_core import plugins, profiles
+from lipro_core.errors import SettingsError
+from lipro_core.model import Component, Model
+from lipro_core.printer.gcode import parse
+from lipro_fff import estimate
+
+
+@pytest.fixture(scope="module")
+def fff():
+    return plugins.technology("fff")
+
+
+@pytest.fixture(scope="module")
+def cube_job(fff):
+    s = profiles.resolve(fff, overrides=["infill_density=100"])
+    model = Model((Component(box(100, 100, 0, 120, 120, 20)),))
+    plans = list(fff.plan(model, s))
+    return s, model, plans
+
+
+def extruded(lines):
+    return sum(parse(ln)[1].get("E", 0.0) for ln in lines if parse(ln)[0] == "G1")
+
+
+def test_solid_cube_gets_its_own_volume(cube_job):
+    s, _, plans = cube_job
+    e = extruded([ln for p in plans for ln in p.gcode])
+    volume = e * math.pi * (s["filament_diameter"] / 2) ** 2
+    assert volume == pytest.approx(8000.0, rel=0.03)
+    assert sum(p.material for p in plans) == pytest.approx(volume, rel=1e-4)  # E has 5 decimals
+
+
+def test_every_move_is_inside_the_build_volume(fff, cube_job):
+    s, model, plans = cube_job
+    lo, hi = fff.build_volume(s)
+    lines = fff.prologue(model, s) + [ln for p in plans for ln in p.gcode] + fff.epilogue(model, s)
+    seen = 0
+    for ln in lines:
+        code, args = parse(ln)
+        if code in ("G0", "G1"):
+            for i, axis in enumerate("XYZ"):
+                if axis in args:
+                    assert lo[i] <= args[axis] <= hi[i], ln
+                    seen += 1
+    assert seen > 10000
+
+
+def test_layer_comments_speeds_temperatures_and_fan(cube_job):
+    s, _, plans = cube_job
+    assert [p.gcode[0] for p in plans] == [f";LAYER:{k}" for k in range(len(plans))]
+    first = {parse(ln)[1].get("F") for ln in plans[0].gcode if "E" in ln and "X" in ln}
+    assert first == {None, s["first_layer_speed"] * 60}
+    later = {parse(ln)[1].get("F") for ln in plans[1].gcode if "E" in ln and "X" in ln}
+    assert later == {None, s["print_speed"] * 60}
+    assert f"M104 S{s['nozzle_temperature']:g}" in plans[1].gcode
+    assert "M106 S255" in plans[s["fan_from_layer"]].gcode
+    assert [p.z for p in plans[:3]] == pytest.approx([0.2, 0.4, 0.6])
+
+
+def test_prologue_header_relative_extrusion_and_templates(fff, cube_job):
+    s, model, _ = cube_job
+    pro = fff.prologue(model, s)
+    assert pro[0] == ";FLAVOR:Marlin"
+    assert ";  infill_density = 100.0" in pro
+    assert "M83" in pro and "G90" in pro
+    assert f"M190 S{s['bed_temperature']:g}" in pro
+    epi = fff.epilogue(model, s)
+    assert "G0 Z30 F600" in epi and "M84" in epi
+    bad = s.replace(start_gcode="M104 S{nozzle_temp}\n")
+    with pytest.raises(SettingsError, match=r"unknown placeholder \{nozzle_temp\}"):
+        fff.prologue(model, bad)
+
+
+def test_resume_prologue_homes_xy_only_and_sets_z(fff, cube_job):
+    s, model, _ = cube_job
+    pro = fff.prologue(model, s, layers=range(10, 100))
+    codes = [ln for ln in pro if not ln.startswith(";")]
+    assert "G28 X0 Y0" in codes and "G28" not in codes
+    assert "G92 Z7.200 E0" in codes  # top of layer 10 (2.2 mm) + the 5 mm abort lift
+    assert codes.index("M109 S205") < codes.index("G28 X0 Y0")
+    plans = list(fff.plan(model, s, layers=range(10, 12)))
+    assert [p.index for p in plans] == [10, 11]
+    # the first move of a resumed job travels over the part before going down
+    moves = [ln for ln in plans[0].gcode if ln.startswith("G0")]
+    assert moves[0].startswith("G0 X") and moves[1] == "G0 Z2.200"
+
+
+def test_abort_makes_the_machine_safe(fff, cube_job):
+    s = cube_job[0]
+    assert fff.abort(s) == ["M104 S0", "M140 S0", "M107", "G91", "G1 Z5 F600", "G90", "M84"]
+
+
+def test_travel_between_islands_retracts_and_hops(fff):
+    s = profiles.resolve(fff, overrides=["z_hop=0.4", "retract_before_travel=50"])
+    model = Model(
+        (Component(box(50, 50, 0, 60, 60, 1)), Component(box(62, 50, 0, 72, 60, 1)))
+    )
+    plan = next(iter(fff.plan(model, s, layers=range(2, 3))))
+    g = list(plan.gcode)
+    retracts = [i for i, ln in enumerate(g) if ln.startswith("G1 E-")]
+    assert len(retracts) == 2  # layer change + the hop to the other island
+    i = retracts[1]
+    assert g[i + 1] == "G0 Z1.000 F9000" and g[i + 3] == "G0 Z0.600"
+    assert g[i + 4].startswith("G1 E0.8")
+
+
+def test_trapezoid_time():
+    t = estimate.trapezoid_time(np.array([100.0]), np.array([50.0]), np.zeros(1), np.zeros(1), 1000)
+    assert t == pytest.approx(100 / 50 + 50 / 1000)
+    t = estimate.trapezoid_time(np.array([1.0]), np.array([50.0]), np.zeros(1), np.zeros(1), 1000)
+    assert t == pytest.approx(2 * math.sqrt(1000) / 1000)
+
+
+def test_too_thick_layers_are_refused(fff):
+    s = profiles.resolve(fff, overrides=["layer_height=0.5"])
+    model = Model((Component(box(100, 100, 0, 110, 110, 2)),))
+    with pytest.raises(SettingsError, match="layer_height"):
+        next(iter(fff.plan(model, s)))

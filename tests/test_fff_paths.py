@@ -1,0 +1,99 @@
+"""fff geometry, checked exactly on hand-made regions: shells, infill spacing, zig-zags, thin parts."""
+
+import math
+
+import numpy as np
+import pytest
+import shapely
+
+from lipro_fff import flow
+from lipro_fff.clip import SCALE, area, to_mm, to_region
+from lipro_fff.infill import fill, scan
+from lipro_fff.perimeters import perimeters
+
+W, H = 0.45, 0.2
+SP = flow.spacing(W, H)
+
+
+def square(x0, y0, a):
+    return np.array([[x0, y0], [x0 + a, y0], [x0 + a, y0 + a], [x0, y0 + a]], float)
+
+
+def test_flow_model_tiles_the_layer():
+    assert flow.bead_area(W, H) == pytest.approx((W - H) * H + math.pi * (H / 2) ** 2)
+    assert flow.spacing(W, H) * H == pytest.approx(flow.bead_area(W, H), abs=1e-15)
+    assert flow.e_per_mm(W, H, 1.75) == pytest.approx(flow.bead_area(W, H) / (math.pi * 0.875**2))
+
+
+def test_cube_shells_sit_half_a_width_inside_then_one_spacing_apart():
+    loops, inner = perimeters(to_region([square(100, 100, 20)]), 5, W, SP)
+    assert len(loops) == 5
+    for i, rings in enumerate(loops):
+        assert len(rings) == 1
+        ring = to_mm(rings[0])
+        d = W / 2 + i * SP
+        # every vertex of loop i is a corner of the square shrunk by d (within 1 µm)
+        for c in (ring[:, 0], ring[:, 1]):
+            assert np.minimum(abs(c - (100 + d)), abs(c - (120 - d))).max() < 1e-3  # 1 µm
+        assert len(ring) == 4
+    assert area(inner) == pytest.approx((20 - 2 * (W / 2 + 5 * SP)) ** 2, abs=1e-3)
+
+
+def test_holes_get_their_own_shells():
+    hole = square(105, 105, 10)[::-1]  # clockwise
+    loops, inner = perimeters(to_region([square(100, 100, 20), hole]), 2, W, SP)
+    assert [len(r) for r in loops] == [2, 2]
+    ring_areas = sorted(abs(area([r])) for r in loops[1])
+    d = W / 2 + SP
+    # within 1 µm of offset: |Δarea| < perimeter × 1e-3 mm
+    assert ring_areas == pytest.approx([(10 + 2 * d) ** 2, (20 - 2 * d) ** 2], abs=1e-4)
+
+
+def test_thin_part_gets_no_crossing_loop():
+    strip = to_region([np.array([[0, 0], [30, 0], [30, 0.5], [0, 0.5]], float)])
+    loops, inner = perimeters(strip, 3, W, SP)
+    assert loops == [] and inner == []
+    wide = to_region([np.array([[0, 0], [30, 0], [30, 1.2], [0, 1.2]], float)])
+    loops, _ = perimeters(wide, 3, W, SP)
+    assert len(loops) == 1 and shapely.Polygon(to_mm(loops[0][0])).is_valid
+
+
+@pytest.mark.parametrize("density", [20.0, 30.0, 50.0, 100.0])
+def test_infill_line_spacing_follows_density(density):
+    spacing = SP * 100 / density
+    j, seg = scan([square(0, 0, 20)], spacing, 0.0)
+    ys = np.unique(np.round(seg[:, 2], 9))
+    assert np.diff(ys) == pytest.approx(np.full(len(ys) - 1, spacing), abs=1e-9)
+    assert len(ys) == int(20 // spacing) + (1 if (20 / spacing) % 1 > 0.5 else 0)
+    # each horizontal line spans the square exactly
+    assert seg[:, 0] == pytest.approx(0.0) and seg[:, 1] == pytest.approx(20.0)
+
+
+def test_infill_at_45_degrees_covers_the_area_and_stays_inside():
+    region = to_region([square(10, 10, 20)])
+    lines = fill(region, SP, 45.0)
+    length = sum(np.linalg.norm(np.diff(p, axis=0), axis=1).sum() for p in lines)
+    assert len(lines) == 1  # a convex square joins into one zig-zag
+    # lines + connectors cover the square: length × spacing ≈ area (+ half the boundary)
+    assert length * SP == pytest.approx(400 + 0.5 * 80 * SP, rel=0.02)
+    sq = shapely.Polygon(square(10, 10, 20)).buffer(1e-6)
+    assert all(sq.covers(shapely.LineString(p)) for p in lines)
+
+
+def test_zigzag_is_not_joined_across_a_notch():
+    # a U shape: the two arms must not be joined straight across the gap
+    u = np.array([[0, 0], [20, 0], [20, 20], [14, 20], [14, 6], [6, 6], [6, 20], [0, 20]], float)
+    lines = fill(to_region([u]), 1.0, 0.0)
+    geom = shapely.Polygon(u).buffer(1e-6)
+    assert all(geom.covers(shapely.LineString(p)) for p in lines)
+    assert len(lines) >= 2
+
+
+def test_no_infill_at_zero_density_region_and_empty_region():
+    assert fill([], SP, 45.0) == []
+    assert scan([], 1.0, 0.0)[0].size == 0
+
+
+def test_region_scale_round_trip():
+    r = to_region([square(0.123456, 1, 2)])
+    assert to_mm(r[0]).min(axis=0) == pytest.approx([0.123456, 1], abs=1 / SCALE)

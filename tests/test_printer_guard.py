@@ -1,0 +1,108 @@
+"""Safety limits: the guard refuses out-of-volume moves, hot temperatures and fast feeds."""
+
+import numpy as np
+import pytest
+
+from lipro_core.errors import MachineError
+from lipro_core.printer.guard import Limits
+
+
+class Box:
+    def build_volume(self, settings):
+        return np.array([[0.0, 0.0, 0.0], [200.0, 180.0, 150.0]])
+
+
+SETTINGS = {"max_nozzle_temperature": 260.0, "max_bed_temperature": 100.0, "max_speed": 150.0}
+
+
+def limits(settings=SETTINGS):
+    return Limits.from_settings(Box(), settings)
+
+
+def test_from_settings():
+    g = limits()
+    assert g.volume.tolist() == [[0, 0, 0], [200, 180, 150]]
+    assert (g.max_nozzle, g.max_bed, g.max_feed) == (260.0, 100.0, 9000.0)
+
+
+def test_moves_inside_pass():
+    g = limits()
+    g.check_all(["G28", "G1 X200 Y180 Z150 F9000", "G0 X0 Y0", "G1 X100.00005"])
+    assert g.position == {"X": 100.00005, "Y": 0.0, "Z": 150.0}
+
+
+@pytest.mark.parametrize(
+    "line, axis, value",
+    [("G1 X200.5", "X", 200.5), ("G0 Y-1", "Y", -1), ("G1 Z150.01", "Z", 150.01)],
+)
+def test_absolute_move_outside_refused(line, axis, value):
+    with pytest.raises(MachineError, match=rf"{axis} would go to {value:g} mm, outside the build"):
+        limits().check(line)
+
+
+def test_relative_moves_tracked():
+    g = limits()
+    g.check_all(["G28", "G1 Z140", "G91", "G1 Z5", "G1 Z5"])
+    with pytest.raises(MachineError, match="Z would go to 155 mm"):
+        g.check("G1 Z5")
+
+
+def test_relative_move_unknown_position_is_not_checked():
+    g = limits()
+    g.check_all(["G91", "G1 Z500"])  # never homed: position unknown, nothing to compare
+    assert g.position["Z"] is None
+
+
+def test_g92_offsets_shift_absolute_checks():
+    g = limits()
+    g.check_all(["G28", "G1 X100", "G92 X0"])  # logical 0 is machine 100
+    g.check("G1 X100")  # machine 200: the edge
+    with pytest.raises(MachineError, match="X would go to 201 mm"):
+        g.check("G1 X101")
+
+
+def test_g92_before_homing_declares_position():
+    g = limits()
+    g.check("G92 Z140")
+    g.check("G91")
+    with pytest.raises(MachineError, match="Z would go to 151 mm"):
+        g.check("G1 Z11")
+
+
+@pytest.mark.parametrize(
+    "line, name", [("M104 S270", "max_nozzle_temperature 260"), ("M109 R261", "max_nozzle"),
+                   ("M140 S101", "max_bed_temperature 100"), ("M190 S120", "max_bed")]
+)
+def test_hot_temperatures_refused(line, name):
+    with pytest.raises(MachineError, match=name):
+        limits().check(line)
+
+
+def test_temperatures_at_limit_pass():
+    limits().check_all(["M104 S260", "M109 S260", "M140 S100", "M190 R100", "M104 S0"])
+
+
+def test_fast_feed_refused():
+    with pytest.raises(MachineError, match=r"F9001 mm/min is above max_speed 150 mm/s"):
+        limits().check("G1 X10 F9001")
+
+
+def test_checks_skipped_when_settings_absent():
+    g = limits({})
+    g.check_all(["M104 S400", "M140 S200", "G1 F60000"])
+    with pytest.raises(MachineError, match="outside the build volume"):
+        g.check("G1 X300")
+
+
+@pytest.mark.parametrize(
+    "line, msg", [("G1 X", "X has no number"), ("G20", "inch"), ("G1 X10 F0", "positive feed"),
+                  ("M104 S-5", "temperature >= 0"), ("G1 X1e999", "not a finite number")]
+)
+def test_malformed_lines_refused(line, msg):
+    with pytest.raises(MachineError, match=msg):
+        limits().check(line)
+
+
+def test_where_names_the_line():
+    with pytest.raises(MachineError, match=r"^layer 3 line 2: refused 'G1 X999'"):
+        limits().check_all(["G28", "G1 X999"], "layer 3")

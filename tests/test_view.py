@@ -1,0 +1,180 @@
+"""``lipro view``: the layer source, the headless pygame viewer, --png and --sheet."""
+
+from __future__ import annotations
+
+import argparse
+import os
+
+import numpy as np
+import pytest
+from lipro_sim import viewer
+from lipro_sim.viewer import LayerSource, Viewer
+from PIL import Image
+from test_sim_deposition import FakeFFF, section, solid_square_paths, square
+
+from lipro_core.errors import LiproError, SettingsError
+from lipro_core.section import ExPolygon
+from lipro_core.settings import Schema, Setting
+from lipro_core.technology import Technology
+from lipro_core.toolpath import LayerPlan
+
+os.environ["SDL_VIDEODRIVER"] = "dummy"
+pygame = pytest.importorskip("pygame")
+
+COUNT = 25
+
+
+class CountingFFF(FakeFFF):
+    """Square layers; remembers which layers were planned."""
+
+    def __init__(self):
+        self.planned = []
+
+    def plan(self, model, settings, layers=None):
+        for k in layers:
+            self.planned.append(k)
+            sec = section(ExPolygon(square(0, 0, 20, 20)))
+            yield LayerPlan(
+                k, 0.2 * (k + 1), 0.2, paths=tuple(solid_square_paths()), info={"section": sec}
+            )
+
+
+class FakeDLP(Technology):
+    name = "dlp"
+    settings = Schema(
+        [Setting("layer_height", "float", 0.05, "mm"), Setting("pixel_size", "float", 0.05, "mm")]
+    )
+
+    def plan(self, model, settings, layers=None):
+        for k in layers:
+            img = np.zeros((60, 80), np.uint8)
+            img[10 : 20 + k, 10:30] = 255
+            yield LayerPlan(k, 0.05 * (k + 1), 0.05, image=img)
+
+
+@pytest.fixture
+def source():
+    tech = CountingFFF()
+    return LayerSource(tech, tech.settings.resolve(), None, COUNT, "cube.stl")
+
+
+def post_keys(*keys):
+    for key in keys:
+        pygame.event.post(pygame.event.Event(pygame.KEYDOWN, key=key, mod=0, unicode=""))
+
+
+def test_keys_step_through_the_layers_and_quit(source):
+    v = Viewer(source, start=0, size=300)
+    v.open()
+    post_keys(
+        pygame.K_RIGHT,
+        pygame.K_UP,
+        pygame.K_LEFT,
+        pygame.K_PAGEUP,
+        pygame.K_END,
+        pygame.K_RIGHT,
+        pygame.K_HOME,
+        pygame.K_DOWN,
+        pygame.K_PAGEDOWN,
+        pygame.K_q,
+        pygame.K_RIGHT,
+    )
+    shown = v.run()
+    # END then RIGHT stays on 24; HOME then DOWN/PAGEDOWN stay on 0; q quits before the last key
+    assert shown == [0, 1, 2, 1, 11, 24, 0]
+    assert source.technology.planned == [0, 1, 2, 11, 24]  # each layer planned once (cached)
+
+
+def test_window_shows_the_layer_picture(source):
+    v = Viewer(source, start=3, size=300)
+    v.open()
+    try:
+        v.show()
+        screen = pygame.display.get_surface()
+        shown = pygame.image.tobytes(screen, "RGB")
+        assert shown == source.picture(3, 300).tobytes()
+        assert "layer 3 of 25" in pygame.display.get_caption()[0]
+    finally:
+        pygame.display.quit()
+
+
+def test_window_close_event_quits(source):
+    v = Viewer(source, start=5, size=200)
+    v.open()
+    pygame.event.post(pygame.event.Event(pygame.QUIT))
+    assert v.run() == [5]
+
+
+def test_layer_bounds_are_checked(source):
+    with pytest.raises(SettingsError, match=r"--layer 25: the model has 25 layers \(0 to 24\)"):
+        Viewer(source, start=25)
+
+
+def test_z_selects_the_layer_holding_it(source):
+    assert [source.layer_at(z) for z in (0.0, 0.2, 0.21, 0.4, 0.41, 99.0)] == [0, 0, 1, 1, 2, 24]
+
+
+def test_dlp_layers_show_their_bitmap():
+    tech = FakeDLP()
+    src = LayerSource(tech, tech.settings.resolve(), None, 4, "part.p3d")
+    img = src.picture(2, 400)
+    from lipro_sim.preview import CAPTION_H, MARGIN
+
+    assert img.getpixel((MARGIN + 10, CAPTION_H + MARGIN + 21)) == (255, 255, 255)
+    assert img.getpixel((MARGIN + 10, CAPTION_H + MARGIN + 22)) == (0, 0, 0)
+
+
+def parse(argv):
+    parser = argparse.ArgumentParser(prog="lipro")
+    viewer.add_command(parser.add_subparsers())
+    return parser.parse_args(argv)
+
+
+def test_view_png_and_sheet_are_written(source, tmp_path, monkeypatch, capsys):
+    seen = {}
+
+    def fake_open(cls, path, tech, params, profile, overrides):
+        seen.update(path=path, tech=tech, params=params, overrides=overrides)
+        return source
+
+    monkeypatch.setattr(LayerSource, "open", classmethod(fake_open))
+    png, sheet = tmp_path / "l.png", tmp_path / "s.png"
+    args = parse(
+        [
+            "view",
+            "cube.stl",
+            "--z",
+            "1.0",
+            "--png",
+            str(png),
+            "--sheet",
+            str(sheet),
+            "--sheet-layers",
+            "5",
+            "-D",
+            "size=20",
+            "--set",
+            "infill_density=100",
+            "--size",
+            "300",
+        ]
+    )
+    assert args.func(args) == 0
+    assert seen == {
+        "path": "cube.stl",
+        "tech": "fff",
+        "params": {"size": "20"},
+        "overrides": ["infill_density=100"],
+    }
+    out = capsys.readouterr().out
+    assert "layer 4 of 25" in out
+    assert Image.open(png).tobytes() == source.picture(4, 300).tobytes()
+    cell = source.picture(0, 320)
+    assert Image.open(sheet).size == (4 * cell.width + 5 * 6, 2 * cell.height + 3 * 6)
+
+
+def test_bad_arguments_are_one_clear_sentence(source, tmp_path):
+    with pytest.raises(LiproError, match="expected name=value"):
+        viewer.main(parse(["view", "x.stl", "-D", "blades"]))
+    with pytest.raises(LiproError, match="cannot write the picture"):
+        viewer._save(source.picture(0, 200), str(tmp_path / "missing" / "x.png"))
