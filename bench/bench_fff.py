@@ -1,7 +1,7 @@
 """Benchmark the fff technology on an impeller (paper Table 2: 0.1 mm, 5 shells, 30 %).
 
-Uses examples/impeller.p3d when it exists, else a numpy-built stand-in of
-about 11k triangles (a lofted hub, 12 twisted blades, a central bore).
+Uses a numpy-built stand-in of about 14k triangles (a lofted hub, 12 twisted
+blades, a central bore), or ``--model PATH`` (a .p3d/.stl, placed on the bed).
 Prints medians of several runs: time to the first layer's G-code, the full
 G-code, the median per layer, and the job's estimates.
 
@@ -49,13 +49,12 @@ def stand_in(cx: float = 60.0, cy: float = 60.0) -> Model:
     return Model(tuple(comps))
 
 
-def load_model(tech, settings) -> Model:
-    p3d = ROOT / "examples" / "impeller.p3d"
-    if not p3d.exists():
+def load_model(path: str | None, settings) -> Model:
+    if path is None:
         return stand_in()
     from lipro_core import model as model_mod
 
-    m = model_mod.load(str(p3d))
+    m = model_mod.load(path)
     lo, hi = m.bounds
     bx, by = settings["bed_size"]
     return m.translated(bx / 2 - (lo[0] + hi[0]) / 2, by / 2 - (lo[1] + hi[1]) / 2, -lo[2])
@@ -65,11 +64,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--profile", default="ultimaker2go")
+    ap.add_argument("--model", default=None, help="a .p3d or .stl instead of the stand-in")
     args = ap.parse_args()
     fff = plugins.technology("fff")
     s = profiles.resolve(fff, args.profile, ["layer_height=0.1", "perimeters=5",
                                              "infill_density=30"])
-    model = load_model(fff, s)
+    model = load_model(args.model, s)
     n_tri = sum(len(c.mesh.faces) for c in model.components)
     first, total, per_layer = [], [], []
     for _ in range(args.runs):

@@ -8,6 +8,7 @@ Plugins add sub-commands through the ``lipro_add_commands`` hook.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
 import logging
@@ -373,10 +374,8 @@ def _add_common(p: argparse.ArgumentParser) -> None:
         (("-v", "--verbose"), "say more"),
         (("--debug",), "show tracebacks"),
     ):
-        try:
+        with contextlib.suppress(argparse.ArgumentError):  # the plugin has it already
             p.add_argument(*flags, action="store_true", default=argparse.SUPPRESS, help=help_)
-        except argparse.ArgumentError:
-            pass
 
 
 def _configure_logging(args: argparse.Namespace) -> None:

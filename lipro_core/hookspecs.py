@@ -56,8 +56,11 @@ def lipro_process_section(
 ) -> Section | None:
     """Optionally post-process a layer's Section before it is planned.
 
-    Return a new Section to replace it, or None to leave it. Called for
-    every layer by technologies that plan from Sections, in plugin order.
+    Return a new Section to replace it, or None to leave it. Technologies that
+    plan from Sections call it for every layer through
+    ``lipro_core.plugins.process_section()``, which chains the implementations
+    in pluggy's order (the plugin registered last runs first), each getting
+    the previous one's result.
     """
 
 
@@ -68,7 +71,8 @@ def lipro_process_layer(
     """Optionally post-process a LayerPlan before it reaches the sink.
 
     Return a new LayerPlan to replace it, or None to leave it. Must not move
-    anything outside the build volume.
+    anything outside the build volume. The runner calls it for every layer on
+    its planning thread, chained like ``lipro_process_section``.
     """
 
 

@@ -79,8 +79,9 @@ def place(model: Any, volume: np.ndarray, center: bool = True) -> Any:
         axis = "xyz"[int(np.argmax(lo | hi))]
         i = "xyz".index(axis)
         raise ModelError(
-            f"{model.source or 'the part'}: the part spans {axis} {placed[0, i]:g}..{placed[1, i]:g}"
-            f" mm, outside the build volume's {axis} {vol[0, i]:g}..{vol[1, i]:g} mm"
+            f"{model.source or 'the part'}: the part spans {axis} "
+            f"{placed[0, i]:g}..{placed[1, i]:g} mm, outside the build volume's {axis} "
+            f"{vol[0, i]:g}..{vol[1, i]:g} mm"
             + ("" if center else " (remove --set center=false to centre it)")
         )
     if not np.any(shift):
@@ -122,9 +123,7 @@ def layer_range(layers: Any, count: int, resume_from: int | None = None) -> rang
         return range(count)
     if isinstance(layers, str):
         layers = parse_layers(layers)
-    if isinstance(layers, range):
-        start, stop = layers.start, layers.stop
-    elif isinstance(layers, slice):
+    if isinstance(layers, (range, slice)):
         start, stop = layers.start, layers.stop
     else:
         start, stop = layers

@@ -37,6 +37,8 @@ OPS = {UNION: "union", DIFFERENCE: "difference", INTERSECTION: "intersection"}
 
 #: Clipper integer units per millimetre (1 unit = 1 nm).
 SCALE = 1e6
+#: Largest |x| or |y| a section may have (mm); Clipper's limit is ~4.6e12 mm.
+MAX_COORD = 1e9
 #: Vertices this close below the plane count as on it (mm).
 EPS = 1e-9
 #: Polygons smaller than this (mm²) left over by a repair are dropped.
@@ -281,7 +283,13 @@ def _chain(start: np.ndarray, end: np.ndarray, pts: np.ndarray) -> tuple[list[np
 
 # -- Booleans -------------------------------------------------------------------
 def _to_int(ring: np.ndarray) -> np.ndarray:
-    return np.round(np.asarray(ring, dtype=np.float64)[:, :2] * SCALE).astype(np.int64)
+    r = np.asarray(ring, dtype=np.float64)[:, :2]
+    if len(r) and not np.abs(r).max() <= MAX_COORD:  # Clipper aborts the process beyond
+        bad = r[np.argmax(np.abs(r).max(axis=1))].tolist()
+        raise ModelError(
+            f"section point {bad} is outside ±{MAX_COORD:g} mm; scale or move the model"
+        )
+    return np.round(r * SCALE).astype(np.int64)
 
 
 def _clip(subject: list, clip: list, op: int, tree: bool = False, fill: int = _NZ):
@@ -401,7 +409,7 @@ def _oriented(ring: np.ndarray, ccw: bool) -> np.ndarray:
 
 
 def _tree_section(tree, z: float, index: int) -> Section:
-    """The Section of a pyclipper PolyTree, made shapely-valid (see ``_valid``)."""
+    """The Section of a pyclipper PolyTree, made shapely-valid."""
     sec = _walk(tree, z, index)
     if _is_valid(sec):
         return sec

@@ -1,4 +1,4 @@
-"""The two things plugins provide: Technologies (model -> layers) and Sinks (layers -> machine/file).
+"""What plugins provide: Technologies (model -> layers) and Sinks (layers -> machine or file).
 
 A plugin subclasses these and returns instances/classes from its hook
 implementations (see ``lipro_core.hookspecs``).

@@ -13,9 +13,21 @@ from lipro_core import model as models
 from lipro_core import plugins, profiles, runner
 
 IMPELLER = Path(__file__).resolve().parents[1] / "examples" / "impeller.p3d"
-CONFIG_KEYS = {"action", "jobDir", "expTime", "expTimeFirst", "numFade", "layerHeight",
-               "printTime", "usedMaterial", "numFast", "numSlow", "printerModel",
-               "printProfile", "materialName"}
+CONFIG_KEYS = {
+    "action",
+    "jobDir",
+    "expTime",
+    "expTimeFirst",
+    "numFade",
+    "layerHeight",
+    "printTime",
+    "usedMaterial",
+    "numFast",
+    "numSlow",
+    "printerModel",
+    "printProfile",
+    "materialName",
+}
 
 
 def test_impeller_sl1_has_the_right_keys_layer_count_and_image_size(tmp_path):
@@ -36,7 +48,7 @@ def test_impeller_sl1_has_the_right_keys_layer_count_and_image_size(tmp_path):
         pngs = sorted(n for n in names if n.endswith(".png"))
         assert pngs == [f"impeller{k:05d}.png" for k in range(count)]
         config = dict(line.split(" = ", 1) for line in z.read("config.ini").decode().splitlines())
-        assert CONFIG_KEYS <= set(config)
+        assert set(config) >= CONFIG_KEYS
         with z.open(pngs[count // 2]) as f:
             middle = Image.open(f)
             middle.load()
@@ -50,3 +62,46 @@ def test_impeller_sl1_has_the_right_keys_layer_count_and_image_size(tmp_path):
     assert ml == pytest.approx(summary["material_ml"], abs=1e-3)
     assert 0 < ml < np.pi * 25**2 * 30 / 1000  # less than the enclosing cylinder
     assert summary["layers"] == count
+
+
+def test_port_sim_shows_every_layer_on_the_virtual_projector(tmp_path, monkeypatch):
+    from lipro_dlp import projector
+
+    part = tmp_path / "disc.p3d"
+    part.write_text(
+        "from lipro_core import *\n"
+        "PL = [sweep(circle(5, 64), circle(5, 64), np.array([[0, 0, 0], [0, 0, 0.5]]))]\n"
+        "OL = [1]\n"
+    )
+    opened = []
+
+    def spy(target, settings):
+        display = original(target, settings)
+        display.keep_images = True
+        opened.append(display)
+        return display
+
+    original = projector.open_display
+    monkeypatch.setattr(projector, "open_display", spy)
+    overrides = [
+        "exposure_time=0.02",
+        "bottom_exposure_time=0.05",
+        "bottom_layers=2",
+        "fade_layers=0",
+        "settle_time=0",
+        "lift_distance=0.5",
+        "lift_speed=50",
+        "retract_speed=50",
+        "max_speed=60",
+    ]
+    summary = runner.run(part, "dlp", None, None, overrides, port="sim")
+    assert summary["layers"] == 10
+    (display,) = opened
+    assert display.closed and len(display.frames) == 10
+    tech = plugins.technology("dlp")
+    s = profiles.resolve(tech, None, overrides)
+    placed = runner.place(models.load(part), tech.build_volume(s), True)
+    for frame, plan in zip(display.frames, tech.plan(placed, s), strict=True):
+        np.testing.assert_array_equal(frame.image, plan.image)
+        assert frame.duration >= plan.exposure
+    assert display.frames[0].lit_pixels == pytest.approx(np.pi * 5**2 / 0.05**2, rel=0.01)

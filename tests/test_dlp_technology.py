@@ -95,6 +95,8 @@ def test_every_line_passes_the_guard():
     assert tech.prologue(None, s) == ["G21", "G90", "G28 Z", "M400"]
     assert tech.epilogue(None, s) == ["G1 Z150.0 F60", "M400", "M84"]
     assert tech.abort(s) == ["M410"]
+    # resuming must not home Z: the part is on the plate
+    assert tech.resume_prologue(None, s, 5) == ["G21", "G90", "M400"]
 
 
 def test_bad_placeholder_in_start_gcode_is_one_clear_error():

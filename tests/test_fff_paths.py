@@ -30,7 +30,7 @@ def test_cube_shells_sit_half_a_width_inside_then_one_spacing_apart():
     assert len(loops) == 5
     for i, rings in enumerate(loops):
         assert len(rings) == 1
-        ring = to_mm(rings[0])
+        ring = rings[0]
         d = W / 2 + i * SP
         # every vertex of loop i is a corner of the square shrunk by d (within 1 µm)
         for c in (ring[:, 0], ring[:, 1]):
@@ -43,7 +43,7 @@ def test_holes_get_their_own_shells():
     hole = square(105, 105, 10)[::-1]  # clockwise
     loops, inner = perimeters(to_region([square(100, 100, 20), hole]), 2, W, SP)
     assert [len(r) for r in loops] == [2, 2]
-    ring_areas = sorted(abs(area([r])) for r in loops[1])
+    ring_areas = sorted(abs(shapely.Polygon(r).area) for r in loops[1])
     d = W / 2 + SP
     # within 1 µm of offset: |Δarea| < perimeter × 1e-3 mm
     assert ring_areas == pytest.approx([(10 + 2 * d) ** 2, (20 - 2 * d) ** 2], abs=1e-4)
@@ -55,7 +55,7 @@ def test_thin_part_gets_no_crossing_loop():
     assert loops == [] and inner == []
     wide = to_region([np.array([[0, 0], [30, 0], [30, 1.2], [0, 1.2]], float)])
     loops, _ = perimeters(wide, 3, W, SP)
-    assert len(loops) == 1 and shapely.Polygon(to_mm(loops[0][0])).is_valid
+    assert len(loops) == 1 and shapely.Polygon(loops[0][0]).is_valid
 
 
 @pytest.mark.parametrize("density", [20.0, 30.0, 50.0, 100.0])

@@ -82,3 +82,15 @@ def test_open_stl_warns_with_the_file_name(tmp_path):
     Mesh(CUBE.vertices, CUBE.faces[1:]).save_stl(path)
     with pytest.warns(MeshWarning, match=r"open.stl: the mesh is not closed: 3 edges"):
         load_stl(path)
+
+
+def test_validated_on_an_indexed_mesh():
+    needle = np.vstack([CUBE.faces, [[0, 1, 1]], [[0, 2, 0]]])  # two faces of zero area
+    with pytest.warns(MeshWarning, match="part 3: dropped 2 zero-area faces"):
+        clean = Mesh(CUBE.vertices, needle).validated("part 3")
+    assert len(clean.faces) == 12 and clean.is_closed
+    with (
+        pytest.warns(MeshWarning, match="dropped 1"),
+        pytest.raises(ModelError, match="no faces with a non-zero area"),
+    ):
+        Mesh(CUBE.vertices, [[2, 2, 3]]).validated()

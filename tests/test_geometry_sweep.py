@@ -52,13 +52,15 @@ def test_guide_along_z_maps_profile_axes_to_world_axes():
     ("t", "u"),
     [
         ((0, 0, 1), (1, 0, 0)),
-        ((0, 1, 0), (1, 0, 0)),
-        ((1, 0, 0), (0, 0, -1)),
         ((0, 0, -1), (1, 0, 0)),
+        ((0, 1, 0), (-1, 0, 0)),  # horizontal guides: profile y up, profile x = y x t
+        ((1, 0, 0), (0, 1, 0)),
+        ((1, 0, 1), (0, 1, 0)),
     ],
 )
 def test_initial_frame_rule(t, u):
-    np.testing.assert_allclose(initial_frame(np.array(t, float)), u, atol=1e-12)
+    t = np.array(t, float) / np.linalg.norm(t)
+    np.testing.assert_allclose(initial_frame(t), u, atol=1e-12)
 
 
 def test_twist_90_keeps_volume_within_2_percent():
@@ -104,9 +106,16 @@ def test_closed_circular_guide_gives_torus_without_caps():
 
 
 def test_2d_ring_guide_revolves_like_the_papers_path1():
-    m = sweep(rectangle(2, 4), rectangle(2, 4), polygon(10, 100))
+    box = np.array([[0, 0], [2, 0], [2, 4], [0, 4]], float)  # x: 0..2, y: 0..4
+    m = sweep(box, box, polygon(10, 100))
     assert_solid(m)
     assert len(m.faces) == 2 * 4 * 100  # a ring: no gap, no caps
+    # on a CCW ring profile y is world +z and profile x points to the centre
+    np.testing.assert_allclose(m.bounds, [[-10, -10, 0], [10, 10, 4]], atol=1e-9)
+    r = np.hypot(*m.vertices[:, :2].T)
+    assert r.min() > 8 * np.cos(np.pi / 100) - 1e-9
+    cw = sweep(box, box, polygon(10, 100)[::-1])  # clockwise: profile x points outwards
+    assert cw.bounds[1, 2] == pytest.approx(4) and np.hypot(*cw.vertices[:, :2].T).max() > 12
 
 
 def test_scale_list_gives_the_frustum_volume():
@@ -238,8 +247,8 @@ def star_profiles(draw):
 def gentle_guides(draw):
     """Polylines with segments >= 6 (profiles reach <= 1.5) turning <= 40 degrees per vertex."""
     n = draw(st.integers(1, 4))
-    d = np.array(draw(st.lists(st.floats(-1, 1), min_size=3, max_size=3))) + [0, 0, 2]
-    d /= np.linalg.norm(d)
+    d = np.array(draw(st.lists(st.floats(-1, 1), min_size=3, max_size=3)))
+    d = d / np.linalg.norm(d) if np.linalg.norm(d) > 0.1 else np.array([0.0, 0.0, 1.0])
     pts = [np.array(draw(st.lists(st.floats(-5, 5), min_size=3, max_size=3)))]
     for _ in range(n):
         pts.append(pts[-1] + draw(st.floats(6, 12)) * d)
@@ -268,3 +277,28 @@ def test_random_sweeps_are_closed_and_outward(a, b, guide, twist, scale):
         pr = sweep(a, a, guide, scale=scale)
         length = np.linalg.norm(guide[1] - guide[0])
         assert np.isclose(pr.volume, abs(signed_area(a)) * length * scale[0] ** 2, rtol=1e-9)
+
+
+@st.composite
+def rings(draw):
+    """Closed guides round the z axis: radius 22..28, height -3..3, 8..30 points."""
+    n = draw(st.integers(8, 30))
+    a = (
+        2
+        * np.pi
+        * (np.arange(n) + np.array(draw(st.lists(st.floats(0, 0.4), min_size=n, max_size=n))))
+        / n
+    )
+    r = np.array(draw(st.lists(st.floats(22, 28), min_size=n, max_size=n)))
+    z = np.array(draw(st.lists(st.floats(-3, 3), min_size=n, max_size=n)))
+    g = np.column_stack([r * np.cos(a), r * np.sin(a), z])
+    return np.vstack([g, g[:1]])
+
+
+@settings(max_examples=40, deadline=None)
+@given(star_profiles(), rings(), st.sampled_from([0.0, 360.0, -720.0]))
+def test_random_ring_sweeps_are_closed_tori(a, guide, twist):
+    m = sweep(a, a, guide, twist=twist)
+    assert m.is_closed
+    assert m.volume > 0
+    assert len(m.faces) == 2 * len(m.vertices)  # no caps

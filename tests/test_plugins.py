@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from lipro_core import cli, plugins
+from lipro_core.errors import LiproError
 from lipro_core.testing import TechnologyContract, box_mesh, installed
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -54,9 +55,12 @@ def test_two_plugins_with_one_technology_name_are_an_error():
     from lipro_core.testing.box import BoxTechnology, box_plugin
 
     twin = SimpleNamespace(lipro_technologies=hookimpl(lambda: [BoxTechnology()]))
-    with installed(box_plugin, "box-a"), installed(twin, "box-b"):
-        with pytest.raises(Exception, match="two plugins register the technology 'box'"):
-            plugins.technologies()
+    with (
+        installed(box_plugin, "box-a"),
+        installed(twin, "box-b"),
+        pytest.raises(LiproError, match="two plugins register the technology 'box'"),
+    ):
+        plugins.technologies()
 
 
 def test_a_failing_hook_is_recorded_and_skipped():

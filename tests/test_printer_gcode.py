@@ -58,3 +58,14 @@ def test_checksum_and_frame():
     for b in body.encode():
         x ^= b
     assert frame(7, "G1 X1") == f"{body}*{x}"
+
+
+@pytest.mark.parametrize("line", ["G1 X1_0", "G1 X--1"])
+def test_numbers_python_would_read_are_not_gcode_numbers(line):
+    with pytest.raises(MachineError, match="cannot read"):
+        parse(line)
+
+
+def test_inf_is_letters_not_a_number():
+    code, p = parse("G1 Xinf")
+    assert code == "G1" and list(p) == ["X", "I", "N", "F"] and all(math.isnan(v) for v in p.values())

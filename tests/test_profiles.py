@@ -123,7 +123,8 @@ def test_a_technology_accepts_profiles_of_its_default_profiles_technology():
         ),
         (
             'technology = "box"\n[settings]\nspeed = "fast"\n',
-            r"setting 'speed' \(from profile .*p\.toml\): 'fast' is a str, expected float \(1.0 to 300.0\)",
+            r"setting 'speed' \(from profile .*p\.toml\): 'fast' is a str, "
+            r"expected float \(1.0 to 300.0\)",
         ),
         (
             'technology = "box"\n[settings]\nspeed = 1000\n',

@@ -219,3 +219,8 @@ def test_self_intersecting_sweep_non_zero_union():
     assert [len(e.holes) for e in s.expolygons] == [1]
     assert s.expolygons[0].holes[0].shape[1] == 2
     assert ring_area(s.expolygons[0].holes[0]) == pytest.approx(-(8 * 8), rel=1e-6)
+
+
+def test_absurd_coordinates_are_a_clear_error_not_a_crash():
+    with pytest.raises(ModelError, match=r"outside ±1e\+09 mm"):
+        xsect([M.box(0, 0, 0, 1e13, 1, 1)], [UNION], 0.5)

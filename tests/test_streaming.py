@@ -233,15 +233,14 @@ def test_resend_for_a_line_not_sent_yet_is_ignored():
     assert sender.stats.resends == 0 and accepted(port) == ["G1 X1", "G1 X2", "G1 X3"]
 
 
-def test_resend_beyond_what_was_sent_resynchronises_with_m110():
+def test_resend_beyond_what_was_sent_is_fatal():
     def ahead(state):
         state["last"] = 2
         return ["Resend: 9", "ok"]
 
     port = Scripted(marlin_like({2: ahead}))
-    run_scripted(port, ["G1 X1", "G1 X2", "G1 X3"])
-    assert frame(2, "M110 N2") in port.wire
-    assert port.wire[-1] == frame(3, "G1 X3")
+    with pytest.raises(MachineError, match="asked for line 9, but only 2 lines were sent"):
+        run_scripted(port, ["G1 X1", "G1 X2", "G1 X3"])
 
 
 def test_resend_older_than_the_history_is_fatal():

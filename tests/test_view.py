@@ -178,3 +178,50 @@ def test_bad_arguments_are_one_clear_sentence(source, tmp_path):
         viewer.main(parse(["view", "x.stl", "-D", "blades"]))
     with pytest.raises(LiproError, match="cannot write the picture"):
         viewer._save(source.picture(0, 200), str(tmp_path / "missing" / "x.png"))
+
+
+@pytest.fixture(scope="module")
+def cube_stl(tmp_path_factory):
+    from lipro_core.geometry import rectangle, sweep
+
+    path = tmp_path_factory.mktemp("view") / "cube.stl"
+    sweep(rectangle(20, 20), rectangle(20, 20), [[0, 0, 0], [0, 0, 20]]).save_stl(str(path))
+    return str(path)
+
+
+def test_lipro_view_png_of_a_real_model(cube_stl, tmp_path):
+    pytest.importorskip("lipro_fff.technology")
+    from lipro_sim.preview import CAPTION_H, COLOURS, MARGIN
+
+    from lipro_core.cli import main
+
+    out = tmp_path / "layer.png"
+    assert main(["view", cube_stl, "--layer", "2", "--png", str(out), "--size", "800"]) == 0
+    img = Image.open(out).convert("RGB")
+    # the cube is centred on the 220 mm bed: x, y in 100..120; the frame is that box ± 1 mm
+    scale = (800 - 2 * MARGIN) / 22.0
+
+    def at(x, y):
+        return img.getpixel(
+            (int(MARGIN + (x - 99) * scale), int(CAPTION_H + MARGIN + (121 - y) * scale))
+        )
+
+    assert at(100 + 0.225, 110) == COLOURS["external_perimeter"]
+    assert at(99.5, 110) == (255, 255, 255)
+
+
+def test_lipro_view_window_steps_on_a_real_model(cube_stl, monkeypatch):
+    pytest.importorskip("lipro_fff.technology")
+    from lipro_core.cli import main
+
+    shown = []
+    opened = Viewer.open
+
+    def open_and_press(self):
+        opened(self)
+        post_keys(pygame.K_PAGEUP, pygame.K_END, pygame.K_LEFT, pygame.K_ESCAPE)
+
+    monkeypatch.setattr(Viewer, "open", open_and_press)
+    monkeypatch.setattr(Viewer, "run", lambda self, run=Viewer.run: shown.extend(run(self)))
+    assert main(["view", cube_stl, "--z", "5"]) == 0
+    assert shown == [24, 34, 99, 98]  # z = 5 mm is layer 24 (0.2 mm layers); 100 layers

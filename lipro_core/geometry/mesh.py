@@ -63,15 +63,19 @@ class Mesh:
             bad = int(np.argwhere(~np.isfinite(tri))[0][0])
             raise ModelError(f"{source}: triangle {bad} has a NaN or infinite coordinate")
         mesh = cls(tri.reshape(-1, 3), np.arange(len(tri) * 3).reshape(-1, 3)).merged(decimals)
-        return mesh.validated(source, _dropped=len(tri) - len(mesh.faces))
+        return mesh._validated(source, dropped=len(tri) - len(mesh.faces))
 
-    def validated(self, source: str = "mesh", _dropped: int = 0) -> Mesh:
+    def validated(self, source: str = "mesh") -> Mesh:
         """Drop zero-area faces (warning how many) and warn if the mesh is open.
 
         Warnings are ``MeshWarning`` via ``warnings.warn``; an open mesh is kept (the
         slicer's non-zero rule copes) and the warning gives its boundary-edge count.
         ``load_stl`` and ``from_triangles`` call this; a sweep is closed by construction.
+        ``source`` (a file name, a component) starts the messages.
         """
+        return self._validated(source, dropped=0)
+
+    def _validated(self, source: str, dropped: int) -> Mesh:
         mesh = self
         if len(self.faces):
             t = self.triangles
@@ -80,11 +84,9 @@ class Mesh:
             keep = area2 > 2e-12 * diag * diag
             if not keep.all():
                 mesh = Mesh(self.vertices, self.faces[keep])
-            _dropped += int((~keep).sum())
-        if _dropped:
-            warnings.warn(
-                f"{source}: dropped {_dropped} zero-area faces", MeshWarning, stacklevel=2
-            )
+            dropped += int((~keep).sum())
+        if dropped:
+            warnings.warn(f"{source}: dropped {dropped} zero-area faces", MeshWarning, stacklevel=3)
         if not len(mesh.faces):
             raise ModelError(f"{source}: the mesh has no faces with a non-zero area")
         open_edges = mesh.boundary_edges
@@ -93,7 +95,7 @@ class Mesh:
                 f"{source}: the mesh is not closed: {open_edges} edges are not shared by exactly "
                 "two faces; it is sliced anyway with the non-zero rule",
                 MeshWarning,
-                stacklevel=2,
+                stacklevel=3,
             )
         return mesh
 

@@ -6,10 +6,9 @@ result is one closed, outward-oriented triangle mesh (see docs/p3d-geometry.md).
 
 Frames. The profile's x, y axes are carried by rotation-minimising frames (the
 double-reflection method of Wang et al. 2008, exact for a polyline). The first
-frame is the minimal rotation taking +z to the first guide direction applied to
-the profile plane: a guide along +z maps profile x, y to world x, y; a guide along
-+y keeps profile x on world x (profile y goes to -z); a guide along +x sends
-profile x to -z; a guide along -z maps x to x and y to -y.
+frame: a guide along +z maps profile x, y to world x, y (along -z: x to x, y to -y);
+any other first direction keeps profile y "up" (world +z made perpendicular to the
+guide) and profile x = y x t horizontal, e.g. a guide along +y sends profile x to -x.
 
 Corners. At an interior guide vertex the ring lies in the bisector (mitre) plane:
 each straight run keeps the exact profile as its cross-section.
@@ -194,11 +193,16 @@ def _resample(ring: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 
 def initial_frame(t: np.ndarray) -> np.ndarray:
-    """Profile x axis for first tangent ``t``: the minimal rotation of +z onto t applied to +x."""
+    """Profile x axis (world) for the first guide direction ``t`` (a unit vector).
+
+    Along +z or -z profile x is world +x. Otherwise profile y is "up" (world +z made
+    perpendicular to t) and profile x = y x t is horizontal.
+    """
     tx, ty, tz = (float(c) for c in t)
-    if 1 + tz < 1e-9:  # straight down: turn half a revolution about x
+    horiz = math.hypot(tx, ty)
+    if horiz < 1e-12:
         return np.array([1.0, 0.0, 0.0])
-    return np.array([1 - tx * tx / (1 + tz), -tx * ty / (1 + tz), -tx])
+    return np.array([-ty / horiz, tx / horiz, 0.0])
 
 
 def _frames(tang: np.ndarray, closed: bool) -> tuple[np.ndarray, np.ndarray, float]:

@@ -56,6 +56,30 @@ def _number(text: str) -> str:
     return f"{whole}.{frac}" if frac else whole
 
 
+def _parse_simple(text: str) -> tuple[str, dict[str, float]] | None:
+    """The common case, space-separated words such as ``G1 X1.5 E0.02``; None otherwise."""
+    words = text.split()
+    head = words[0]
+    letter = head[:1].upper()
+    if letter not in "GMT" or not head[1:].isdigit():
+        return None
+    code = letter + (head[1:].lstrip("0") or "0")
+    if code in TEXT_COMMANDS:
+        return code, {}
+    params: dict[str, float] = {}
+    for w in words[1:]:
+        if len(w) < 2 or not w[0].isalpha() or "_" in w:
+            return None
+        try:
+            value = float(w[1:])
+        except ValueError:
+            return None
+        if not math.isfinite(value) and w[1:].lower().lstrip("+-") in ("inf", "infinity", "nan"):
+            return None  # words like "Xinf" are not numbers in G-code
+        params[w[0].upper()] = value
+    return code, params
+
+
 def parse(line: str) -> tuple[str, dict[str, float]]:
     """``(code, {letter: value})`` of one G-code line; ``("", {})`` for blank/comment lines.
 
@@ -64,6 +88,9 @@ def parse(line: str) -> tuple[str, dict[str, float]]:
     text = unframe(strip_comment(line))
     if not text:
         return "", {}
+    fast = _parse_simple(text)
+    if fast is not None:
+        return fast
     m = _CODE.match(text)
     if m is None:
         raise GcodeError(f"G-code line {line.strip()!r} does not start with a G, M or T code")

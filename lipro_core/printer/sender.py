@@ -8,7 +8,7 @@ count only paces the sending (``window`` lines in flight) and says when all is d
 
 Handled as Marlin and OctoPrint do: duplicate resend requests for lines already being
 resent are ignored; a request for the next line not sent yet means nothing is missing; a
-request beyond that re-synchronises with M110; an ``Error:`` about checksums or line numbers
+request beyond that stops the job (a resync could lose or repeat lines); an ``Error:`` about checksums or line numbers
 with no ``Resend`` after it is recovered by resending from ``Last Line + 1``; ``busy:``
 extends the timeout; ``wait`` (idle printer) releases lines whose ``ok`` was lost; a
 silence longer than ``timeout`` pokes with an unnumbered M105 (not while G28, G29, M109,
@@ -400,15 +400,20 @@ class LineSender:
             wait = self.timeout if self.ok_after_resend else self.resend_grace
             self._swallow_until = time.monotonic() + wait
         if n > self._sent_hi + 1:
-            # The printer's counter is ahead of ours: set it to what we actually sent.
-            self._write(frame(self._sent_hi, f"M110 N{self._sent_hi}") + "\n")
-            self._seq += 1
-            self._inflight.append(_Sent(-1, -1, False, self._seq))
-            return
+            # Its counter is ahead of what was sent: a resync would lose or repeat lines.
+            self._fail(
+                f"the printer asked for line {n}, but only {self._sent_hi} lines were sent: its "
+                "line numbering is confused, so the job stops here"
+            )
         if n == self._sent_hi + 1:
             self.confirmed = max(self.confirmed, n - 1)  # nothing missing
             return
-        if n < self._next - self.history_size or n < 0:
+        if n < 1:
+            self._fail(
+                f"the printer asked for line {n}, which is not a line of the job: its line "
+                "numbering is confused, so the job stops here"
+            )
+        if n < self._next - self.history_size:
             self._fail(f"the printer asked for line {n} again, which is no longer in the "
                        f"{self.history_size}-line history; the job cannot continue safely")
         if n == self._rewind_to and (slot is None or slot.epoch < self._epoch):

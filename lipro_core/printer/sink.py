@@ -30,6 +30,8 @@ class PrinterSink(Sink):
     needs = frozenset({"gcode"})
     #: Keyword arguments for LineSender (tests use short timeouts).
     sender_options: ClassVar[dict[str, Any]] = {}
+    #: Seconds to wait for the printer to confirm the safe-stop commands.
+    abort_timeout: ClassVar[float] = 3.0
 
     def __init__(self, target, technology, settings, model):
         super().__init__(target, technology, settings, model)
@@ -111,7 +113,7 @@ class PrinterSink(Sink):
                         allowed.append(line)
                     except MachineError:
                         skipped.append(line)
-                safe = self.sender.send_now(allowed)
+                safe = self.sender.send_now(allowed, timeout=self.abort_timeout)
                 self.sender.close()
         except Exception as e:  # abort must never raise: it runs while handling another error
             log.debug("abort: %s", e)

@@ -147,6 +147,14 @@ class DlpTechnology(Technology):
     def prologue(self, model: Model, settings: Settings) -> list[str]:
         return _template("start_gcode", settings)
 
+    def resume_prologue(self, model: Model, settings: Settings, layer: int) -> list[str]:
+        """Restart at ``layer`` (``--resume-from``): no homing, the part is on the plate.
+
+        The Z board must have kept its position (powered, steppers on); the first layer's
+        own moves then take the plate to that layer's height.
+        """
+        return ["G21", "G90", "M400"]
+
     def epilogue(self, model: Model, settings: Settings) -> list[str]:
         return _template("end_gcode", settings)
 

@@ -14,8 +14,6 @@ import pyclipper
 SCALE = 100_000.0  # clipper units per mm (10 nm resolution)
 MITER_LIMIT = 3.0
 CLEAN = 0.5e-3 * SCALE  # drop vertices within 0.5 µm of their neighbours' line
-FRAME = 1_000_000_000  # ±10 m in clipper units, inside clipper's fast integer range
-_FRAME_CW = [[-FRAME, -FRAME], [-FRAME, FRAME], [FRAME, FRAME], [FRAME, -FRAME]]
 
 Region = list  # list of integer rings
 
@@ -27,7 +25,7 @@ _OPS = {
 
 
 def to_region(rings: Iterable[np.ndarray]) -> Region:
-    """Scale float rings (mm) to a normalised integer region (non-zero union)."""
+    """Scale float rings (mm) to a normalised integer region (non-zero union, cleaned)."""
     ints = [np.rint(np.asarray(r, dtype=np.float64) * SCALE).astype(np.int64) for r in rings]
     ints = [r for r in ints if len(r) >= 3]
     if not ints:
@@ -52,11 +50,9 @@ def offset(region: Region, delta: float) -> Region:
     return pco.Execute(delta * SCALE)
 
 
-def opening(region: Region, delta: float, radius: float) -> Region:
-    """Shrink by ``delta`` and drop what is thinner than 2·radius there (erode, then dilate)."""
-    if radius <= 0:
-        return offset(region, -delta)
-    return offset(offset(region, -(delta + radius)), radius)
+def opening(region: Region, radius: float) -> Region:
+    """The region without the parts thinner than 2·radius (erode, then dilate)."""
+    return offset(offset(region, -radius), radius) if region else []
 
 
 def boolean(subject: Region, clip: Region, op: str) -> Region:
@@ -72,29 +68,28 @@ def boolean(subject: Region, clip: Region, op: str) -> Region:
 
 
 def intersect_all(regions: Sequence[Region]) -> Region:
-    """The intersection of several regions in one sweep.
-
-    Each normalised region adds winding 1 inside it; n - 1 clockwise frames
-    around everything subtract n - 1, so "winding > 0" is "inside all n".
-    """
-    if not regions or any(not r for r in regions):
+    """The intersection of several regions (empty as soon as one is)."""
+    if not regions:
         return []
-    if len(regions) == 1:
-        return regions[0]
-    pts = np.concatenate([np.asarray(ring) for r in regions for ring in r])
-    lo, hi = pts.min(axis=0) - 10, pts.max(axis=0) + 10
-    frame = [
-        [int(lo[0]), int(lo[1])],
-        [int(lo[0]), int(hi[1])],
-        [int(hi[0]), int(hi[1])],
-        [int(hi[0]), int(lo[1])],
-    ]  # clockwise
-    pc = pyclipper.Pyclipper()
-    for r in regions:
-        pc.AddPaths(r, pyclipper.PT_SUBJECT, True)
-    for _ in range(len(regions) - 1):
-        pc.AddPath(frame, pyclipper.PT_SUBJECT, True)
-    return pc.Execute(pyclipper.CT_UNION, pyclipper.PFT_POSITIVE, pyclipper.PFT_POSITIVE)
+    out = regions[0]
+    for r in regions[1:]:
+        if not out:
+            break
+        out = boolean(out, r, "intersection")
+    return out
+
+
+def ring_arrays(rings: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(points, next_index, ring_start) of rings stacked into one (n, 2) array.
+
+    ``points[next_index]`` is each point's successor along its (closed) ring.
+    """
+    counts = np.array([len(r) for r in rings], dtype=np.int64)
+    start = np.cumsum(counts) - counts
+    pts = np.concatenate(rings) if len(rings) else np.zeros((0, 2))
+    nxt = np.arange(1, len(pts) + 1)
+    nxt[start + counts - 1] = start
+    return pts, nxt, start
 
 
 def islands(region: Region) -> list[Region]:

@@ -133,7 +133,7 @@ def write_layer(
     if part is not None and len(starts) > 1:
         out = ~shapely.covers(part, shapely.linestrings(np.stack([prev[1:], starts[1:]], 1)))
         retract[1:] |= out & (tlen[1:] > 1e-6)
-    retract[0] = True
+    retract[:1] = True
     retract &= rlen > 0
 
     moves: list[tuple] = []  # (lengths, speed, v_in, v_out) for the time estimate

@@ -3,7 +3,8 @@
 Lines lie at ``(j + ½)·S`` across the direction ``angle`` in a frame fixed to
 the bed (so they line up from layer to layer). Clipping is a vectorised
 scanline crossing of every region edge (even-odd pairing); neighbouring lines
-are joined at their ends where the short connector stays inside the region,
+are joined at their ends where the short connector stays inside the region
+(its midpoint lies on the region's scanline halfway between the two lines),
 alternating sides so each run is a zig-zag.
 """
 
@@ -12,8 +13,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import shapely
-from lipro_fff.clip import Region, islands, offset, to_mm
+from lipro_fff.clip import Region, ring_arrays, to_mm
 
 #: a connector may be at most this many line spacings long
 MAX_JOIN = 5.0
@@ -24,21 +24,23 @@ def _rotation(angle: float) -> np.ndarray:
     return np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
 
 
-def scan(rings: list[np.ndarray], spacing: float, angle: float) -> tuple[np.ndarray, np.ndarray]:
+def scan(
+    rings: list[np.ndarray], spacing: float, angle: float, phase: float = 0.5
+) -> tuple[np.ndarray, np.ndarray]:
     """Clip the lines to the rings (mm): (j, (m, 3) [x_left, x_right, y]) in the rotated frame.
 
-    The frame is the bed frame turned by ``-angle``; segments are sorted by
-    line index j, then x.
+    Line j lies at ``(j + phase)·spacing`` in the bed frame turned by
+    ``-angle``; segments are sorted by j, then x.
     """
     if not rings:
         return np.zeros(0, np.int64), np.zeros((0, 3))
-    rot = _rotation(angle)  # rows: world = rot @ local, so local = world @ rot
-    p0 = np.concatenate(rings) @ rot
-    p1 = np.concatenate([np.roll(r, -1, axis=0) for r in rings]) @ rot
+    pts, nxt, _ = ring_arrays(rings)
+    p0 = pts @ _rotation(angle)  # world = local @ rot.T, local = world @ rot
+    p1 = p0[nxt]
     y0, y1 = p0[:, 1], p1[:, 1]
     lo, hi = np.minimum(y0, y1), np.maximum(y0, y1)
-    j_lo = np.ceil(lo / spacing - 0.5).astype(np.int64)
-    j_hi = np.ceil(hi / spacing - 0.5).astype(np.int64)  # exclusive: y in [lo, hi)
+    j_lo = np.ceil(lo / spacing - phase).astype(np.int64)
+    j_hi = np.ceil(hi / spacing - phase).astype(np.int64)  # exclusive: y in [lo, hi)
     counts = np.maximum(j_hi - j_lo, 0)
     total = int(counts.sum())
     if total == 0:
@@ -46,13 +48,31 @@ def scan(rings: list[np.ndarray], spacing: float, angle: float) -> tuple[np.ndar
     edge = np.repeat(np.arange(len(p0)), counts)
     start = np.cumsum(counts) - counts
     j = j_lo[edge] + (np.arange(total) - start[edge])
-    y = (j + 0.5) * spacing
+    y = (j + phase) * spacing
     t = (y - y0[edge]) / (y1[edge] - y0[edge])
     x = p0[edge, 0] + t * (p1[edge, 0] - p0[edge, 0])
     order = np.lexsort((x, j))
     x, j, y = x[order], j[order], y[order]
     seg = np.column_stack([x[0::2], x[1::2], y[0::2]])
     return j[0::2], seg
+
+
+def _covered(
+    j: np.ndarray, seg: np.ndarray, qj: np.ndarray, qx: np.ndarray, slack: float
+) -> np.ndarray:
+    """Whether x = qx lies on a segment of line qj (within ``slack``)."""
+    if not len(j):
+        return np.zeros(len(qj), bool)
+    span = float(seg[:, :2].max() - seg[:, :2].min()) + 4 * slack + 1.0
+    j0 = min(int(j.min()), int(qj.min()))
+    keys = (j - j0) * span + seg[:, 0]
+    q = (qj - j0) * span + qx
+    ok = np.zeros(len(qj), bool)
+    idx = np.searchsorted(keys, q + slack, side="right") - 1
+    for c in (idx, idx - 1):
+        cc = np.clip(c, 0, len(j) - 1)
+        ok |= (c >= 0) & (j[cc] == qj) & (seg[cc, 0] - slack <= qx) & (qx <= seg[cc, 1] + slack)
+    return ok
 
 
 def _nearest(keys: np.ndarray, query: np.ndarray, line: np.ndarray, want: np.ndarray) -> np.ndarray:
@@ -117,22 +137,6 @@ def _chains(nxt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         parent = grand
 
 
-def _connectors_inside(
-    starts: np.ndarray, ends: np.ndarray, region: Region, slack: float
-) -> np.ndarray:
-    """Whether each straight connector stays inside ``region`` grown by ``slack`` mm."""
-    if not len(starts):
-        return np.zeros(0, bool)
-    polys = [
-        shapely.Polygon(to_mm(isl[0]), [to_mm(h) for h in isl[1:]])
-        for isl in islands(offset(region, slack))
-    ]
-    geom = shapely.MultiPolygon(polys) if len(polys) > 1 else polys[0]
-    shapely.prepare(geom)
-    lines = shapely.linestrings(np.stack([starts, ends], axis=1))
-    return shapely.covers(geom, lines)
-
-
 def fill(
     region: Region, spacing: float, angle: float, zigzag: bool = True, min_length: float = 0.0
 ) -> list[np.ndarray]:
@@ -150,9 +154,13 @@ def fill(
     if zigzag:
         cand = _links(j, seg, spacing)
         a = np.nonzero(cand >= 0)[0]
-        rot = _rotation(angle)
-        ok = _connectors_inside(ends[a, 1] @ rot.T, ends[cand[a], 0] @ rot.T, region, spacing / 4)
-        nxt[a[ok]] = cand[a[ok]]
+        if len(a):
+            # a connector between lines j and j+1 must cross the line halfway between them
+            # inside the region: its midpoint is tested against that line's segments
+            mj, mseg = scan(rings, spacing, angle, phase=1.0)
+            mid = (ends[a, 1, 0] + ends[cand[a], 0, 0]) / 2
+            ok = _covered(mj, mseg, j[a], mid, spacing / 4)
+            nxt[a[ok]] = cand[a[ok]]
     root, depth = _chains(nxt)
     order = np.lexsort((depth, root))
     pts = ends[order].reshape(-1, 2) @ _rotation(angle).T

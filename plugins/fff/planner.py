@@ -13,13 +13,13 @@ from typing import Any
 import numpy as np
 import shapely
 from lipro_fff import flow
-from lipro_fff.clip import Region, boolean, islands, offset, to_mm, to_region
+from lipro_fff.clip import Region, boolean, intersect_all, islands, offset, to_mm, to_region
 from lipro_fff.gcode import Head, check_inside, write_layer
 from lipro_fff.infill import fill as fill_lines
 from lipro_fff.ordering import nearest_order, order_loops, seam_first
 from lipro_fff.perimeters import perimeters
 from lipro_fff.settings import check, line_width
-from lipro_fff.skins import classify
+from lipro_fff.skins import Window, classify
 
 from lipro_core.section import Section
 from lipro_core.settings import Settings
@@ -33,50 +33,50 @@ def section_region(section: Section) -> Region:
     return to_region([ring for ex in section.expolygons for ring in (ex.contour, *ex.holes)])
 
 
-def _island_paths(
-    island: Region,
+def part_geometry(region: Region) -> list[shapely.Polygon]:
+    """The region's islands as shapely polygons (for grouping and the travel check)."""
+    return [shapely.Polygon(to_mm(isl[0]), [to_mm(h) for h in isl[1:]]) for isl in islands(region)]
+
+
+def _island_of(points: np.ndarray, parts: Sequence[shapely.Polygon]) -> np.ndarray:
+    """Index of the island containing each point (-1: none)."""
+    owner = np.full(len(points), -1)
+    if len(points):
+        for i, poly in enumerate(parts):
+            free = np.nonzero(owner < 0)[0]
+            inside = shapely.contains_xy(poly, points[free, 0], points[free, 1])
+            owner[free[inside]] = i
+    return owner
+
+
+def _infill(
+    fill: Region,
+    covered: Region | None,
     above: Sequence[Region],
     below: Sequence[Region],
     index: int,
-    height: float,
+    sp: float,
+    w: float,
     s: Settings,
-    pos: np.ndarray,
-) -> list[Path]:
-    w = line_width(s)
-    sp = flow.spacing(w, height)
-    speed = s["first_layer_speed"] if index == 0 else s["print_speed"]
-    seam = np.array([0.0, s["bed_size"][1]])
-    loops, fill = perimeters(island, s["perimeters"], w, sp)
-    out: list[Path] = []
-    for i in reversed(range(len(loops))):  # inner shells first, the external one last
-        kind = "external_perimeter" if i == 0 else "perimeter"
-        for ring in order_loops([seam_first(to_mm(r), seam) for r in loops[i]], pos):
-            out.append(Path(kind, ring, w, height, speed, closed=True))
-            pos = ring[0]
+) -> list[tuple[str, np.ndarray]]:
+    """(kind, polyline) of the sparse and solid infill of a fill region."""
     if not fill:
-        return out
-    regions = classify(fill, above, below, radius=sp / 2)
+        return []
+    if covered is None and (above or below):
+        covered = intersect_all([*above, *below])
+    up = above[0] if above else None
+    down = below[0] if below else None
+    regions = classify(fill, covered, up, down, radius=sp / 2)
     overlap = s["infill_overlap"] / 100 * w
-    clip_all = offset(fill, overlap)
     angle = s["infill_angle"] + 90 * (index % 2)
     lines: list[tuple[str, np.ndarray]] = []
     for kind, region in regions.items():
         density = 100.0 if kind in SOLID_KINDS else s["infill_density"]
         if not region or density <= 0:
             continue
-        clip = (
-            clip_all
-            if region is fill
-            else boolean(offset(region, overlap), clip_all, "intersection")
-        )
+        clip = region if region is fill else boolean(offset(region, overlap), fill, "intersection")
         lines += [(kind, p) for p in fill_lines(clip, sp * 100 / density, angle, min_length=w)]
-    if lines:
-        starts = np.array([p[0] for _, p in lines])
-        ends = np.array([p[-1] for _, p in lines])
-        for i, rev in nearest_order(starts, ends, pos):
-            kind, pts = lines[i]
-            out.append(Path(kind, pts[::-1] if rev else pts, w, height, speed))
-    return out
+    return lines
 
 
 def layer_paths(
@@ -87,35 +87,52 @@ def layer_paths(
     height: float,
     settings: Settings,
     pos: Sequence[float] = (0.0, 0.0),
+    parts: Sequence[shapely.Polygon] | None = None,
+    covered: Region | None = None,
 ) -> list[Path]:
-    """The extrusion paths of one layer, in print order (islands nearest first).
+    """The extrusion paths of one layer, in print order.
 
+    Islands are visited nearest first; on each, the shells from the inside
+    out (the external one last), then its infill, nearest neighbour.
     ``above[i]``/``below[i]`` are the regions of layers index+1+i / index-1-i
-    (as many as ``top_layers`` / ``bottom_layers``; empty beyond the part).
+    (as many as ``top_layers`` / ``bottom_layers``; empty beyond the part);
+    ``covered``, their intersection, saves recomputing it.
     """
-    p = np.asarray(pos, dtype=np.float64)
-    parts = islands(region)
+    s = settings
+    w = line_width(s)
+    sp = flow.spacing(w, height)
+    speed = s["first_layer_speed"] if index == 0 else s["print_speed"]
+    seam = np.array([0.0, s["bed_size"][1]])
+    parts = part_geometry(region) if parts is None else parts
     if not parts:
         return []
-    centres = np.array([to_mm(isl[0]).mean(axis=0) for isl in parts])
+    overlap = s["infill_overlap"] / 100 * w
+    loops, fill = perimeters(region, s["perimeters"], w, sp, reach=overlap)
+    rings = [(i, seam_first(r, seam)) for i, depth in enumerate(loops) for r in depth]
+    lines = _infill(fill, covered, above, below, index, sp, w, s)
+    ring_owner = _island_of(np.array([r[0] for _, r in rings]).reshape(-1, 2), parts)
+    line_owner = _island_of(np.array([q[0] for _, q in lines]).reshape(-1, 2), parts)
+
+    p = np.asarray(pos, dtype=np.float64)
+    centres = np.array([np.asarray(poly.exterior.coords).mean(axis=0) for poly in parts])
     out: list[Path] = []
-    for i, _ in nearest_order(centres, None, p):
-        paths = _island_paths(parts[i], above, below, index, height, settings, p)
-        if paths:
-            out += paths
-            last = paths[-1]
-            p = last.points[0] if last.closed else last.points[-1]
+    for isl, _ in nearest_order(centres, None, p):
+        mine = [rings[k] for k in np.nonzero(ring_owner == isl)[0]]
+        for depth in sorted({d for d, _ in mine}, reverse=True):  # inner shells first
+            kind = "external_perimeter" if depth == 0 else "perimeter"
+            for ring in order_loops([r for d, r in mine if d == depth], p):
+                out.append(Path(kind, ring, w, height, speed, closed=True))
+                p = ring[0]
+        own = [lines[k] for k in np.nonzero(line_owner == isl)[0]]
+        if own:
+            starts = np.array([q[0] for _, q in own])
+            ends = np.array([q[-1] for _, q in own])
+            for k, rev in nearest_order(starts, ends, p):
+                kind, pts = own[k]
+                pts = pts[::-1] if rev else pts
+                out.append(Path(kind, pts, w, height, speed))
+                p = pts[-1]
     return out
-
-
-def part_geometry(region: Region) -> shapely.Geometry | None:
-    """The region as a prepared shapely geometry (for the travel check)."""
-    polys = [shapely.Polygon(to_mm(isl[0]), [to_mm(h) for h in isl[1:]]) for isl in islands(region)]
-    if not polys:
-        return None
-    geom = shapely.MultiPolygon(polys) if len(polys) > 1 else polys[0]
-    shapely.prepare(geom)
-    return geom
 
 
 def plan_layer(
@@ -128,13 +145,18 @@ def plan_layer(
     settings: Settings,
     head: Head,
     volume: np.ndarray,
+    covered: Region | None = None,
 ) -> LayerPlan:
     """One LayerPlan: paths, G-code, time and material (``head`` moves to the layer's end)."""
     start = (head.x or 0.0, head.y or 0.0)
-    paths = layer_paths(region, above, below, index, height, settings, start)
+    parts = part_geometry(region)
+    paths = layer_paths(region, above, below, index, height, settings, start, parts, covered)
     if paths:
         check_inside(np.concatenate([p.points for p in paths]), z, volume, index)
-    moves = write_layer(index, z, height, paths, settings, head, part_geometry(region))
+    part = shapely.MultiPolygon(parts) if parts else None
+    if part is not None:
+        shapely.prepare(part)
+    moves = write_layer(index, z, height, paths, settings, head, part)
     fa = np.pi * (settings["filament_diameter"] / 2) ** 2
     info = {
         "filament_length": moves.material / fa,
@@ -160,7 +182,8 @@ def _process(section: Section, technology: Any, settings: Settings) -> Section:
     for impl in reversed(hook.get_hookimpls()):
         if getattr(impl, "hookwrapper", False) or getattr(impl, "wrapper", False):
             continue
-        new = impl.function(section=section, technology=technology, settings=settings)
+        args = {"section": section, "technology": technology, "settings": settings}
+        new = impl.function(*(args[a] for a in impl.argnames))
         if new is not None:
             section = new
     return section
@@ -196,11 +219,30 @@ def plan_layers(
         return cache[k]
 
     head = Head()
+    window, last = Window(), None  # the sections of layers k - bottom .. k + top
     for k in todo:
         for old in [key for key in cache if key < k - bottom]:
             del cache[old]
+        if last is not None and k == last + 1:
+            window.pop()
+            window.push(region(k + top))
+        else:
+            window = Window()
+            for i in range(k - bottom, k + top + 1):
+                window.push(region(i))
+        last = k
         above = [region(k + i) for i in range(1, top + 1)]
         below = [region(k - i) for i in range(1, bottom + 1)]
+        covered = window.value() if top or bottom else None
         yield plan_layer(
-            k, slicer.top(k), slicer.height(k), region(k), above, below, settings, head, volume
+            k,
+            slicer.top(k),
+            slicer.height(k),
+            region(k),
+            above,
+            below,
+            settings,
+            head,
+            volume,
+            covered,
         )

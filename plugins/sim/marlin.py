@@ -156,6 +156,7 @@ class VirtualMarlin:
         self.wire_in: deque[str] = deque(maxlen=2000)  # last lines received, as sent
         self.wire_out: deque[str] = deque(maxlen=2000)  # last lines answered
         self._fired: set[tuple[str, int]] = set()
+        self._active = {name for name in _SPEC_FIELDS if getattr(self.faults, name)}
         self._rx = b""
         self._out: deque[tuple[float, bytes]] = deque()
         self._out_time = 0.0
@@ -263,8 +264,10 @@ class VirtualMarlin:
         self._execute(n, command)
 
     def _once(self, name: str, n: int) -> bool:
+        if name not in self._active:
+            return False
         spec = getattr(self.faults, name)
-        if (isinstance(spec, tuple) or spec) and _hits(spec, n) and (name, n) not in self._fired:
+        if _hits(spec, n) and (name, n) not in self._fired:
             self._fired.add((name, n))
             return True
         return False

@@ -1,0 +1,40 @@
+# LIPRO: a newcomer types `make demo`, then `make test` (see README.md).
+PYTHON ?= python3
+VENV ?= .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.lipro-installed
+MODEL ?= examples/impeller.p3d
+
+.PHONY: venv demo test lint bench clean
+
+## venv: create the virtual environment and install LIPRO with its dev tools
+venv: $(STAMP)
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	touch $@
+
+## demo: the main job on a bundled example: FFF G-code, then the sim plugin's previews
+demo: venv
+	mkdir -p out
+	$(BIN)/lipro run --tech fff $(MODEL) -o out/impeller.gcode
+	$(BIN)/lipro view $(MODEL) --z 10 --png out/impeller-z10.png
+	$(BIN)/lipro view $(MODEL) --sheet out/impeller-sheet.png
+	@echo "demo: wrote out/impeller.gcode, out/impeller-z10.png and out/impeller-sheet.png"
+
+## test: the whole test suite (pytest's "no tests collected", exit 5, counts as success)
+test: venv
+	@$(BIN)/python -m pytest -q; rc=$$?; \
+	if [ $$rc -eq 5 ]; then echo "pytest: no tests collected"; exit 0; fi; exit $$rc
+
+## lint: ruff
+lint: venv
+	$(BIN)/ruff check .
+
+## bench: every benchmark in bench/ (medians of several runs; not part of the tests)
+bench: venv
+	@for f in bench/*.py; do echo "== $$f"; $(BIN)/python $$f || exit 1; done
+
+clean:
+	rm -rf out build dist .pytest_cache .ruff_cache
