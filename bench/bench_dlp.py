@@ -3,7 +3,7 @@
 Model: examples/impeller.p3d scaled to fit both profiles (diameter 50 mm, height 24 mm, 480 layers
 of 0.05 mm). Prints medians over the layers (every 10th) and over ``--runs`` exports of:
 raster at 1920×1080 (generic-dlp) and 2560×1440 (prusa-sl1, binary and 4× anti-aliased),
-PNG encoding, and the SL1 export total.
+PNG encoding, and the SL1 export total (binary and 4× anti-aliased).
 
     python bench/bench_dlp.py [--runs 3] [--no-export]
 """
@@ -55,23 +55,34 @@ def main() -> None:
         sections = list(slicer.sections(range(0, len(slicer), 10)))
         raster = Rasterizer(s)
         images = [raster(sec) for sec in sections]
+        t = median_ms(slicer.section, range(5, len(slicer), 10))
         r = median_ms(raster, sections)
         p = median_ms(encode_png, images)
-        print(f"{label:18s} {len(slicer)} layers: raster {r:6.2f} ms/layer, png {p:6.2f} ms/layer")
+        print(
+            f"{label:18s} {len(slicer)} layers: raster {r:6.2f} ms/layer, png {p:6.2f} ms/layer"
+            f" (slicing, for comparison: {t:6.2f} ms/layer)"
+        )
     if args.no_export:
         return
     with tempfile.TemporaryDirectory() as tmp:
-        totals = []
-        for _ in range(args.runs):
-            t0 = time.perf_counter()
-            summary = runner.run(
-                IMPELLER, "dlp", PARAMS, "prusa-sl1", [], output=Path(tmp) / "impeller.sl1"
+        for overrides in (["antialias=1"], []):
+            totals = []
+            for _ in range(args.runs):
+                t0 = time.perf_counter()
+                summary = runner.run(
+                    IMPELLER,
+                    "dlp",
+                    PARAMS,
+                    "prusa-sl1",
+                    overrides,
+                    output=Path(tmp) / "impeller.sl1",
+                )
+                totals.append(time.perf_counter() - t0)
+            aa = overrides[0] if overrides else "antialias=4"
+            print(
+                f"SL1 export (prusa-sl1, {aa}, {summary['layers']} layers; load, slice, "
+                f"raster, PNG, zip): median {statistics.median(totals):.2f} s of {args.runs}"
             )
-            totals.append(time.perf_counter() - t0)
-        print(
-            f"SL1 export (prusa-sl1, aa=4, {summary['layers']} layers, load + slice + raster + "
-            f"PNG + zip): median {statistics.median(totals):.2f} s over {args.runs} runs"
-        )
 
 
 if __name__ == "__main__":

@@ -11,6 +11,7 @@ G-code, the median per layer, and the job's estimates.
 from __future__ import annotations
 
 import argparse
+import resource
 import statistics
 import sys
 import time
@@ -67,12 +68,14 @@ def main() -> None:
     ap.add_argument("--model", default=None, help="a .p3d or .stl instead of the stand-in")
     args = ap.parse_args()
     fff = plugins.technology("fff")
-    s = profiles.resolve(fff, args.profile, ["layer_height=0.1", "perimeters=5",
-                                             "infill_density=30"])
+    s = profiles.resolve(
+        fff, args.profile, ["layer_height=0.1", "perimeters=5", "infill_density=30"]
+    )
     model = load_model(args.model, s)
     n_tri = sum(len(c.mesh.faces) for c in model.components)
-    first, total, per_layer = [], [], []
+    first, total, per_layer, cpu = [], [], [], []
     for _ in range(args.runs):
+        c0 = time.process_time()
         t0 = time.perf_counter()
         times, lines, est, mat = [], 0, 0.0, 0.0
         a = t0
@@ -86,6 +89,7 @@ def main() -> None:
             est += plan.time
             mat += plan.material
         total.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
         per_layer.append(statistics.median(times))
     tracemalloc.start()
     for _ in fff.plan(model, s, layers=range(0, 60)):
@@ -95,11 +99,19 @@ def main() -> None:
     fa = np.pi * (s["filament_diameter"] / 2) ** 2
     print(f"model: {n_tri} triangles, {len(times)} layers, {lines} G-code lines")
     print(f"first layer G-code: {statistics.median(first) * 1e3:.0f} ms (median of {args.runs})")
-    print(f"full G-code:        {statistics.median(total):.2f} s")
+    print(
+        f"full G-code:        {statistics.median(total):.2f} s "
+        f"(CPU {statistics.median(cpu):.2f} s; wall time suffers on a busy machine)"
+    )
     print(f"per layer (median): {statistics.median(per_layer) * 1e3:.1f} ms")
-    print(f"python heap peak (60 layers, tracemalloc): {peak:.0f} MB")
-    print(f"estimate: {est / 60:.0f} min, {mat / fa / 1000:.2f} m of filament, "
-          f"{mat / 1000 * s['filament_density']:.1f} g")
+    print(
+        f"python heap peak (60 layers, tracemalloc): {peak:.0f} MB; "
+        f"process peak RSS {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB"
+    )
+    print(
+        f"estimate: {est / 60:.0f} min, {mat / fa / 1000:.2f} m of filament, "
+        f"{mat / 1000 * s['filament_density']:.1f} g"
+    )
 
 
 if __name__ == "__main__":

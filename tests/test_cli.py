@@ -50,6 +50,14 @@ def test_every_command_answers_help(capsys, command):
     assert out.startswith(f"usage: lipro{' ' + command if command else ''} ")
 
 
+def test_every_plugin_command_answers_help_too(capsys):
+    sub = next(a for a in cli.build_parser()._actions if a.dest == "command")
+    assert set(COMMANDS) <= set(sub.choices)
+    for name in sub.choices:
+        rc, out, _ = lipro(capsys, name, "--help")
+        assert rc == 0 and out.startswith(f"usage: lipro {name} "), name
+
+
 def test_version(capsys):
     assert lipro(capsys, "--version")[:2] == (0, "lipro 0.1.0\n")
 

@@ -4,13 +4,13 @@ import math
 
 import numpy as np
 import pytest
+from lipro_fff import estimate
 from meshes import box
 
 from lipro_core import plugins, profiles
 from lipro_core.errors import SettingsError
 from lipro_core.model import Component, Model
 from lipro_core.printer.gcode import parse
-from lipro_fff import estimate
 
 
 @pytest.fixture(scope="module")
@@ -81,7 +81,7 @@ def test_prologue_header_relative_extrusion_and_templates(fff, cube_job):
 
 def test_resume_prologue_homes_xy_only_and_sets_z(fff, cube_job):
     s, model, _ = cube_job
-    pro = fff.prologue(model, s, layers=range(10, 100))
+    pro = fff.resume_prologue(model, s, 10)
     codes = [ln for ln in pro if not ln.startswith(";")]
     assert "G28 X0 Y0" in codes and "G28" not in codes
     assert "G92 Z7.200 E0" in codes  # top of layer 10 (2.2 mm) + the 5 mm abort lift
@@ -100,9 +100,7 @@ def test_abort_makes_the_machine_safe(fff, cube_job):
 
 def test_travel_between_islands_retracts_and_hops(fff):
     s = profiles.resolve(fff, overrides=["z_hop=0.4", "retract_before_travel=50"])
-    model = Model(
-        (Component(box(50, 50, 0, 60, 60, 1)), Component(box(62, 50, 0, 72, 60, 1)))
-    )
+    model = Model((Component(box(50, 50, 0, 60, 60, 1)), Component(box(62, 50, 0, 72, 60, 1))))
     plan = next(iter(fff.plan(model, s, layers=range(2, 3))))
     g = list(plan.gcode)
     retracts = [i for i, ln in enumerate(g) if ln.startswith("G1 E-")]
@@ -124,3 +122,29 @@ def test_too_thick_layers_are_refused(fff):
     model = Model((Component(box(100, 100, 0, 110, 110, 2)),))
     with pytest.raises(SettingsError, match="layer_height"):
         next(iter(fff.plan(model, s)))
+
+
+def test_impeller_gcode_stays_inside_the_build_volume(fff):
+    from pathlib import Path
+
+    from lipro_core import model as model_mod
+    from lipro_core.printer.guard import Limits
+    from lipro_core.runner import place
+
+    path = Path(__file__).resolve().parents[1] / "examples" / "impeller.p3d"
+    s = profiles.resolve(fff, "ultimaker2go")
+    model = place(model_mod.load(str(path)), fff.build_volume(s))
+    n = fff.layer_count(model, s)
+    assert n == 399  # 0.2 mm first layer + 398 × 0.1 mm = 40 mm
+    plans = list(fff.plan(model, s, layers=range(0, n, 57)))
+    assert [p.index for p in plans] == list(range(0, n, 57))
+    lines = fff.prologue(model, s) + [ln for p in plans for ln in p.gcode] + fff.epilogue(model, s)
+    limits = Limits.from_settings(fff, s)
+    lo, hi = fff.build_volume(s)
+    for ln in lines:
+        limits.check(ln)
+        code, args = parse(ln)
+        if code in ("G0", "G1"):
+            xyz = [args.get(a) for a in "XYZ"]
+            assert all(v is None or lo[i] <= v <= hi[i] for i, v in enumerate(xyz)), ln
+    assert all(p.material > 0 and p.time > 0 for p in plans)

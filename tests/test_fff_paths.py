@@ -1,11 +1,10 @@
-"""fff geometry, checked exactly on hand-made regions: shells, infill spacing, zig-zags, thin parts."""
+"""fff geometry on hand-made regions: shells, infill spacing, zig-zags, thin parts."""
 
 import math
 
 import numpy as np
 import pytest
 import shapely
-
 from lipro_fff import flow
 from lipro_fff.clip import SCALE, area, to_mm, to_region
 from lipro_fff.infill import fill, scan

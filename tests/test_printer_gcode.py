@@ -68,4 +68,5 @@ def test_numbers_python_would_read_are_not_gcode_numbers(line):
 
 def test_inf_is_letters_not_a_number():
     code, p = parse("G1 Xinf")
-    assert code == "G1" and list(p) == ["X", "I", "N", "F"] and all(math.isnan(v) for v in p.values())
+    assert code == "G1" and list(p) == ["X", "I", "N", "F"]
+    assert all(math.isnan(v) for v in p.values())

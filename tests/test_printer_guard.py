@@ -70,8 +70,13 @@ def test_g92_before_homing_declares_position():
 
 
 @pytest.mark.parametrize(
-    "line, name", [("M104 S270", "max_nozzle_temperature 260"), ("M109 R261", "max_nozzle"),
-                   ("M140 S101", "max_bed_temperature 100"), ("M190 S120", "max_bed")]
+    "line, name",
+    [
+        ("M104 S270", "max_nozzle_temperature 260"),
+        ("M109 R261", "max_nozzle"),
+        ("M140 S101", "max_bed_temperature 100"),
+        ("M190 S120", "max_bed"),
+    ],
 )
 def test_hot_temperatures_refused(line, name):
     with pytest.raises(MachineError, match=name):
@@ -95,8 +100,15 @@ def test_checks_skipped_when_settings_absent():
 
 
 @pytest.mark.parametrize(
-    "line, msg", [("G1 X", "X has no number"), ("G20", "inch"), ("G1 X10 F0", "positive feed"),
-                  ("M104 S-5", "temperature >= 0"), ("G1 X1e999", "not a finite number")]
+    "line, msg",
+    [
+        ("G1 X", "X has no number"),
+        ("G20", "inch"),
+        ("G1 X10 F0", "positive feed"),
+        ("M104 S-5", "temperature >= 0"),
+        ("G1 X1e999", "not a finite number"),
+        ("M117 *** printing ***", "start of the checksum"),
+    ],
 )
 def test_malformed_lines_refused(line, msg):
     with pytest.raises(MachineError, match=msg):

@@ -364,3 +364,27 @@ def test_progress_on_a_terminal_shows_layer_rate_eta_and_lookahead(box):
     last = out.text.split("\r")[-2]
     assert last.startswith("layer 20 of 20  ") and "layers/s  ETA 0:00  0 planned ahead" in last
     assert out.text.endswith("\r\033[K")
+
+
+def test_the_gcode_sink_refuses_a_move_outside_the_build_volume(cube_stl, tmp_path):
+    from lipro_core.errors import MachineError
+
+    class Wild(BoxTechnology):
+        def epilogue(self, model, settings):
+            return ["G0 X500 Y10"]  # the bed is 100 mm wide
+
+    out = tmp_path / "wild.gcode"
+    with pytest.raises(MachineError, match="G0 X500 Y10"):
+        runner.run(cube_stl, Wild(), output=out)
+    assert not out.exists() and not list(tmp_path.glob("*.part"))
+
+
+def test_progress_is_quiet_unless_asked(monkeypatch):
+    import sys
+
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: False, raising=False)
+    assert type(runner.auto_progress()) is runner.Progress
+    assert type(runner.auto_progress(verbose=True)) is runner.LogProgress
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: True, raising=False)
+    assert type(runner.auto_progress()) is runner.TerminalProgress
+    assert type(runner.auto_progress(quiet=True)) is runner.Progress

@@ -257,3 +257,16 @@ def test_report_sink_refuses_layers_without_metrics(sim, tmp_path):
     sink.open([])
     with pytest.raises(dep.LiproError, match="--tech sim"):
         sink.write(LayerPlan(3, 0.6, 0.2))
+
+
+def test_a_dot_is_a_disc_and_a_teardrop_one_pass():
+    g = Grid.covering([0, 0, 4, 4], 0.01, 1.0)
+    dot = Path("infill", np.array([[2.0, 2.0]]), W, H, 40)
+    assert (deposit_counts([dot], g, "width") >= 1).sum() * g.pixel_area == pytest.approx(
+        math.pi * (W / 2) ** 2, rel=0.02
+    )
+    t = np.linspace(0.3, 2 * np.pi - 0.3, 60)
+    tip = [[3 + 2 / math.cos(0.3), 0.0]]  # where the tangents at ±0.3 rad meet: one sharp turn
+    tear = np.vstack([tip, np.c_[3 + 2 * np.cos(t), 2 * np.sin(t)]])
+    parts, wrap = strokes(tear, closed=True)
+    assert len(parts) == 1 and not wrap and np.array_equal(parts[0][0], parts[0][-1])

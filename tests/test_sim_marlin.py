@@ -2,10 +2,10 @@
 
 import pytest
 import serial
+from lipro_sim.marlin import Faults, VirtualMarlin, VirtualPort, open_sim_port
 
 from lipro_core.errors import SettingsError
 from lipro_core.printer.gcode import frame
-from lipro_sim.marlin import Faults, VirtualMarlin, VirtualPort, open_sim_port
 
 
 def connect(faults=None, **kw):
@@ -40,9 +40,15 @@ def test_wrong_line_number_requests_resend():
     port = connect()
     talk(port, frame(1, "G28"))
     assert talk(port, frame(3, "G1 X1")) == [
-        "Error:Line Number is not Last Line Number+1, Last Line: 1", "Resend: 2", "ok"]
+        "Error:Line Number is not Last Line Number+1, Last Line: 1",
+        "Resend: 2",
+        "ok",
+    ]
     assert talk(port, frame(1, "G28")) == [  # an old line again is refused too
-        "Error:Line Number is not Last Line Number+1, Last Line: 1", "Resend: 2", "ok"]
+        "Error:Line Number is not Last Line Number+1, Last Line: 1",
+        "Resend: 2",
+        "ok",
+    ]
     assert port.printer.job_log() == ["G28"]
 
 
@@ -51,10 +57,16 @@ def test_bad_checksum_requests_resend():
     good = frame(1, "G1 X1")
     bad = good[: good.index("*") + 1] + str((int(good.split("*")[1]) + 1) % 256)
     assert talk(port, bad) == ["Error:checksum mismatch, Last Line: 0", "Resend: 1", "ok"]
-    assert talk(port, "N1 G1 X1") == ["Error:No Checksum with line number, Last Line: 0",
-                                      "Resend: 1", "ok"]
-    assert talk(port, "G1 X1*99") == ["Error:No Line Number with checksum, Last Line: 0",
-                                      "Resend: 1", "ok"]
+    assert talk(port, "N1 G1 X1") == [
+        "Error:No Checksum with line number, Last Line: 0",
+        "Resend: 1",
+        "ok",
+    ]
+    assert talk(port, "G1 X1*99") == [
+        "Error:No Line Number with checksum, Last Line: 0",
+        "Resend: 1",
+        "ok",
+    ]
     assert talk(port, good) == ["ok"]
     assert port.printer.job_log() == ["G1 X1"]
 
@@ -109,11 +121,26 @@ def test_m400_and_unknown_commands():
 
 def test_machine_state_follows_modes():
     port = connect()
-    n = 0
-    for cmd in ["G28", "G1 X10 Y10 Z0.2 F6000", "M83", "G1 X20 E1.5", "G1 X30 E-0.5",
-                "G91", "G1 Z1", "G90", "G92 X0", "G1 X5", "M82", "G92 E0", "G1 E2",
-                "M106 S128", "M84"]:
-        n += 1
+    for n, cmd in enumerate(
+        [
+            "G28",
+            "G1 X10 Y10 Z0.2 F6000",
+            "M83",
+            "G1 X20 E1.5",
+            "G1 X30 E-0.5",
+            "G91",
+            "G1 Z1",
+            "G90",
+            "G92 X0",
+            "G1 X5",
+            "M82",
+            "G92 E0",
+            "G1 E2",
+            "M106 S128",
+            "M84",
+        ],
+        start=1,
+    ):
         assert talk(port, frame(n, cmd)) == ["ok"]
     s = port.printer.state
     assert (s.x, s.y, s.z, s.e) == (5.0, 10.0, 1.2, 2.0)
@@ -128,7 +155,11 @@ def test_machine_state_follows_modes():
 def test_fault_checksum_error_fires_once():
     port = connect(checksum_error=(2,))
     assert talk(port, frame(1, "G1 X1"), frame(2, "G1 X2")) == [
-        "ok", "Error:checksum mismatch, Last Line: 1", "Resend: 2", "ok"]
+        "ok",
+        "Error:checksum mismatch, Last Line: 1",
+        "Resend: 2",
+        "ok",
+    ]
     assert talk(port, frame(2, "G1 X2")) == ["ok"]
     assert port.printer.job_log() == ["G1 X1", "G1 X2"]
 
@@ -146,7 +177,9 @@ def test_fault_resend_without_ok():
 def test_firmware_without_ok_after_resend():
     port = connect(ok_after_resend=False)
     assert talk(port, frame(2, "G1 X1")) == [
-        "Error:Line Number is not Last Line Number+1, Last Line: 0", "Resend: 1"]
+        "Error:Line Number is not Last Line Number+1, Last Line: 0",
+        "Resend: 1",
+    ]
 
 
 def test_fault_double_resend():
@@ -163,7 +196,9 @@ def test_fault_lost_ok_executes_silently():
 def test_fault_missing_line_number_error_without_resend():
     port = connect(no_line_number=(1,))
     assert talk(port, frame(1, "G1 X1")) == [
-        "Error:No Line Number with checksum, Last Line: 0", "ok"]
+        "Error:No Line Number with checksum, Last Line: 0",
+        "ok",
+    ]
     assert port.printer.job_log() == []
 
 
@@ -187,8 +222,10 @@ def test_fault_garbage_line():
 def test_fault_fatal_halts():
     port = connect(fatal=(2,))
     assert talk(port, frame(1, "M104 S200"), frame(2, "G1 X1")) == [
-        "ok", "Error:Thermal Runaway, system stopped! Heater_ID: 0",
-        "Error:Printer halted. kill() called!"]
+        "ok",
+        "Error:Thermal Runaway, system stopped! Heater_ID: 0",
+        "Error:Printer halted. kill() called!",
+    ]
     assert port.printer.state.nozzle_target == 0.0
 
 
@@ -210,8 +247,11 @@ def test_fault_short_writes():
 
 
 def test_faults_from_url_query():
-    port = open_sim_port("sim:?checksum_error=120&resend_every=300&lost_ok=500,900&busy=800"
-                         "&busy_interval=0.5&ok_after_resend=false&fatal_message=MAXTEMP", {})
+    port = open_sim_port(
+        "sim:?checksum_error=120&resend_every=300&lost_ok=500,900&busy=800"
+        "&busy_interval=0.5&ok_after_resend=false&fatal_message=MAXTEMP",
+        {},
+    )
     f = port.printer.faults
     assert (f.checksum_error, f.resend_every, f.lost_ok, f.busy) == (120, 300, (500, 900), 800)
     assert f.busy_interval == 0.5 and f.ok_after_resend is False and f.fatal_message == "MAXTEMP"

@@ -8,10 +8,10 @@ import time
 
 import pytest
 import serial
+from lipro_sim.marlin import Faults, PtyServer, VirtualMarlin
 
 from lipro_core.errors import MachineError
 from lipro_core.printer import LineSender, frame
-from lipro_sim.marlin import Faults, PtyServer, VirtualMarlin
 
 pytestmark = pytest.mark.skipif(not hasattr(os, "openpty"), reason="needs a pseudo-terminal")
 
@@ -66,12 +66,25 @@ def test_pty_disconnect_is_a_machine_error(server):
 
 def test_sim_printer_command_prints_the_path_and_stops_on_ctrl_c(tmp_path):
     log = tmp_path / "executed.txt"
-    code = ("import argparse, sys; from lipro_sim import marlin; p = argparse.ArgumentParser(); "
-            "marlin.add_command(p.add_subparsers()); a = p.parse_args(sys.argv[1:]); "
-            "sys.exit(a.func(a))")
-    proc = subprocess.Popen([sys.executable, "-c", code, "sim-printer", "--faults",
-                             "checksum_error=2", "--log", str(log)],
-                            stdout=subprocess.PIPE, text=True)
+    code = (
+        "import argparse, sys; from lipro_sim import marlin; p = argparse.ArgumentParser(); "
+        "marlin.add_command(p.add_subparsers()); a = p.parse_args(sys.argv[1:]); "
+        "sys.exit(a.func(a))"
+    )
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            code,
+            "sim-printer",
+            "--faults",
+            "checksum_error=2",
+            "--log",
+            str(log),
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     try:
         path = proc.stdout.readline().strip()
         assert path.startswith("/dev/")

@@ -93,13 +93,14 @@ def test_dlp_bitmap_keeps_pixels_and_reduces_by_whole_factors():
     bitmap = np.zeros((100, 200), np.uint8)
     bitmap[20:40, 50:150] = 255
     img = render_bitmap(bitmap, 0.05, index=1, z=0.1)
-    x0, y0 = MARGIN, CAPTION_H + MARGIN
+    assert img.info["body_top"] == CAPTION_H + 18  # the caption wraps to a second line
+    x0, y0 = MARGIN, img.info["body_top"] + MARGIN
     assert img.getpixel((x0 + 50, y0 + 20)) == (255, 255, 255)
     assert img.getpixel((x0 + 49, y0 + 20)) == (0, 0, 0)
     assert img.getpixel((x0 + 150, y0 + 39)) == (0, 0, 0)
     big = render_bitmap(np.full((1080, 1920), 255, np.uint8), 0.05, max_size=1000)
     assert big.width == 960 + 2 * MARGIN  # reduced by 2
-    assert big.getpixel((MARGIN + 5, CAPTION_H + MARGIN + 5)) == (255, 255, 255)
+    assert big.getpixel((MARGIN + 5, big.info["body_top"] + MARGIN + 5)) == (255, 255, 255)
 
 
 def test_legend_wraps_to_the_picture_width():
@@ -117,7 +118,7 @@ def test_deposition_map_paints_each_raster_pixel():
     from lipro_sim.deposition import deposition_metrics
 
     m = deposition_metrics(sec, paths, 0.025)
-    rgb = np.asarray(img)[CAPTION_H : img.height - 50]  # the body: no caption, no legend row
+    rgb = np.asarray(img)[img.info["body_top"] : img.height - 50]  # no caption, no legend
     colours = dict(preview.MAP_COLOURS)
     red = np.all(rgb == colours["uncovered"], axis=-1).sum()
     assert red * 0.025**2 == pytest.approx(m["uncovered_mm2"])

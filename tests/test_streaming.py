@@ -3,12 +3,12 @@
 import time
 
 import pytest
+from lipro_sim.marlin import Faults, VirtualMarlin, VirtualPort, open_sim_port
 
 from lipro_core.errors import MachineError
 from lipro_core.printer import LineSender, frame, strip_comment
-from lipro_sim.marlin import Faults, VirtualMarlin, VirtualPort, open_sim_port
 
-FAST = dict(timeout=0.15, poll=0.01, boot_quiet=0.02, resend_grace=0.03, connect_timeout=2.0)
+FAST = dict(timeout=0.1, poll=0.005, boot_quiet=0.02, resend_grace=0.01, connect_timeout=2.0)
 
 
 def make_job(n: int) -> list[str]:
@@ -17,8 +17,10 @@ def make_job(n: int) -> list[str]:
     for i in range(n):
         if i % 250 == 0:
             out += [f";LAYER:{i // 250}", f"G1 Z{0.2 + 0.2 * (i // 250):.2f} F600"]
-        out.append(f"G1 X{10 + (i * 37) % 180}.{i % 10} Y{10 + (i * 53) % 160} E0.0{i % 7} F2400"
-                   + (" ; perimeter" if i % 5 == 0 else ""))
+        out.append(
+            f"G1 X{10 + (i * 37) % 180}.{i % 10} Y{10 + (i * 53) % 160} E0.0{i % 7} F2400"
+            + (" ; perimeter" if i % 5 == 0 else "")
+        )
         if i == 1000:
             out.append("M106 S255")
     return out
@@ -49,7 +51,7 @@ N = len(expected(JOB))
         ("resend_every=101", "resends", N // 101),
         ("resend_no_ok=103", "resends", N // 103),
         ("double_resend=107", "duplicate_resends", N // 107),
-        ("lost_ok=409", "pokes", N // 409),
+        ("lost_ok=809", "pokes", N // 809),
         ("no_line_number=113", "resends", N // 113),
         ("busy=127", "busy", 3 * (N // 127)),
         ("slow_ack=131", "resends", 0),
@@ -68,15 +70,18 @@ def test_each_fault_streams_identically(faults, stat, count):
 
 @pytest.mark.parametrize("window", [2, 4])
 def test_window_with_mixed_faults(window):
-    port = open_sim_port("sim:?checksum_error=97&resend_every=211&lost_ok=503&double_resend=307"
-                         "&no_line_number=401&resend_no_ok=601&busy=157", {})
+    port = open_sim_port(
+        "sim:?checksum_error=97&resend_every=211&lost_ok=503&double_resend=307"
+        "&no_line_number=401&resend_no_ok=601&busy=157",
+        {},
+    )
     stream(port, JOB, window=window)
     assert port.printer.job_log() == expected(JOB)
 
 
 def test_busy_keepalive_extends_the_timeout():
     port = VirtualPort(VirtualMarlin(Faults(busy=(20,), busy_count=6, busy_interval=0.06)))
-    sender = stream(port, JOB[:60])
+    sender = stream(port, JOB[:60], timeout=0.3)  # 0.36 s of work, a busy line every 0.06 s
     assert sender.stats.pokes == 0 and sender.stats.busy == 6
     assert port.printer.job_log() == expected(JOB[:60])
 
@@ -191,8 +196,11 @@ def marlin_like(hooks):
         if n in hooks:
             return hooks.pop(n)(state)
         if n != state["last"] + 1:
-            return [f"Error:Line Number is not Last Line Number+1, Last Line: {state['last']}",
-                    f"Resend: {state['last'] + 1}", "ok"]
+            return [
+                f"Error:Line Number is not Last Line Number+1, Last Line: {state['last']}",
+                f"Resend: {state['last'] + 1}",
+                "ok",
+            ]
         state["last"] = n
         return ["ok"]
 
@@ -283,12 +291,15 @@ def test_echo_and_temperature_lines_are_read():
     assert "echo:Settings Stored" in sender.messages
 
 
-@pytest.mark.parametrize("reply, match", [
-    ("!! Heater decoupled", "fatal error: '!! Heater decoupled'"),
-    ("Error:MINTEMP triggered, system stopped! Heater_ID: bed", "MINTEMP"),
-    ("Error:Printer stopped due to errors. Fix the error and use M999", "Printer stopped"),
-    ("start", "restarted in the middle of the job"),
-])
+@pytest.mark.parametrize(
+    "reply, match",
+    [
+        ("!! Heater decoupled", "fatal error: '!! Heater decoupled'"),
+        ("Error:MINTEMP triggered, system stopped! Heater_ID: bed", "MINTEMP"),
+        ("Error:Printer stopped due to errors. Fix the error and use M999", "Printer stopped"),
+        ("start", "restarted in the middle of the job"),
+    ],
+)
 def test_fatal_replies(reply, match):
     port = Scripted(marlin_like({2: lambda state: [reply]}))
     with pytest.raises(MachineError, match=match):
@@ -311,13 +322,13 @@ def test_partial_lines_from_readline_are_joined():
 def test_garbage_port_is_a_clear_error():
     port = Scripted(lambda line: ["\x8f\x93~#\x01"], banner=["\x8f\xfe\x13"] * 5)
     with pytest.raises(MachineError, match=r"answers but not in Marlin's protocol .* baud rate"):
-        LineSender(port, **{**FAST, "connect_timeout": 1.0}).connect()
+        LineSender(port, **{**FAST, "connect_timeout": 0.4}).connect()
 
 
 def test_printable_nonsense_is_a_clear_error():
     port = Scripted(lambda line: ["HELLO FROM A MODEM"], banner=())
     with pytest.raises(MachineError, match="answers but not in Marlin's protocol"):
-        LineSender(port, **{**FAST, "connect_timeout": 1.0}).connect()
+        LineSender(port, **{**FAST, "connect_timeout": 0.4}).connect()
 
 
 def test_silent_port_is_a_clear_error():

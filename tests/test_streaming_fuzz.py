@@ -4,25 +4,51 @@ import threading
 
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from lipro_sim.marlin import open_sim_port
 
 from lipro_core.errors import MachineError
 from lipro_core.printer import LineSender, strip_comment
-from lipro_sim.marlin import open_sim_port
 
-FAST = dict(timeout=0.02, poll=0.002, boot_quiet=0.005, resend_grace=0.005, connect_timeout=0.3,
-            max_pokes=2, long_timeout=0.05, max_noise=20)
+FAST = dict(
+    timeout=0.02,
+    poll=0.002,
+    boot_quiet=0.005,
+    resend_grace=0.005,
+    connect_timeout=0.3,
+    max_pokes=2,
+    long_timeout=0.05,
+    max_noise=20,
+)
 
-PROTOCOL = st.sampled_from([
-    "ok", "ok T:20.0 /0.0 B:20.0 /0.0 @:0 B@:0", "ok N5 P15 B3", "wait", "echo:busy: processing",
-    "busy: processing", "echo:Unknown command", "start", "!!", "Error:Printer halted. kill() called!",
-    "Error:checksum mismatch, Last Line: 3", "Error:No Line Number with checksum", "T:200 /200",
-    "", "Resend:", "Error:", "ok ok", "Resend: 1 ok",
-])
+PROTOCOL = st.sampled_from(
+    [
+        "ok",
+        "ok T:20.0 /0.0 B:20.0 /0.0 @:0 B@:0",
+        "ok N5 P15 B3",
+        "wait",
+        "echo:busy: processing",
+        "busy: processing",
+        "echo:Unknown command",
+        "start",
+        "!!",
+        "Error:Printer halted. kill() called!",
+        "Error:checksum mismatch, Last Line: 3",
+        "Error:No Line Number with checksum",
+        "T:200 /200",
+        "",
+        "Resend:",
+        "Error:",
+        "ok ok",
+        "Resend: 1 ok",
+    ]
+)
 REPLY = st.one_of(
     PROTOCOL,
     st.integers(-3, 60).map(lambda k: f"Resend: {k}"),
     st.integers(0, 60).map(lambda k: f"rs N{k}"),
-    st.integers(-2, 60).map(lambda k: f"Error:Line Number is not Last Line Number+1, Last Line: {k}"),
+    st.integers(-2, 60).map(
+        lambda k: f"Error:Line Number is not Last Line Number+1, Last Line: {k}"
+    ),
     st.text(max_size=30),
     st.binary(max_size=30).map(lambda b: b.decode("latin-1")),
 )
@@ -104,9 +130,11 @@ JOB = [f"G1 X{i} Y{i % 7}" for i in range(1, 41)]
 
 
 @settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(script=st.lists(st.lists(REPLY, max_size=4), max_size=30),
-       tail=st.sampled_from(["marlin", "silent"]),
-       window=st.sampled_from([1, 2, 4]))
+@given(
+    script=st.lists(st.lists(REPLY, max_size=4), max_size=30),
+    tail=st.sampled_from(["marlin", "silent"]),
+    window=st.sampled_from([1, 2, 4]),
+)
 def test_sender_survives_any_replies(script, tail, window):
     port = Fuzzed([["ok"]] + script, tail)  # the first answer completes the handshake
 
@@ -132,7 +160,8 @@ def test_sender_survives_any_replies(script, tail, window):
 
 COMMAND = st.text(
     alphabet=st.characters(min_codepoint=32, max_codepoint=126, blacklist_characters="*;()"),
-    min_size=1, max_size=40,
+    min_size=1,
+    max_size=40,
 ).map(lambda s: "G1 " + s)
 
 

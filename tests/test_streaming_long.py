@@ -1,12 +1,14 @@
 """A long run: >100,000 lines to the virtual printer with a fault every few hundred lines."""
 
 import pytest
-
-from lipro_core.printer import LineSender, strip_comment
 from lipro_sim.marlin import open_sim_port
 
-FAULTS = ("checksum_error=397&resend_every=1201&resend_no_ok=2003&double_resend=1601"
-          "&lost_ok=2999&no_line_number=1409&busy=907&slow_ack=1303&garbage=3001")
+from lipro_core.printer import LineSender, strip_comment
+
+FAULTS = (
+    "checksum_error=397&resend_every=1201&resend_no_ok=2003&double_resend=1601"
+    "&lost_ok=2999&no_line_number=1409&busy=907&slow_ack=1303&garbage=3001"
+)
 
 
 def job(layers: int, per_layer: int):

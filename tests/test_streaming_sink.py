@@ -4,12 +4,12 @@ import logging
 
 import numpy as np
 import pytest
+from lipro_sim import marlin
 
 from lipro_core.errors import MachineError
 from lipro_core.printer import PrinterSink, emergency_stop, open_port, strip_comment
 from lipro_core.technology import Technology
 from lipro_core.toolpath import LayerPlan
-from lipro_sim import marlin
 
 SETTINGS = {"max_nozzle_temperature": 260.0, "max_bed_temperature": 100.0, "max_speed": 200.0}
 PROLOGUE = ["M140 S60", "M104 S200", "G28", "M190 S60", "M109 S200", "G92 E0", "M83"]
@@ -36,8 +36,10 @@ def layers(n=20, per_layer=150):
     for k in range(n):
         z = 0.2 * (k + 1)
         lines = [f";LAYER:{k}", f"G1 Z{z:.2f} F600"]
-        lines += [f"G1 X{20 + (i * 13) % 160} Y{20 + (i * 29) % 160} E0.05 F3000"
-                  for i in range(per_layer)]
+        lines += [
+            f"G1 X{20 + (i * 13) % 160} Y{20 + (i * 29) % 160} E0.05 F3000"
+            for i in range(per_layer)
+        ]
         yield LayerPlan(index=k, z=z, height=0.2, gcode=tuple(lines))
 
 
@@ -75,8 +77,12 @@ def test_bad_start_gcode_is_refused_before_the_port_opens():
 
 def test_bad_layer_is_refused_before_any_of_its_lines_is_sent():
     plans = list(layers(3, 20))
-    bad = LayerPlan(index=3, z=0.8, height=0.2,
-                    gcode=("G1 Z0.8", "G1 X50 Y50 E1", "G1 X250 Y50 E1", "G1 X60 Y60"))
+    bad = LayerPlan(
+        index=3,
+        z=0.8,
+        height=0.2,
+        gcode=("G1 Z0.8", "G1 X50 Y50 E1", "G1 X250 Y50 E1", "G1 X60 Y60"),
+    )
     sink = FastSink("sim", Dummy(), SETTINGS, model=None)
     sink.open(list(PROLOGUE))
     for p in plans:
@@ -106,7 +112,7 @@ def test_abort_makes_the_printer_safe_and_reports_the_resume_point(caplog):
     with caplog.at_level(logging.WARNING, logger="lipro.printer"):
         summary = sink.abort("Ctrl-C")
     printer = marlin.last_printer()
-    assert [c for _, c in printer.log][-len(ABORT):] == ABORT
+    assert [c for _, c in printer.log][-len(ABORT) :] == ABORT
     assert printer.state.nozzle_target == 0.0 and printer.state.bed_target == 0.0
     assert printer.state.z == pytest.approx(11.0)  # layer 4 top (1.0) + 10 mm lift
     assert summary["safe"] and summary["resume_from"] == 5
@@ -148,7 +154,7 @@ def test_ctrl_c_in_the_middle_of_a_layer_then_abort():
     summary = sink.abort("Ctrl-C")
     printer = marlin.last_printer()
     assert summary["safe"] and summary["resume_from"] == 2
-    assert [c for _, c in printer.log][-len(ABORT):] == ABORT
+    assert [c for _, c in printer.log][-len(ABORT) :] == ABORT
     done = printer.job_log()
     assert done[: len(commands(PROLOGUE))] == commands(PROLOGUE)
 
@@ -163,7 +169,9 @@ def test_missing_port_is_one_clear_sentence():
     with pytest.raises(MachineError) as info:
         open_port("/dev/ttyLIPRO-none", {"baudrate": 250000})
     message = str(info.value)
-    assert message.startswith("cannot open the printer port '/dev/ttyLIPRO-none': it does not exist")
+    assert message.startswith(
+        "cannot open the printer port '/dev/ttyLIPRO-none': it does not exist"
+    )
     assert message.endswith("`python -m serial.tools.list_ports`") and "\n" not in message
 
 
@@ -171,3 +179,33 @@ def test_sink_reports_a_missing_port():
     sink = FastSink("/dev/ttyLIPRO-none", Dummy(), SETTINGS, model=None)
     with pytest.raises(MachineError, match="does not exist"):
         sink.open(list(PROLOGUE))
+
+
+def test_a_printer_that_never_answers_gets_no_abort_commands(monkeypatch):
+    class Mute:
+        timeout = 0.01
+        written = []
+
+        def write(self, data):
+            self.written.append(bytes(data))
+            return len(data)
+
+        def readline(self):
+            return b""
+
+        def close(self):
+            pass
+
+    mute = Mute()
+    monkeypatch.setattr("lipro_core.printer.sink.open_port", lambda url, settings: mute)
+
+    class MuteSink(FastSink):
+        sender_options = {**FastSink.sender_options, "connect_timeout": 0.3}
+
+    sink = MuteSink("/dev/ttyACM0", Dummy(), SETTINGS, model=None)
+    with pytest.raises(MachineError, match="no answer from a printer on /dev/ttyACM0"):
+        sink.open(list(PROLOGUE))
+    before = len(mute.written)
+    summary = sink.abort("no printer")
+    assert len(mute.written) == before and not summary["safe"]
+    assert all(w.startswith(b"N0 M110 N0*125") for w in mute.written)

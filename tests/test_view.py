@@ -118,10 +118,11 @@ def test_dlp_layers_show_their_bitmap():
     tech = FakeDLP()
     src = LayerSource(tech, tech.settings.resolve(), None, 4, "part.p3d")
     img = src.picture(2, 400)
-    from lipro_sim.preview import CAPTION_H, MARGIN
+    from lipro_sim.preview import MARGIN
 
-    assert img.getpixel((MARGIN + 10, CAPTION_H + MARGIN + 21)) == (255, 255, 255)
-    assert img.getpixel((MARGIN + 10, CAPTION_H + MARGIN + 22)) == (0, 0, 0)
+    top = img.info["body_top"] + MARGIN
+    assert img.getpixel((MARGIN + 10, top + 21)) == (255, 255, 255)
+    assert img.getpixel((MARGIN + 10, top + 22)) == (0, 0, 0)
 
 
 def parse(argv):
@@ -225,3 +226,9 @@ def test_lipro_view_window_steps_on_a_real_model(cube_stl, monkeypatch):
     monkeypatch.setattr(Viewer, "run", lambda self, run=Viewer.run: shown.extend(run(self)))
     assert main(["view", cube_stl, "--z", "5"]) == 0
     assert shown == [24, 34, 99, 98]  # z = 5 mm is layer 24 (0.2 mm layers); 100 layers
+
+
+def test_no_display_is_one_clear_error(source, monkeypatch):
+    monkeypatch.setenv("SDL_VIDEODRIVER", "no-such-driver")
+    with pytest.raises(LiproError, match="cannot open a viewer window .*--png FILE"):
+        Viewer(source).open()

@@ -11,5 +11,15 @@ from lipro_core.printer.port import emergency_stop, open_port
 from lipro_core.printer.sender import LineSender, SenderStats
 from lipro_core.printer.sink import PrinterSink
 
-__all__ = ["LineSender", "Limits", "PrinterSink", "SenderStats", "checksum", "emergency_stop",
-           "frame", "open_port", "parse", "strip_comment"]
+__all__ = [
+    "LineSender",
+    "Limits",
+    "PrinterSink",
+    "SenderStats",
+    "checksum",
+    "emergency_stop",
+    "frame",
+    "open_port",
+    "parse",
+    "strip_comment",
+]

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from lipro_core.errors import MachineError
-from lipro_core.printer.gcode import parse
+from lipro_core.printer.gcode import parse, strip_comment
 
 AXES = ("X", "Y", "Z")
 MOVES = frozenset({"G0", "G1", "G2", "G3"})
@@ -62,6 +62,10 @@ class Limits:
         if not code:
             return
         at = f"{where}: " if where else ""
+        if "*" in strip_comment(line):
+            raise MachineError(
+                f"{at}refused {line.strip()!r}: Marlin reads '*' as the start of the checksum"
+            )
         for letter, value in p.items():
             if not math.isnan(value) and not math.isfinite(value):
                 raise MachineError(f"{at}refused {line.strip()!r}: {letter} is not a finite number")

@@ -35,11 +35,15 @@ def open_port(url: str, settings: Mapping[str, Any] | None = None) -> Any:
 def _explain(url: str, error: Exception) -> str:
     text = str(error)
     if "://" not in url and not os.path.exists(url):
-        return (f"cannot open the printer port {url!r}: it does not exist; plug the printer in "
-                "and list the ports with `python -m serial.tools.list_ports`")
+        return (
+            f"cannot open the printer port {url!r}: it does not exist; plug the printer in "
+            "and list the ports with `python -m serial.tools.list_ports`"
+        )
     if "ermission" in text:
-        return (f"cannot open the printer port {url!r}: permission denied; add yourself to the "
-                "dialout group (`sudo usermod -aG dialout $USER`, then log in again)")
+        return (
+            f"cannot open the printer port {url!r}: permission denied; add yourself to the "
+            "dialout group (`sudo usermod -aG dialout $USER`, then log in again)"
+        )
     return f"cannot open the printer port {url!r}: {text}"
 
 

@@ -8,8 +8,9 @@ count only paces the sending (``window`` lines in flight) and says when all is d
 
 Handled as Marlin and OctoPrint do: duplicate resend requests for lines already being
 resent are ignored; a request for the next line not sent yet means nothing is missing; a
-request beyond that stops the job (a resync could lose or repeat lines); an ``Error:`` about checksums or line numbers
-with no ``Resend`` after it is recovered by resending from ``Last Line + 1``; ``busy:``
+request beyond that stops the job (a resync could lose or repeat lines); an ``Error:`` about
+checksums or line numbers with no ``Resend`` after it is recovered by resending from
+``Last Line + 1``; ``busy:``
 extends the timeout; ``wait`` (idle printer) releases lines whose ``ok`` was lost; a
 silence longer than ``timeout`` pokes with an unnumbered M105 (not while G28, G29, M109,
 M190, M400... run; they get ``long_timeout``) and gives up after ``max_pokes`` silent pokes.
@@ -29,18 +30,22 @@ from lipro_core.errors import MachineError
 from lipro_core.printer.gcode import frame, strip_comment
 
 #: Commands that may legitimately take minutes before their ``ok``.
-LONG_RUNNING = frozenset({"G4", "G28", "G29", "G33", "G34", "M109", "M190", "M191", "M303",
-                          "M400", "M600", "M1", "M0"})
+LONG_RUNNING = frozenset(
+    {"G4", "G28", "G29", "G33", "G34", "M109", "M190", "M191", "M303", "M400", "M600", "M1", "M0"}
+)
 
 _RESEND = re.compile(r"^(?:resend|rs)\s*:?\s*n?:?\s*(\d+)", re.IGNORECASE)
 _LAST_LINE = re.compile(r"last\s*line\s*:?\s*(\d+)", re.IGNORECASE)
-_COMM_ERROR = re.compile(r"checksum|line\s*number|last\s*line|expected\s*line|format error",
-                         re.IGNORECASE)
-_FATAL = re.compile(r"halted|kill|mintemp|maxtemp|thermal|runaway|heating failed|stopped",
-                    re.IGNORECASE)
+_COMM_ERROR = re.compile(
+    r"checksum|line\s*number|last\s*line|expected\s*line|format error", re.IGNORECASE
+)
+_FATAL = re.compile(
+    r"halted|kill|mintemp|maxtemp|thermal|runaway|heating failed|stopped", re.IGNORECASE
+)
 _TEMP = re.compile(r"(?<![A-Za-z@])([TBC]\d?)\s*:\s*(-?\d+(?:\.\d+)?)(?:\s*/\s*(-?\d+(?:\.\d+)?))?")
-_KNOWN = re.compile(r"(?:echo|error|resend|rs|busy|wait|start|marlin|//|!!|\s*T\d?:)",
-                    re.IGNORECASE)
+_KNOWN = re.compile(
+    r"(?:echo|error|resend|rs|busy|wait|start|marlin|//|!!|\s*T\d?:)", re.IGNORECASE
+)
 _BANNED = re.compile(r"[\x00-\x08\x0b-\x1f\x7f\ufffd]")
 
 
@@ -75,11 +80,23 @@ class LineSender:
     None detects it per request (an ``ok`` within ``resend_grace`` seconds belongs to it).
     """
 
-    def __init__(self, port: Any, *, window: int = 1, timeout: float = 10.0,
-                 long_timeout: float = 900.0, max_pokes: int = 3, poll: float = 0.05,
-                 history: int = 5000, ok_after_resend: bool | None = None,
-                 resend_grace: float = 0.25, connect_timeout: float = 8.0,
-                 boot_quiet: float = 0.5, max_noise: int = 100, name: str = "printer"):
+    def __init__(
+        self,
+        port: Any,
+        *,
+        window: int = 1,
+        timeout: float = 10.0,
+        long_timeout: float = 900.0,
+        max_pokes: int = 3,
+        poll: float = 0.05,
+        history: int = 5000,
+        ok_after_resend: bool | None = None,
+        resend_grace: float = 0.25,
+        connect_timeout: float = 8.0,
+        boot_quiet: float = 0.5,
+        max_noise: int = 100,
+        name: str = "printer",
+    ):
         if window < 1:
             raise ValueError("window must be >= 1")
         self.port = port
@@ -229,8 +246,13 @@ class LineSender:
         self.confirmed = 0
 
     def _idle(self) -> bool:
-        return (self._pos >= self._next and not self._inflight and self._swallow_until is None
-                and self._error_target is None and not self._pokes)
+        return (
+            self._pos >= self._next
+            and not self._inflight
+            and self._swallow_until is None
+            and self._error_target is None
+            and not self._pokes
+        )
 
     def _check_alive(self) -> None:
         if self._dead:
@@ -255,17 +277,24 @@ class LineSender:
             self._check_clock()
 
     def _can_transmit(self) -> bool:
-        return (self._pos < self._next and len(self._inflight) < self.window
-                and self._swallow_until is None and self._error_target is None
-                and not self._pokes and not self._input_pending())
+        return (
+            self._pos < self._next
+            and len(self._inflight) < self.window
+            and self._swallow_until is None
+            and self._error_target is None
+            and not self._pokes
+            and not self._input_pending()
+        )
 
     def _transmit(self) -> None:
         while self._can_transmit():
             n = self._pos
             text = self._history.get(n)
             if text is None:
-                self._fail(f"the printer asked for line {n} again, which is no longer in the "
-                           f"{self.history_size}-line history; the job cannot continue safely")
+                self._fail(
+                    f"the printer asked for line {n} again, which is no longer in the "
+                    f"{self.history_size}-line history; the job cannot continue safely"
+                )
             if not self._inflight:
                 self._clock = time.monotonic()
             self._write(frame(n, text) + "\n")
@@ -340,8 +369,9 @@ class LineSender:
             self._heard()
             self._on_error(text[5:].lstrip(" :"))
         elif text.startswith("!!"):
-            self._fail(f"the printer stopped with a fatal error: {text!r}; check it before "
-                       "restarting")
+            self._fail(
+                f"the printer stopped with a fatal error: {text!r}; check it before restarting"
+            )
         elif "busy:" in low:
             self._heard()
             self.stats.busy += 1
@@ -355,8 +385,10 @@ class LineSender:
             self._heard()
             self._report_seen = True
         elif low == "start" and self._connected:
-            self._fail(f"the printer on {self.name} restarted in the middle of the job (it sent "
-                       "'start'); the job cannot continue")
+            self._fail(
+                f"the printer on {self.name} restarted in the middle of the job (it sent "
+                "'start'); the job cannot continue"
+            )
         else:
             self._on_noise(text)
 
@@ -414,8 +446,10 @@ class LineSender:
                 "numbering is confused, so the job stops here"
             )
         if n < self._next - self.history_size:
-            self._fail(f"the printer asked for line {n} again, which is no longer in the "
-                       f"{self.history_size}-line history; the job cannot continue safely")
+            self._fail(
+                f"the printer asked for line {n} again, which is no longer in the "
+                f"{self.history_size}-line history; the job cannot continue safely"
+            )
         if n == self._rewind_to and (slot is None or slot.epoch < self._epoch):
             self.stats.duplicate_resends += 1
             return
@@ -499,8 +533,10 @@ class LineSender:
                 n = len(data)
             if n <= 0:
                 if time.monotonic() > deadline:
-                    self._fail(f"the printer on {self.name} does not take data any more "
-                               f"(writes blocked for {max(self.timeout, 1.0):g} s)")
+                    self._fail(
+                        f"the printer on {self.name} does not take data any more "
+                        f"(writes blocked for {max(self.timeout, 1.0):g} s)"
+                    )
                 time.sleep(0.001)
                 continue
             data = data[n:]

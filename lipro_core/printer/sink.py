@@ -46,12 +46,13 @@ class PrinterSink(Sink):
         self.limits = Limits.from_settings(self.technology, self.settings)
         self.limits.check_all(prologue, "start G-code")
         port = open_port(self.target, self.settings)
-        self.sender = LineSender(port, name=self.target, **self.sender_options)
+        sender = LineSender(port, name=self.target, **self.sender_options)
         try:
-            self.sender.connect()
+            sender.connect()
         except BaseException:
-            self.sender.close()
+            sender.close()  # not a Marlin that answers: abort() must send it nothing
             raise
+        self.sender = sender
         self._started = time.monotonic()
         for line in prologue:
             self.sender.send(line)
@@ -117,15 +118,24 @@ class PrinterSink(Sink):
                 self.sender.close()
         except Exception as e:  # abort must never raise: it runs while handling another error
             log.debug("abort: %s", e)
-        state = ("the printer confirmed the safe-stop commands (heaters off, nozzle lifted)"
-                 if safe else "the printer did not confirm the safe-stop commands: check it now, "
-                 "its heaters may still be on")
-        message = (f"printer job stopped ({reason}); {state}; resume with --resume-from "
-                   f"{self.resume_from}")
+        state = (
+            "the printer confirmed the safe-stop commands (heaters off, nozzle lifted)"
+            if safe
+            else "the printer did not confirm the safe-stop commands: check it now, "
+            "its heaters may still be on"
+        )
+        message = (
+            f"printer job stopped ({reason}); {state}; resume with --resume-from {self.resume_from}"
+        )
         log.warning(message)
         summary = self.summary()
-        summary.update(stopped=reason, safe=safe, resume_from=self.resume_from,
-                       skipped_abort_lines=skipped, message=message)
+        summary.update(
+            stopped=reason,
+            safe=safe,
+            resume_from=self.resume_from,
+            skipped_abort_lines=skipped,
+            message=message,
+        )
         return summary
 
     def _note_acknowledged(self) -> None:

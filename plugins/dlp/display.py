@@ -39,10 +39,16 @@ class PygameDisplay:
     """Full-screen, cursor hidden, black between exposures; ``show`` returns the flip time."""
 
     def __init__(self, size: tuple[int, int], index: int = 0):
+        os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
         import pygame
 
         self._pg = pygame
-        pygame.display.init()
+        try:
+            pygame.display.init()
+        except pygame.error as exc:
+            raise MachineError(
+                f"cannot open a display for the projector ({exc}); see docs/pi-projector.md"
+            ) from None
         driver = pygame.display.get_driver()
         headless = driver in HEADLESS_DRIVERS
         if headless and os.environ.get(ALLOW_ENV) != "1":

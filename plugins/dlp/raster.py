@@ -1,6 +1,6 @@
 """Section -> projector bitmap by exact pixel-centre scan conversion (non-zero rule).
 
-Pixel/mm convention (docs/dlp.md, docs/img/dlp-pixels.svg), for the landscape image of
+Pixel/mm convention (docs/dlp.md, docs/img/dlp-pixels.png), for the landscape image of
 ``resolution_y`` rows (H) by ``resolution_x`` columns (W), before ``mirror_*``/``rotate``:
 pixel (i, j) — row i from the top, column j from the left — has its centre at
 
@@ -8,7 +8,7 @@ pixel (i, j) — row i from the top, column j from the left — has its centre a
 
 so the image is the top view of the build plate with y up. A pixel is lit when its centre
 lies inside the section; a centre exactly on an edge is lit on left/top edges and dark on
-right/bottom ones, so two abutting parts never share or miss a pixel.
+right/bottom ones (of the final image), so two abutting parts never share or miss a pixel.
 """
 
 from __future__ import annotations
@@ -33,11 +33,11 @@ def section_edges(section: Section) -> np.ndarray:
     return np.hstack([pts, pts[nxt]])
 
 
-def crossings(u0, v0, u1, v1, rows: int):
+def crossings(u0: np.ndarray, v0: np.ndarray, u1: np.ndarray, v1: np.ndarray, rows: int):
     """Where edges (pixel units: u across, v down) cross the row centre lines v = i + 0.5.
 
     Returns (i, x, d): row index, u of the crossing, and +1/-1 for a downward/upward edge.
-    A row centre on an edge's lower end counts, on its upper end not (half-open).
+    A row centre at the edge's smaller v counts, at its larger v not (half-open).
     """
     vmin, vmax = np.minimum(v0, v1), np.maximum(v0, v1)
     i_lo = np.clip(np.ceil(vmin - 0.5), 0, rows).astype(np.int64)
@@ -54,7 +54,9 @@ def crossings(u0, v0, u1, v1, rows: int):
     return i, x, d
 
 
-def winding_block(u0, v0, u1, v1, rows: int, cols: int):
+def winding_block(
+    u0: np.ndarray, v0: np.ndarray, u1: np.ndarray, v1: np.ndarray, rows: int, cols: int
+):
     """Pixels of a rows×cols grid (centres at integer + 0.5) whose centre has non-zero winding.
 
     Returns ``(r0, c0, mask)``: the boolean ``mask`` covers rows r0.. and columns c0.. (its
@@ -71,7 +73,15 @@ def winding_block(u0, v0, u1, v1, rows: int, cols: int):
     return r0, c0, acc[:, :-1] != 0
 
 
-def coverage_block(u0, v0, u1, v1, rows: int, cols: int, samples: int):
+def coverage_block(
+    u0: np.ndarray,
+    v0: np.ndarray,
+    u1: np.ndarray,
+    v1: np.ndarray,
+    rows: int,
+    cols: int,
+    samples: int,
+):
     """Area coverage 0..1 of each pixel: ``samples`` sub-rows per pixel row, exact along a row.
 
     ``v`` is in sub-row units (pixel v times ``samples``). Along each sub-row the covered

@@ -6,7 +6,8 @@ sent to the projector; no tool paths (Step 5 of Algorithm 1 is skipped).
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
+from functools import partial
 from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
@@ -27,10 +28,6 @@ if TYPE_CHECKING:
 def layer_top(k: int, settings: Settings) -> float:
     """Top of layer k in mm: first_layer_height, then one layer_height per layer."""
     return float(settings.first_layer_height) + k * float(settings.layer_height)
-
-
-def layer_height(k: int, settings: Settings) -> float:
-    return float(settings.first_layer_height if k == 0 else settings.layer_height)
 
 
 def exposure(k: int, settings: Settings) -> float:
@@ -117,29 +114,41 @@ class DlpTechnology(Technology):
     ) -> Iterator[LayerPlan]:
         slicer = self._slicer(model, settings)
         wanted = range(len(slicer)) if layers is None else layers
-        yield from self.plan_sections(slicer.sections(wanted), settings)
+        yield from self.plan_sections(slicer.sections(wanted), settings, slicer.top)
 
-    def plan_sections(self, sections: Iterable[Section], settings: Settings) -> Iterator[LayerPlan]:
-        """LayerPlans for Sections given in order (their ``index`` is the layer number)."""
+    def plan_sections(
+        self,
+        sections: Iterable[Section],
+        settings: Settings,
+        top: Callable[[int], float] | None = None,
+    ) -> Iterator[LayerPlan]:
+        """LayerPlans for Sections given in order (their ``index`` is the layer number).
+
+        ``top(k)`` is the top of layer k (the Slicer's ``top``); by default the layer rule
+        of docs/architecture.md computed from the settings.
+        """
+        if top is None:
+            top = partial(layer_top, settings=settings)
         raster = Rasterizer(settings)
         pixel_area = float(settings.pixel_size) ** 2
         for section in sections:
             section = plugins.process_section(section, self, settings)
             k = section.index
-            top, height = layer_top(k, settings), layer_height(k, settings)
-            previous = layer_top(k - 1, settings) if k > 0 else 0.0
+            z = float(top(k))
+            previous = float(top(k - 1)) if k > 0 else 0.0
+            height = z - previous
             image = raster(section)
             lit = float(np.count_nonzero(image)) if raster.samples == 1 else image.sum() / 255.0
             area = lit * pixel_area
             seconds = exposure(k, settings)
             yield LayerPlan(
                 index=k,
-                z=top,
+                z=z,
                 height=height,
-                gcode=stage_gcode(top, settings),
+                gcode=stage_gcode(z, settings),
                 image=image,
                 exposure=seconds,
-                time=stage_time(top, previous, settings) + seconds,
+                time=stage_time(z, previous, settings) + seconds,
                 material=area * height,
                 info={"lit_area": area},
             )

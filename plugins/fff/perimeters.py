@@ -2,8 +2,9 @@
 
 Loop i's centre line lies ``width/2 + i·spacing`` inside the boundary of the
 layer's region, holes included. A part too thin for a loop gets none, never a
-self-crossing path: an offset ring whose mean width (2·area / length) is under
-half a spacing is a sliver and is dropped.
+self-crossing or doubled-back path: each offset is an opening (shrink a quarter
+spacing further, grow it back) that cuts off necks narrower than half a spacing,
+and a ring whose mean width (2·area / length) is under half a spacing is dropped.
 """
 
 from __future__ import annotations
@@ -40,7 +41,8 @@ def perimeters(
     """
     loops: list[list[np.ndarray]] = []
     for i in range(count):
-        rings = _rings(offset(region, -loop_depth(i, width, spacing)), spacing / 2)
+        eroded = offset(region, -(loop_depth(i, width, spacing) + spacing / 4))
+        rings = _rings(offset(eroded, spacing / 4), spacing / 2)
         if not rings:
             break
         loops.append(rings)

@@ -64,48 +64,42 @@ class FFFTechnology(Technology):
             _slicer(model, settings), settings, layers, self, self.build_volume(settings)
         )
 
-    def prologue(self, model: Model, settings: Settings, layers: range | None = None) -> list[str]:
-        """Header and start G-code; a job whose ``layers`` start above 0 gets a resume prologue.
+    def prologue(self, model: Model, settings: Settings) -> list[str]:
+        """The settings header, the start template, then G90 / M83 / G92 E0 and the fan."""
+        from lipro_fff import gcode
 
-        Resuming at layer N heats up, homes X and Y only, declares the nozzle to
-        be where ``abort()`` left it (``G92 Z`` = top of layer N + ABORT_LIFT)
-        and lets layer N travel over the part before going down.
+        values = gcode.template_values(settings, park_z=self._park_z(model, settings))
+        lines = gcode.header(settings)
+        lines += gcode.render("start_gcode", settings["start_gcode"], values)
+        lines += ["G90", "M83", "G92 E0"]
+        fan_now = settings["fan_speed"] > 0 and settings["fan_from_layer"] == 0
+        lines.append(f"M106 S{gcode.fan_pwm(settings)}" if fan_now else "M107")
+        return lines
+
+    def resume_prologue(self, model: Model, settings: Settings, layer: int) -> list[str]:
+        """Restart at ``layer``: heat, declare Z and E, home X and Y only, fan as it was.
+
+        The nozzle is taken to be where ``abort()`` left it: ABORT_LIFT above
+        the top of ``layer`` (the layer that was being printed). Layer
+        ``layer`` then travels over the part before it goes down.
         """
         from lipro_fff import gcode
 
-        gcode_settings = [*gcode.header(settings)]
-        start = layers.start if layers is not None else 0
-        fan_on = settings["fan_speed"] > 0
-        if start <= 0:
-            values = gcode.template_values(settings, park_z=self._park_z(model, settings))
-            lines = gcode_settings + gcode.render("start_gcode", settings["start_gcode"], values)
-            lines += ["G90", "M83", "G92 E0"]
-            lines.append(
-                "M107"
-                if settings["fan_from_layer"] > 0 or not fan_on
-                else f"M106 S{gcode.fan_pwm(settings)}"
-            )
-            return lines
-        temp = settings["nozzle_temperature"]
-        z = min(_layer_top(settings, start) + ABORT_LIFT, settings["max_height"])
         f = gcode._fmt
+        temp = (
+            settings["nozzle_temperature"]
+            if layer > 0
+            else settings["first_layer_nozzle_temperature"]
+        )
         bed = settings["bed_temperature"]
-        heat_bed = [f"M140 S{f(bed)}"] if bed > 0 else []
-        wait_bed = [f"M190 S{f(bed)}"] if bed > 0 else []
-        lines = [
-            *gcode_settings,
-            f";RESUME_FROM_LAYER:{start}",
-            *heat_bed,
-            f"M104 S{f(temp)}",
-            *wait_bed,
-            f"M109 S{f(temp)}",
-            "G90",
-            "M83",
-            f"G92 Z{z:.3f} E0",
-            "G28 X0 Y0",
-        ]
-        if fan_on and start >= settings["fan_from_layer"]:
-            lines.append(f"M106 S{gcode.fan_pwm(settings)}")
+        z = min(_layer_top(settings, layer) + ABORT_LIFT, settings["max_height"])
+        lines = [*gcode.header(settings), f";RESUME_FROM_LAYER:{layer}"]
+        lines += [f"M140 S{f(bed)}"] if bed > 0 else []
+        lines.append(f"M104 S{f(temp)}")
+        lines += [f"M190 S{f(bed)}"] if bed > 0 else []
+        lines += [f"M109 S{f(temp)}", "G90", "M83", f"G92 Z{z:.3f} E0", "G28 X0 Y0"]
+        fan_on = settings["fan_speed"] > 0 and layer >= settings["fan_from_layer"]
+        lines.append(f"M106 S{gcode.fan_pwm(settings)}" if fan_on else "M107")
         return lines
 
     def _park_z(self, model: Model, settings: Settings) -> float:

@@ -113,9 +113,9 @@ def winding(grid: Grid, edges: np.ndarray) -> np.ndarray:
     gives 1 inside and 0 outside. Rows use the half-open rule, so shared vertices count once.
     """
     h, w, r = grid.height, grid.width, grid.pixel
-    x0, y0, x1, y1, wt = (edges[:, k] for k in range(5)) if len(edges) else [np.zeros(0)] * 5
-    keep = y0 != y1
-    x0, y0, x1, y1, wt = x0[keep], y0[keep], x1[keep], y1[keep], wt[keep]
+    edges = np.asarray(edges, dtype=np.float64).reshape(-1, 5)
+    edges = edges[edges[:, 1] != edges[:, 3]]  # horizontal edges cross no row
+    x0, y0, x1, y1, wt = edges.T
     lo, hi = np.minimum(y0, y1), np.maximum(y0, y1)
     # rows whose centre y_c = y0 + (j + 0.5) r satisfies lo <= y_c < hi
     j_lo = np.clip(np.ceil((lo - grid.y0) / r - 0.5), 0, h).astype(np.int64)
@@ -255,14 +255,11 @@ def deposit_counts(paths: Sequence[Path], grid: Grid, band: str = "spacing") -> 
             pairs_b.append(first)
     if not lines:
         return np.zeros((grid.height, grid.width), dtype=np.int16)
+    lines = [np.vstack([s, s]) if len(s) == 1 else s for s in lines]  # a dot: a 0-length line
     lens = np.array([len(s) for s in lines])
-    pts = np.concatenate(lines)
-    single = lens == 1  # a dot: repeat its point so it is a line string
-    if single.any():
-        lines = [np.vstack([s, s]) if len(s) == 1 else s for s in lines]
-        lens = np.array([len(s) for s in lines])
-        pts = np.concatenate(lines)
-    geoms = shapely.linestrings(pts, indices=np.repeat(np.arange(len(lines)), lens))
+    geoms = shapely.linestrings(
+        np.concatenate(lines), indices=np.repeat(np.arange(len(lines)), lens)
+    )
     bands = shapely.buffer(geoms, np.array(radii), quad_segs=QUAD_SEGS)
     edges = [_polygon_edges(bands, np.ones(len(bands)))]
     if pairs_a:

@@ -647,10 +647,17 @@ def add_command(subparsers: Any) -> None:
     p.set_defaults(func=_run_command)
 
 
+def _stop_on_sigterm(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt
+
+
 def _run_command(args: Any) -> int:
+    import signal
+
     printer = VirtualMarlin(Faults.from_query(args.faults.lstrip("?")))
     server = PtyServer(printer).start()
     print(server.path, flush=True)
+    signal.signal(signal.SIGTERM, _stop_on_sigterm)  # `kill PID` stops it cleanly too
     try:
         while True:
             time.sleep(0.5)

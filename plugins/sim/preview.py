@@ -155,26 +155,42 @@ def _legend_rows(entries, fnt, width: int) -> list[list[tuple[str, tuple, int]]]
     return rows if rows[0] else []
 
 
+def _caption_lines(parts: Sequence[str], fnt, width: int) -> list[str]:
+    """Caption parts joined by spaces, broken into lines that fit ``width``."""
+    lines = [""]
+    for part in parts:
+        joined = f"{lines[-1]}   {part}" if lines[-1] else part
+        if lines[-1] and fnt.getlength(joined) > width - 2 * MARGIN:
+            lines.append(part)
+        else:
+            lines[-1] = joined
+    return lines
+
+
 def _annotate(
     body: PILImage.Image,
     scale: float,
     parts: Sequence[str],
     legend: Sequence[tuple[str, tuple]] = (),
 ) -> PILImage.Image:
-    """``body`` with a caption strip on top and a footer: legend rows and a scale bar in mm.
+    """``body`` under a caption (as many lines as it needs) and over a footer: legend rows
+    and a scale bar in mm.
 
     ``scale`` is the body's pixels per mm.
     """
     from PIL import Image, ImageDraw
 
     fnt = font(14 if body.width >= 480 else 11)
+    lines = _caption_lines([p for p in parts if p], fnt, body.width)
+    top = CAPTION_H + 18 * (len(lines) - 1)
     rows = _legend_rows(legend, fnt, body.width)
     footer = 16 * len(rows) + 34
-    img = Image.new("RGB", (body.width, CAPTION_H + body.height + footer), BACKGROUND)
-    img.paste(body, (0, CAPTION_H))
+    img = Image.new("RGB", (body.width, top + body.height + footer), BACKGROUND)
+    img.paste(body, (0, top))
     draw = ImageDraw.Draw(img)
-    draw.text((MARGIN, 5), "   ".join(p for p in parts if p), fill=INK, font=fnt)
-    y = CAPTION_H + body.height + 4
+    for k, line in enumerate(lines):
+        draw.text((MARGIN, 5 + 18 * k), line, fill=INK, font=fnt)
+    y = top + body.height + 4
     for row in rows:
         for label, colour, x in row:
             draw.rectangle([x, y + 3, x + 12, y + 13], fill=colour)
@@ -188,6 +204,7 @@ def _annotate(
         draw.line([(xx, y + 16), (xx, y + 28)], fill=INK, width=1)
     label = f"{mm:g} mm"
     draw.text((x0 - 8 - fnt.getlength(label), y + 14), label, fill=INK, font=fnt)
+    img.info["body_top"] = top  # where the drawing starts (below the caption)
     return img
 
 

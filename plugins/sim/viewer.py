@@ -9,6 +9,7 @@ layer, Left/Down previous, PgUp/PgDn ten up/down, Home/End first/last, Q/Esc qui
 from __future__ import annotations
 
 import argparse
+import os
 from collections import OrderedDict
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
@@ -22,6 +23,8 @@ if TYPE_CHECKING:
     from lipro_core.settings import Settings
     from lipro_core.technology import Technology
     from lipro_core.toolpath import LayerPlan
+
+os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")  # no banner when pygame is imported
 
 #: Layers kept planned while stepping back and forth.
 CACHE = 32
@@ -192,8 +195,8 @@ class Viewer:
     def open(self) -> None:
         import pygame
 
-        pygame.display.init()
         try:
+            pygame.display.init()
             self.screen = pygame.display.set_mode((self.size, self.size))
         except pygame.error as exc:
             pygame.display.quit()
@@ -270,6 +273,19 @@ def main(args: argparse.Namespace) -> int:
     return 0
 
 
+def _at_least(low: int):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            value = low - 1
+        if value < low:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a whole number >= {low}")
+        return value
+
+    return parse
+
+
 def add_command(subparsers: Any) -> None:
     """Add ``lipro view`` to the command line."""
     p = subparsers.add_parser(
@@ -290,12 +306,14 @@ def add_command(subparsers: Any) -> None:
     p.add_argument("--sheet", metavar="FILE", help="write a contact sheet of several layers")
     p.add_argument(
         "--sheet-layers",
-        type=int,
+        type=_at_least(1),
         default=12,
         metavar="N",
         help="layers on the contact sheet (default 12)",
     )
-    p.add_argument("--size", type=int, default=800, help="picture size in pixels (default 800)")
+    p.add_argument(
+        "--size", type=_at_least(100), default=800, help="picture size in pixels (default 800)"
+    )
     p.add_argument(
         "-D",
         dest="define",

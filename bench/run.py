@@ -1,0 +1,494 @@
+"""LIPRO's benchmark (``make bench``): the pipeline per stage, against CuraEngine and PrusaSlicer.
+
+Measures examples/impeller.p3d and the same part as one STL (its union components merged
+into one file of overlapping shells; the bore, a difference, cannot be carried by an STL
+without a 3D Boolean, so every STL run -- LIPRO's and the peers' -- prints the part without it):
+model load, sweeps, all-layer slicing, FFF planning + G-code, DLP raster per layer at
+1920x1080 and 2560x1440, SL1 export, and the peak RSS of each run.  Every measured stage runs
+in a fresh child process (``wait4`` gives its peak RSS, ``VmHWM`` the child's own); LIPRO and
+peer runs alternate, and every figure is the median of several runs.  Scaling: 1x, 4x, 16x
+triangles (every triangle split in 4 at its edge midpoints, which keeps the shape exactly)
+and 2x, 4x layers, against the triangle-layer crossings.  Results: bench/results.md and
+bench/results.json.
+
+    python bench/run.py            # full run, ~10-15 min on 2 cores
+    python bench/run.py --quick    # one run of each, ~3 min
+    python bench/run.py --no-peers --only fff,slice
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import json
+import os
+import platform
+import statistics
+import sys
+import tempfile
+import time
+from importlib import metadata
+from pathlib import Path
+
+T_START = time.perf_counter()
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+sys.path.insert(0, str(HERE))
+import peers  # noqa: E402
+
+IMPELLER = ROOT / "examples" / "impeller.p3d"
+#: The impeller at diameter 50 mm, height 24 mm: fits the SL1's 68 mm and a 54 mm 1080p display.
+SMALL = {"diameter": 50.0, "height": 24.0}
+FFF_SET = ["layer_height=0.1", "perimeters=5", "infill_density=30"]
+FFF_PROFILE = "ultimaker2go"
+RASTER_CASES = {
+    "1920x1080": ("generic-dlp", ["antialias=1"]),
+    "2560x1440": ("prusa-sl1", ["antialias=1"]),
+    "2560x1440 aa4": ("prusa-sl1", ["antialias=4"]),
+}
+GROUPS = ("load", "slice", "fff", "raster", "sl1", "scaling")
+
+
+# --------------------------------------------------------------------------- child side
+
+
+def vmhwm_mb() -> float:
+    """This process's peak resident set size, MiB (Linux /proc)."""
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) / 1024.0
+    return float("nan")
+
+
+def subdivide(mesh, times: int):
+    """Split every triangle into 4 at its edge midpoints, ``times`` times (shape unchanged)."""
+    import numpy as np
+
+    from lipro_core.geometry.mesh import Mesh
+
+    tri = mesh.triangles
+    for _ in range(times):
+        a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
+        ab, bc, ca = (a + b) / 2, (b + c) / 2, (c + a) / 2
+        tri = np.concatenate(
+            [np.stack(t, axis=1) for t in ((a, ab, ca), (ab, b, bc), (ca, bc, c), (ab, bc, ca))]
+        )
+    return Mesh.from_triangles(tri) if times else mesh
+
+
+def load_model(path: str, params: dict | None = None, subdiv: int = 0):
+    """The bench-only loader: lipro_core.model.load, then optional midpoint subdivision."""
+    from dataclasses import replace
+
+    from lipro_core import model as models
+
+    m = models.load(path, params or None)
+    if subdiv:
+        comps = tuple(replace(c, mesh=subdivide(c.mesh, subdiv)) for c in m.components)
+        m = replace(m, components=comps)
+    return m
+
+
+def crossings(model, cut_zs) -> int:
+    """Sum over layers of the triangles whose z-range contains the layer's cut plane."""
+    import numpy as np
+
+    z = np.asarray(cut_zs, dtype=float)
+    total = 0
+    for c in model.components:
+        tz = c.mesh.triangles[:, :, 2]
+        lo, hi = np.sort(tz.min(axis=1)), np.sort(tz.max(axis=1))
+        total += int((np.searchsorted(lo, z, "right") - np.searchsorted(hi, z, "left")).sum())
+    return total
+
+
+def _tri(model) -> int:
+    return int(sum(len(c.mesh.faces) for c in model.components))
+
+
+def stage_load(spec: dict) -> dict:
+    t0 = time.perf_counter()
+    m = load_model(spec["model"], spec.get("params"))
+    return {"time_s": time.perf_counter() - t0, "triangles": _tri(m)}
+
+
+def stage_sweeps(spec: dict) -> dict:
+    """Run the P3D script in this process with sweep() and transform() timed."""
+    import lipro_core
+
+    spent = {"sweep": 0.0, "transform": 0.0}
+    calls = {"sweep": 0, "transform": 0}
+
+    def timed(name, fn):
+        def wrapper(*a, **k):
+            t = time.perf_counter()
+            try:
+                return fn(*a, **k)
+            finally:
+                spent[name] += time.perf_counter() - t
+                calls[name] += 1
+
+        return wrapper
+
+    for name in spent:
+        setattr(lipro_core, name, timed(name, getattr(lipro_core, name)))
+    path = Path(spec["model"])
+    code = compile(path.read_bytes(), str(path), "exec")
+    t0 = time.perf_counter()
+    exec(code, {"__name__": "__lipro__", "__file__": str(path)})
+    return {
+        "script_s": time.perf_counter() - t0,
+        "sweeps_s": spent["sweep"],
+        "sweep_calls": calls["sweep"],
+        "transforms_s": spent["transform"],
+    }
+
+
+def stage_slice(spec: dict) -> dict:
+    from lipro_core.slicing import Slicer
+
+    m = load_model(spec["model"], spec.get("params"), spec.get("subdiv", 0))
+    lh = spec.get("layer_height", 0.1)
+    t0 = time.perf_counter()
+    slicer = Slicer(m, lh, spec.get("first_layer_height", 0.2))
+    slicer.section(0)
+    first = time.perf_counter() - t0
+    per = []
+    for k in range(1, len(slicer)):
+        a = time.perf_counter()
+        slicer.section(k)
+        per.append(time.perf_counter() - a)
+    total = time.perf_counter() - t0
+    cross = crossings(m, [slicer.cut_z(k) for k in range(len(slicer))])
+    return {
+        "triangles": _tri(m),
+        "layers": len(slicer),
+        "crossings": cross,
+        "first_s": first,
+        "total_s": total,
+        "layer_median_s": statistics.median(per),
+        "layer_worst_s": max(per),
+    }
+
+
+def stage_fff(spec: dict) -> dict:
+    """Load, plan and write the G-code file through the runner's own job and sink."""
+    from lipro_core import runner
+
+    t0 = time.perf_counter()
+    job = runner.prepare(spec["model"], "fff", spec.get("params"), FFF_PROFILE, FFF_SET,
+                         output=spec["output"])  # fmt: skip
+    t1 = time.perf_counter()
+    comp, printer = [], []
+    first = None
+    job.sink.open(job.prologue)
+    it = iter(job.technology.plan(job.model, job.settings, job.layers))
+    while True:
+        a = time.perf_counter()
+        plan = next(it, None)
+        if plan is None:
+            break
+        job.sink.write(plan)
+        b = time.perf_counter()
+        if first is None:
+            first = b - t1
+        comp.append(b - a)
+        printer.append(float(plan.time))
+    summary = job.sink.close(job.epilogue) or {}
+    t2 = time.perf_counter()
+    worst = max(range(len(comp)), key=comp.__getitem__)
+    ratios = [p / c for p, c in zip(printer, comp) if c > 0]
+    tight = min(range(len(ratios)), key=ratios.__getitem__)
+    return {
+        "layers": len(comp),
+        "load_s": t1 - t0,
+        "plan_gcode_s": t2 - t1,
+        "first_layer_s": first,
+        "first_layer_from_start_s": t1 - T_START + first,
+        "layer_median_s": statistics.median(comp),
+        "layer_worst_s": comp[worst],
+        "worst_layer": worst,
+        "worst_layer_print_s": printer[worst],
+        "headroom_worst_layer": printer[worst] / comp[worst],
+        "headroom_min": ratios[tight],
+        "headroom_min_layer": tight,
+        "print_time_s": sum(printer),
+        "gcode_lines": summary.get("gcode_lines"),
+        "gcode_bytes": Path(spec["output"]).stat().st_size,
+    }
+
+
+def stage_raster(spec: dict) -> dict:
+    from lipro_core import plugins, profiles, runner
+    from lipro_core.slicing import Slicer
+
+    tech = plugins.technology("dlp")
+    profile, overrides = RASTER_CASES[spec["case"]]
+    s = profiles.resolve(tech, profile, overrides)
+    m = runner.place(load_model(spec["model"], spec.get("params")), tech.build_volume(s), True)
+    every = spec.get("every", 4)
+    slicer = Slicer(m, s.layer_height, s.first_layer_height)
+    sections = list(slicer.sections(range(0, len(slicer), every)))
+    try:
+        from lipro_dlp.raster import Rasterizer
+
+        raster, what = Rasterizer(s), "raster"
+    except ImportError:  # only the contract: plan() = section + raster
+        raster, what = None, "plan"
+    per = []
+    if raster is not None:
+        for sec in sections:
+            a = time.perf_counter()
+            raster(sec)
+            per.append(time.perf_counter() - a)
+    else:
+        layers = range(0, len(slicer), every)
+        it = iter(tech.plan(m, s, layers))
+        for _ in layers:
+            a = time.perf_counter()
+            next(it)
+            per.append(time.perf_counter() - a)
+    return {
+        "what": what,
+        "layers": len(slicer),
+        "sampled": len(per),
+        "resolution": f"{s.resolution_x}x{s.resolution_y}",
+        "antialias": int(s.antialias),
+        "layer_median_s": statistics.median(per),
+        "layer_worst_s": max(per),
+    }
+
+
+def stage_sl1(spec: dict) -> dict:
+    from lipro_core import runner
+
+    t0 = time.perf_counter()
+    summary = runner.run(spec["model"], "dlp", spec.get("params"), "prusa-sl1", ["antialias=4"],
+                         output=spec["output"])  # fmt: skip
+    return {
+        "total_s": time.perf_counter() - t0,
+        "layers": summary.get("layers"),
+        "bytes": Path(spec["output"]).stat().st_size,
+    }
+
+
+STAGES = {f.__name__[6:]: f for f in (stage_load, stage_sweeps, stage_slice, stage_fff,
+                                      stage_raster, stage_sl1)}  # fmt: skip
+
+
+def child(name: str, spec: dict) -> None:
+    import logging
+
+    logging.disable(logging.WARNING)  # open-mesh warnings etc. are not benchmark output
+    result = STAGES[name](spec)
+    result["vmhwm_mb"] = vmhwm_mb()
+    print(json.dumps(result))
+
+
+# --------------------------------------------------------------------------- parent side
+
+
+def machine() -> dict:
+    cpu = next((ln.split(":", 1)[1].strip() for ln in Path("/proc/cpuinfo").read_text()
+                .splitlines() if ln.startswith("model name")), platform.processor())  # fmt: skip
+    mem = next(ln for ln in Path("/proc/meminfo").read_text().splitlines() if "MemTotal" in ln)
+    versions = {}
+    for pkg in ("numpy", "shapely", "pyclipper", "Pillow", "numpy-stl", "lipro"):
+        try:
+            versions[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            versions[pkg] = "not installed"
+    return {
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "ram_gib": round(int(mem.split()[1]) / 2**20, 1),
+        "python": platform.python_version(),
+        "os": platform.platform(),
+        "versions": versions,
+        "loadavg_start": os.getloadavg(),
+        "date": dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
+    }
+
+
+def export_stl(path: Path, params: dict | None, out: Path) -> int:
+    """Merge the model's union components into one STL (overlapping shells); return triangles."""
+    import numpy as np
+
+    from lipro_core.geometry.mesh import Mesh
+    from lipro_core.model import load
+
+    meshes = [c.mesh for c in load(path, params or None).components if c.op == 1]
+    offsets = np.cumsum([0] + [len(m.vertices) for m in meshes])
+    merged = Mesh(np.vstack([m.vertices for m in meshes]),
+                  np.vstack([m.faces + o for m, o in zip(meshes, offsets)]))  # fmt: skip
+    merged.save_stl(out)
+    return len(merged.faces)
+
+
+class Bench:
+    """Collects runs: ``rec[key] = {"kind", "runs": [...], "errors": [...]}``."""
+
+    def __init__(self, work: Path, verbose: bool = True):
+        self.work = work
+        self.rec: dict[str, dict] = {}
+        self.verbose = verbose
+
+    def _store(self, key: str, kind: str, run: dict | None, error: str | None) -> None:
+        r = self.rec.setdefault(key, {"kind": kind, "runs": [], "errors": []})
+        if run is not None:
+            r["runs"].append(run)
+        if error:
+            r["errors"].append(error)
+        if self.verbose:
+            brief = error or ", ".join(
+                f"{k}={v:.3g}" for k, v in run.items() if isinstance(v, float)
+            )[:150]
+            print(f"  {key:28s} {brief}", flush=True)
+
+    def lipro(self, key: str, stage: str, spec: dict) -> None:
+        cmd = [sys.executable, str(Path(__file__).resolve()), "--stage", stage,
+               "--spec", json.dumps(spec)]  # fmt: skip
+        m = peers.measure(cmd, cwd=str(self.work))
+        if m.rc != 0:
+            lines = [ln for ln in m.stderr.strip().splitlines() if ln.strip()]
+            self._store(key, "lipro", None, lines[-1] if lines else f"exit code {m.rc}")
+            return
+        run = json.loads(m.stdout.strip().splitlines()[-1])
+        run["wall_s"], run["cpu_s"] = m.wall, m.cpu
+        run["rss_mb"] = max(m.rss_mb, run.get("vmhwm_mb", 0.0))
+        self._store(key, "lipro", run, None)
+
+    def peer(self, key: str, cmd: list[str], out: Path, env: dict | None = None) -> None:
+        out.unlink(missing_ok=True)
+        m = peers.measure(cmd, env=env, cwd=str(self.work))
+        if m.rc != 0 or not out.exists():
+            text = (m.stderr + m.stdout).strip().splitlines()
+            self._store(key, "peer", None, f"exit {m.rc}: {text[-1] if text else ''}")
+            return
+        run = {"wall_s": m.wall, "cpu_s": m.cpu, "rss_mb": m.rss_mb, "bytes": out.stat().st_size}
+        if out.suffix == ".gcode":
+            run["layers"] = peers.gcode_layers(out)
+        self._store(key, "peer", run, None)
+
+    def medians(self) -> dict:
+        out = {}
+        for key, r in self.rec.items():
+            med = {}
+            for k in r["runs"][0] if r["runs"] else ():
+                vals = [run[k] for run in r["runs"] if isinstance(run.get(k), (int, float))]
+                med[k] = statistics.median(vals) if vals else r["runs"][0][k]
+            out[key] = {"kind": r["kind"], "n": len(r["runs"]), "median": med,
+                        "errors": sorted(set(r["errors"]))}  # fmt: skip
+        return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=5, help="LIPRO runs per stage (default 5)")
+    ap.add_argument("--peer-runs", type=int, default=3, help="runs of each peer (default 3)")
+    ap.add_argument("--quick", action="store_true", help="one run of everything")
+    ap.add_argument("--no-peers", action="store_true")
+    ap.add_argument("--only", default=",".join(GROUPS), help=f"comma list of {GROUPS}")
+    ap.add_argument("--out", default=str(HERE), help="folder for results.md/.json")
+    ap.add_argument("--stage", help=argparse.SUPPRESS)
+    ap.add_argument("--spec", help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.stage:
+        return child(args.stage, json.loads(args.spec))
+    if args.quick:
+        args.runs = args.peer_runs = 1
+    groups = [g for g in args.only.split(",") if g]
+    bad = sorted(set(groups) - set(GROUPS))
+    if bad:
+        ap.error(f"--only: unknown group(s) {', '.join(bad)}; valid: {', '.join(GROUPS)}")
+    import report
+
+    with tempfile.TemporaryDirectory(prefix="lipro-bench-") as tmp:
+        work = Path(tmp)
+        info = machine()
+        cura, why_cura = (None, "--no-peers") if args.no_peers else peers.find_cura()
+        prusa, why_prusa = (None, "--no-peers") if args.no_peers else peers.find_prusa()
+        info["peers"] = {
+            "CuraEngine": cura.version if cura else f"not run: {why_cura}",
+            "PrusaSlicer": prusa.version if prusa else f"not run: {why_prusa}",
+        }
+        stl, stl50 = work / "impeller.stl", work / "impeller50.stl"
+        info["stl_triangles"] = export_stl(IMPELLER, None, stl)
+        info["stl50_triangles"] = export_stl(IMPELLER, SMALL, stl50)
+        b = Bench(work)
+        t0 = time.perf_counter()
+        run_groups(b, groups, args, work, stl, stl50, cura, prusa)
+        info["bench_wall_s"] = round(time.perf_counter() - t0, 1)
+        res = {"machine": info, "settings": settings_text(), "results": b.medians(),
+               "runs": b.rec}  # fmt: skip
+    out = Path(args.out)
+    (out / "results.json").write_text(json.dumps(res, indent=1, default=str) + "\n")
+    (out / "results.md").write_text(report.markdown(res))
+    print(f"wrote {out / 'results.md'} and {out / 'results.json'} "
+          f"({info['bench_wall_s']:.0f} s)")  # fmt: skip
+
+
+def settings_text() -> dict:
+    return {
+        "fff": f"profile {FFF_PROFILE} + {' '.join(FFF_SET)} (peers: {peers.FFF})",
+        "dlp": f"impeller -D diameter={SMALL['diameter']:g} -D height={SMALL['height']:g}, "
+        "0.05 mm layers; SL1: profile prusa-sl1 (2560x1440, antialias 4); "
+        "PrusaSlicer: SL1 display, 0.05 mm, no supports, no pad",
+    }
+
+
+def run_groups(b: Bench, groups, args, work: Path, stl: Path, stl50: Path, cura, prusa) -> None:
+    p3d = str(IMPELLER)
+    models = {"p3d": (p3d, None), "stl": (str(stl), None)}
+    if "load" in groups:
+        print("load + sweeps", flush=True)
+        for _ in range(args.runs):
+            for name, (path, params) in models.items():
+                b.lipro(f"load {name}", "load", {"model": path, "params": params})
+            b.lipro("sweeps p3d", "sweeps", {"model": p3d})
+    if "slice" in groups:
+        print("slicing, 0.1 mm", flush=True)
+        for _ in range(args.runs):
+            for name, (path, params) in models.items():
+                b.lipro(f"slice {name}", "slice", {"model": path, "params": params})
+    if "fff" in groups:
+        print("FFF G-code (LIPRO, CuraEngine, PrusaSlicer alternating)", flush=True)
+        for r in range(max(args.runs, args.peer_runs)):
+            if r < args.runs:
+                for name, (path, params) in models.items():
+                    spec = {"model": path, "params": params, "output": str(work / "l.gcode")}
+                    b.lipro(f"fff {name}", "fff", spec)
+            if r < args.peer_runs and cura:
+                out = work / "cura.gcode"
+                b.peer("fff CuraEngine", peers.cura_fff(cura, stl, out), out, peers.cura_env(cura))
+            if r < args.peer_runs and prusa:
+                out = work / "prusa.gcode"
+                b.peer("fff PrusaSlicer", peers.prusa_fff(prusa, stl, out), out)
+    if "raster" in groups:
+        print("DLP raster per layer", flush=True)
+        for _ in range(args.runs):
+            for case in RASTER_CASES:
+                b.lipro(f"raster {case}", "raster", {"model": p3d, "params": SMALL, "case": case})
+    if "sl1" in groups:
+        print("SL1 export (LIPRO, PrusaSlicer alternating)", flush=True)
+        for r in range(max(min(args.runs, 3), args.peer_runs)):
+            if r < min(args.runs, 3):
+                for name, path, params in (("p3d", p3d, SMALL), ("stl", str(stl50), None)):
+                    spec = {"model": path, "params": params, "output": str(work / "l.sl1")}
+                    b.lipro(f"sl1 {name}", "sl1", spec)
+            if r < args.peer_runs and prusa:
+                out = work / "prusa.sl1"
+                b.peer("sl1 PrusaSlicer", peers.prusa_sla(prusa, stl50, out), out)
+    if "scaling" in groups:
+        print("scaling: triangles x1/x4/x16, layers x2/x4", flush=True)
+        cases = [("x1", 0, 0.1), ("tri x4", 1, 0.1), ("tri x16", 2, 0.1),
+                 ("layers x2", 0, 0.05), ("layers x4", 0, 0.025)]  # fmt: skip
+        for _ in range(min(args.runs, 3)):
+            for label, sub, lh in cases:
+                spec = {"model": p3d, "subdiv": sub, "layer_height": lh,
+                        "first_layer_height": 2 * lh}  # fmt: skip
+                b.lipro(f"scale {label}", "slice", spec)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,188 @@
+"""The example P3D scripts (examples/*.p3d): they load, are closed, have their documented
+sizes, slice to non-empty layers, and run through `lipro run` with FFF and DLP.
+
+The FFF/DLP runs use a band of three layers (`--layers 10:13`) on every example, and one
+full run of each technology on the paper's impeller (marked slow).
+"""
+
+from __future__ import annotations
+
+import time
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from lipro_core import cli
+from lipro_core.geometry import load as load_profile
+from lipro_core.model import load
+from lipro_core.slicing import Slicer
+
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+
+#: The paper's parts (Table 2, mm), checked within 15 %.
+PAPER = {"impeller": (76, 76, 40), "worm_gear": (87, 87, 23.5)}
+TEAPOT = (105, 76, 60)  # body x, y; body rim height + lid above the rim
+#: The classics, as their headers and docs/examples.md give them (mm).
+CLASSICS = {
+    "cube": (20, 20, 20),
+    "bishop": (28, 28, 60),
+    "donuts": (53, 38, 38),
+    "multi_profile": (91.04, 45.86, 12),
+    "teapot_lid": (57, 57, 21),
+}
+NAMES = sorted(p.stem for p in EXAMPLES.glob("*.p3d"))
+BAND = "10:13"
+
+
+def size(model) -> np.ndarray:
+    return model.bounds[1] - model.bounds[0]
+
+
+@pytest.fixture(scope="module")
+def models():
+    return {name: load(EXAMPLES / f"{name}.p3d") for name in NAMES}
+
+
+def test_every_example_is_listed():
+    assert set(NAMES) == set(PAPER) | set(CLASSICS) | {"teapot"}
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_loads_within_a_second(name):
+    start = time.perf_counter()
+    model = load(EXAMPLES / f"{name}.p3d")
+    assert time.perf_counter() - start < 1.0  # the issue's done-criterion
+    assert len(model.components) >= 1
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_every_component_is_closed(models, name):
+    for i, c in enumerate(models[name].components):
+        assert c.mesh.is_closed, f"{name}: component {i} is open"
+        assert c.mesh.volume > 0
+
+
+@pytest.mark.parametrize("name", sorted(PAPER))
+def test_paper_parts_match_table_2(models, name):
+    assert size(models[name]) == pytest.approx(PAPER[name], rel=0.15)
+
+
+@pytest.mark.parametrize("name", sorted(CLASSICS))
+def test_classics_have_their_documented_size(models, name):
+    assert size(models[name]) == pytest.approx(CLASSICS[name], abs=0.01)
+
+
+def test_impeller_and_gear_are_exactly_their_nominal_size(models):
+    assert size(models["impeller"]) == pytest.approx((76, 76, 40), abs=1e-6)
+    assert size(models["worm_gear"]) == pytest.approx((87, 87, 23.5), abs=1e-6)
+    assert models["impeller"].bounds[0, 2] == pytest.approx(0, abs=1e-9)
+
+
+def test_teapot_with_its_lid_matches_table_2(models):
+    body, lid = models["teapot"], models["teapot_lid"]
+    rim = body.params["height"].value
+    assembled = (*size(body)[:2], rim + lid.bounds[1, 2])  # the lid's z = 0 sits on the rim
+    assert assembled == pytest.approx(TEAPOT, rel=0.15)
+    assert assembled[2] == pytest.approx(60, abs=1e-9)
+    assert body.bounds[1, 2] < 60  # the spout's tip is the body's highest point
+
+
+def radii(mesh, keep) -> np.ndarray:
+    v = mesh.vertices[keep(mesh.vertices[:, 2])]
+    return np.hypot(v[:, 0], v[:, 1])
+
+
+@pytest.mark.parametrize("opening", [52.0, 44.0])
+def test_lid_fits_the_opening(opening):
+    body = load(EXAMPLES / "teapot.p3d", {"opening": opening})
+    lid = load(EXAMPLES / "teapot_lid.p3d", {"opening": opening})
+    rim = body.params["height"].value
+    hollow = body.components[3]
+    assert hollow.op == -1
+    assert radii(hollow.mesh, lambda z: z > rim).max() == pytest.approx(opening / 2, abs=1e-9)
+    flange = radii(lid.components[0].mesh, lambda z: z < -0.5).max()
+    assert flange == pytest.approx(opening / 2 - lid.params["clearance"].value, abs=1e-9)
+    brim = radii(lid.components[0].mesh, lambda z: np.abs(z) < 1e-9).max()
+    outer_rim = radii(body.components[0].mesh, lambda z: np.abs(z - rim) < 1e-9).max()
+    assert brim == pytest.approx(outer_rim, abs=1e-9) == pytest.approx(28.5)
+
+
+@pytest.mark.parametrize("blades", [12, 6])
+def test_impeller_blade_count(blades):
+    model = load(EXAMPLES / "impeller.p3d", [f"blades={blades}"])
+    assert model.ops == [1] * (blades + 1) + [-1]
+    tips = np.array([m.vertices[:, :2].mean(axis=0) for m in model.meshes[1:-1]])
+    angles = np.sort(np.degrees(np.arctan2(tips[:, 1], tips[:, 0])) % 360)
+    assert np.diff(angles) == pytest.approx(np.full(blades - 1, 360 / blades))
+
+
+def test_impeller_mask_changes_the_size():
+    model = load(EXAMPLES / "impeller.p3d", {"diameter": 60, "height": 30})
+    assert size(model) == pytest.approx((60, 60, 30), abs=1e-6)
+
+
+def test_bishop_profile_comes_from_its_file(models):
+    rz = load_profile(EXAMPLES / "bishop_profile.csv")
+    assert rz.shape == (31, 2) and rz.max(axis=0) == pytest.approx((14, 60.4))
+    tall = load(EXAMPLES / "bishop.p3d", {"height": 90, "slit": False})
+    assert size(tall) == pytest.approx((28, 28, 90), abs=0.01)
+    assert len(tall.components) == 1 and len(models["bishop"].components) == 2
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_every_layer_has_a_section(models, name):
+    model = models[name]
+    model = model.translated(0, 0, -model.bounds[0, 2])
+    slicer = Slicer(model, 0.1)
+    assert len(slicer) == round(size(model)[2] / 0.1)
+    empty = [s.index for s in slicer if s.is_empty or s.area <= 0]
+    assert empty == []
+
+
+def run(args: list[str]) -> int:
+    return cli.main(["run", "-q", *args])
+
+
+def gcode_layers(path: Path) -> int:
+    return sum(1 for line in path.read_text().splitlines() if line.startswith(";LAYER:"))
+
+
+def sl1_layers(path: Path) -> int:
+    with zipfile.ZipFile(path) as z:
+        return sum(1 for n in z.namelist() if n.endswith(".png") and n[-9:-4].isdigit())
+
+
+#: DLP with 0.1 mm pixels (192 x 108 mm) so the paper's parts fit the projector's field.
+DLP = ["--tech", "dlp", "--set", "pixel_size=0.1"]
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_fff_runs_a_band_of_layers(tmp_path, name):
+    out = tmp_path / f"{name}.gcode"
+    assert run([str(EXAMPLES / f"{name}.p3d"), "--tech", "fff", "-o", str(out), "--layers", BAND]) == 0
+    assert gcode_layers(out) == 3
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_dlp_runs_a_band_of_layers(tmp_path, name):
+    out = tmp_path / f"{name}.sl1"
+    assert run([str(EXAMPLES / f"{name}.p3d"), *DLP, "-o", str(out), "--layers", BAND]) == 0
+    assert sl1_layers(out) == 3
+
+
+@pytest.mark.slow
+def test_fff_runs_the_whole_impeller(tmp_path):
+    out = tmp_path / "impeller.gcode"
+    args = [str(EXAMPLES / "impeller.p3d"), "--tech", "fff", "--set", "layer_height=0.2"]
+    assert run([*args, "--set", "first_layer_height=0.2", "-o", str(out)]) == 0
+    assert gcode_layers(out) == 200  # 40 mm in 0.2 mm layers
+
+
+@pytest.mark.slow
+def test_dlp_runs_the_whole_impeller(tmp_path):
+    out = tmp_path / "impeller.sl1"
+    args = [str(EXAMPLES / "impeller.p3d"), *DLP, "--set", "layer_height=0.2"]
+    assert run([*args, "--set", "first_layer_height=0.2", "-o", str(out)]) == 0
+    assert sl1_layers(out) == 200

@@ -1,0 +1,91 @@
+"""fff layer planning as a pure function, the skin window, and the section hook."""
+
+import numpy as np
+import pytest
+import shapely
+from lipro_fff.clip import area, intersect_all, to_region
+from lipro_fff.planner import layer_paths
+from lipro_fff.skins import Window
+from meshes import box
+
+from lipro_core import plugins, profiles
+from lipro_core.hookspecs import hookimpl
+from lipro_core.model import Component, Model
+from lipro_core.section import ExPolygon, Section
+from lipro_core.testing.helpers import installed
+
+
+def square(x0, y0, a):
+    return np.array([[x0, y0], [x0 + a, y0], [x0 + a, y0 + a], [x0, y0 + a]], float)
+
+
+@pytest.fixture(scope="module")
+def settings():
+    return profiles.resolve(plugins.technology("fff"), overrides=["perimeters=2"])
+
+
+def test_window_equals_the_plain_intersection():
+    regions = [to_region([square(10 + i % 3, 10 + i % 2, 20 - i % 4)]) for i in range(12)]
+    win = Window()
+    for r in regions[:5]:
+        win.push(r)
+    for k in range(5, 12):
+        assert area(win.value()) == pytest.approx(area(intersect_all(regions[k - 5 : k])))
+        win.pop()
+        win.push(regions[k])
+    win.push([])
+    assert win.value() == []
+
+
+def test_square_with_a_hole_prints_inner_shells_first_then_infill(settings):
+    region = to_region([square(100, 100, 20), square(105, 105, 10)[::-1]])
+    covered = region  # same section above and below: no skins
+    paths = layer_paths(region, [region], [region], 5, 0.2, settings, (0, 0), covered=covered)
+    kinds = [p.kind for p in paths]
+    assert kinds[:4] == ["perimeter", "perimeter", "external_perimeter", "external_perimeter"]
+    assert set(kinds[4:]) == {"infill"}
+    part = shapely.Polygon(square(100, 100, 20), [square(105, 105, 10)]).buffer(1e-6)
+    assert all(part.covers(shapely.LineString(p.points)) for p in paths)
+    # the seam: every loop starts at its vertex nearest the bed's back-left corner
+    for p in paths[:4]:
+        assert p.points[0][0] == p.points[:, 0].min() and p.points[0][1] == p.points[:, 1].max()
+
+
+def test_zero_density_keeps_skins_only(settings):
+    s = settings.replace(infill_density=0.0)
+    region = to_region([square(100, 100, 20)])
+    middle = layer_paths(region, [region] * 6, [region] * 4, 10, 0.2, s)
+    assert {p.kind for p in middle} == {"perimeter", "external_perimeter"}
+    top = layer_paths(region, [[]] * 6, [region] * 4, 10, 0.2, s)
+    assert "top_skin" in {p.kind for p in top}
+
+
+def test_thin_fin_on_a_block_never_crosses(settings):
+    fin = np.array([[120, 108], [140, 108], [140, 108.5], [120, 108.5]], float)
+    region = to_region([square(100, 100, 20), fin])
+    paths = layer_paths(region, [region], [region], 3, 0.2, settings)
+    for p in paths:
+        if p.closed:
+            assert shapely.Polygon(p.points).is_valid
+        else:
+            assert shapely.LineString(p.points).is_simple
+    # the 0.5 mm fin is too thin for a 0.45 mm shell plus half a spacing: nothing is put there
+    assert max(p.points[:, 0].max() for p in paths) < 120.5
+
+
+class Shrink:
+    """A section post-processor that keeps only a 10 mm square of every layer."""
+
+    @hookimpl
+    def lipro_process_section(self, section):
+        ring = square(100, 100, 10)
+        return Section(section.z, section.index, (ExPolygon(ring),), (0,))
+
+
+def test_process_section_hook_replaces_the_section(settings):
+    model = Model((Component(box(100, 100, 0, 120, 120, 2)),))
+    with installed(Shrink(), "shrink"):
+        fff = plugins.technology("fff")
+        plan = next(iter(fff.plan(model, settings, layers=range(3, 4))))
+    pts = np.concatenate([p.points for p in plan.paths if p.kind != "travel"])
+    assert pts.max(axis=0) == pytest.approx([110 - 0.225, 110 - 0.225], abs=1e-3)
