@@ -10,7 +10,11 @@ from typing import Any
 from lipro_core.errors import SettingsError
 
 _TYPES: dict[str, type | tuple[type, ...]] = {
-    "int": int, "float": (int, float), "bool": bool, "str": str, "list": (list, tuple),
+    "int": int,
+    "float": (int, float),
+    "bool": bool,
+    "str": str,
+    "list": (list, tuple),
 }
 
 
@@ -41,7 +45,9 @@ class Setting:
             return f">= {self.minimum}"
         if self.maximum is not None:
             return f"<= {self.maximum}"
-        return {"bool": "true or false", "list": "a list of numbers"}.get(self.type, f"any {self.type}")
+        return {"bool": "true or false", "list": "a list of numbers"}.get(
+            self.type, f"any {self.type}"
+        )
 
     def parse(self, text: str) -> Any:
         """Parse a command-line string (``--set key=value``) into this setting's type."""
@@ -63,14 +69,17 @@ class Setting:
             return text.replace("\\n", "\n")
         except ValueError:
             raise SettingsError(
-                f"setting {self.name!r}: {text!r} is not a valid {self.type}; expected {self.range_text()}"
+                f"setting {self.name!r}: {text!r} is not a valid {self.type}; "
+                f"expected {self.range_text()}"
             ) from None
 
     def check(self, value: Any, origin: str = "") -> Any:
         """Return ``value`` checked against type and range, or raise SettingsError."""
         where = f" (from {origin})" if origin else ""
         want = _TYPES[self.type]
-        ok = isinstance(value, want) and not (self.type in ("int", "float") and isinstance(value, bool))
+        ok = isinstance(value, want) and not (
+            self.type in ("int", "float") and isinstance(value, bool)
+        )
         if not ok:
             raise SettingsError(
                 f"setting {self.name!r}{where}: {value!r} is a {type(value).__name__}, "
@@ -79,7 +88,9 @@ class Setting:
         if self.type == "float":
             value = float(value)
             if not math.isfinite(value):
-                raise SettingsError(f"setting {self.name!r}{where}: {value!r} is not a finite number")
+                raise SettingsError(
+                    f"setting {self.name!r}{where}: {value!r} is not a finite number"
+                )
         items = list(value) if self.type == "list" else [value]
         if self.type == "list":
             for x in items:
@@ -98,7 +109,8 @@ class Setting:
                 )
         if self.choices is not None and value not in self.choices:
             raise SettingsError(
-                f"setting {self.name!r}{where}: {value!r} is not allowed; valid: {self.range_text()}"
+                f"setting {self.name!r}{where}: {value!r} is not allowed; "
+                f"valid: {self.range_text()}"
             )
         return value
 
@@ -148,7 +160,9 @@ class Schema(Mapping[str, Setting]):
             key, sep, text = item.partition("=")
             key = key.strip()
             if not sep or not key:
-                raise SettingsError(f"--set {item!r}: expected key=value, for example layer_height=0.2")
+                raise SettingsError(
+                    f"--set {item!r}: expected key=value, for example layer_height=0.2"
+                )
             s = self._lookup(key, "--set")
             values[key] = s.check(s.parse(text), "--set")
         return Settings(values, self)

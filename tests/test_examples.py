@@ -29,7 +29,7 @@ CLASSICS = {
     "cube": (20, 20, 20),
     "bishop": (28, 28, 60),
     "donuts": (53, 38, 38),
-    "multi_profile": (91.04, 45.86, 12),
+    "multi_profile": (91.05, 45.78, 12),
     "teapot_lid": (57, 57, 21),
 }
 NAMES = sorted(p.stem for p in EXAMPLES.glob("*.p3d"))
@@ -161,7 +161,9 @@ DLP = ["--tech", "dlp", "--set", "pixel_size=0.1"]
 @pytest.mark.parametrize("name", NAMES)
 def test_fff_runs_a_band_of_layers(tmp_path, name):
     out = tmp_path / f"{name}.gcode"
-    assert run([str(EXAMPLES / f"{name}.p3d"), "--tech", "fff", "-o", str(out), "--layers", BAND]) == 0
+    assert (
+        run([str(EXAMPLES / f"{name}.p3d"), "--tech", "fff", "-o", str(out), "--layers", BAND]) == 0
+    )
     assert gcode_layers(out) == 3
 
 

@@ -7,6 +7,7 @@ layer. Travels are G0, extrusions G1 with E in mm of filament. A feed rate
 
 from __future__ import annotations
 
+import difflib
 import string
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -45,10 +46,18 @@ def _fmt(v: object) -> object:
 
 def render(name: str, text: str, values: dict[str, object]) -> list[str]:
     """The template ``text`` (setting ``name``) with {placeholders} filled, as lines."""
-    for _, field, _, _ in string.Formatter().parse(text):
-        if field is not None and field.split(".")[0].split("[")[0] not in values:
+    try:
+        fields = [f for _, f, _, _ in string.Formatter().parse(text) if f is not None]
+    except ValueError as exc:
+        msg = f"setting {name!r}: bad template ({exc}); write {{{{ and }}}} for literal braces"
+        raise SettingsError(msg) from None
+    for field in fields:
+        key = field.split(".")[0].split("[")[0]
+        if key not in values:
+            close = difflib.get_close_matches(key, values, n=1)
+            hint = f" (did you mean {{{close[0]}}}?)" if close else ""
             raise SettingsError(
-                f"setting {name!r}: unknown placeholder {{{field}}}; valid: "
+                f"setting {name!r}: unknown placeholder {{{field}}}{hint}; valid: "
                 + ", ".join(sorted(values))
             )
     try:

@@ -6,7 +6,7 @@ from collections.abc import Iterator
 from typing import TYPE_CHECKING
 
 import numpy as np
-from lipro_fff.settings import SCHEMA
+from lipro_fff.settings import SCHEMA, check
 
 from lipro_core.settings import Settings
 from lipro_core.technology import Technology
@@ -53,6 +53,7 @@ class FFFTechnology(Technology):
         return np.array([[0.0, 0.0, 0.0], [bx, by, settings["max_height"]]])
 
     def layer_count(self, model: Model, settings: Settings) -> int:
+        check(settings)
         return len(_slicer(model, settings))
 
     def plan(
@@ -68,6 +69,7 @@ class FFFTechnology(Technology):
         """The settings header, the start template, then G90 / M83 / G92 E0 and the fan."""
         from lipro_fff import gcode
 
+        check(settings)
         values = gcode.template_values(settings, park_z=self._park_z(model, settings))
         lines = gcode.header(settings)
         lines += gcode.render("start_gcode", settings["start_gcode"], values)
