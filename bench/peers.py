@@ -205,3 +205,11 @@ def gcode_layers(path: Path) -> int:
             if line.startswith((";LAYER:", ";LAYER_CHANGE")):
                 n += 1
     return n
+
+
+def sl1_layers(path: Path) -> int:
+    """Layer images in an SL1 archive (PNGs other than the thumbnails)."""
+    import zipfile
+
+    with zipfile.ZipFile(path) as z:
+        return sum(n.endswith(".png") and "/" not in n for n in z.namelist())

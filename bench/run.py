@@ -46,6 +46,7 @@ RASTER_CASES = {
     "2560x1440": ("prusa-sl1", ["antialias=1"]),
     "2560x1440 aa4": ("prusa-sl1", ["antialias=4"]),
 }
+SCALE_WINDOW = (10.0, 14.0)  # z window (mm) whose layers the FFF scaling run plans
 GROUPS = ("load", "slice", "fff", "raster", "sl1", "scaling")
 
 
@@ -107,6 +108,8 @@ def _tri(model) -> int:
 
 
 def stage_load(spec: dict) -> dict:
+    import lipro_core.model  # noqa: F401 - the import is not part of the load
+
     t0 = time.perf_counter()
     m = load_model(spec["model"], spec.get("params"))
     return {"time_s": time.perf_counter() - t0, "triangles": _tri(m)}
@@ -218,6 +221,30 @@ def stage_fff(spec: dict) -> dict:
     }
 
 
+def stage_fffwindow(spec: dict) -> dict:
+    """FFF planning + G-code for the layers of one z window (scaling: per-layer cost)."""
+    from lipro_core import plugins, profiles, runner
+
+    tech = plugins.technology("fff")
+    lh = spec["layer_height"]
+    s = profiles.resolve(tech, FFF_PROFILE, [*FFF_SET[1:], f"layer_height={lh}",
+                                              f"first_layer_height={2 * lh}"])  # fmt: skip
+    m = load_model(spec["model"], spec.get("params"), spec.get("subdiv", 0))
+    m = runner.place(m, tech.build_volume(s), True)
+    z0, z1 = spec["window"]
+    layers = range(round((z0 - 2 * lh) / lh) + 1, round((z1 - 2 * lh) / lh) + 1)
+    per = []
+    it = iter(tech.plan(m, s, layers))
+    a = time.perf_counter()
+    for plan in it:
+        "\n".join(plan.gcode)
+        b = time.perf_counter()
+        per.append(b - a)
+        a = b
+    return {"layers": len(per), "layer_median_s": statistics.median(per),
+            "layer_worst_s": max(per)}  # fmt: skip
+
+
 def stage_raster(spec: dict) -> dict:
     from lipro_core import plugins, profiles, runner
     from lipro_core.slicing import Slicer
@@ -273,7 +300,7 @@ def stage_sl1(spec: dict) -> dict:
 
 
 STAGES = {f.__name__[6:]: f for f in (stage_load, stage_sweeps, stage_slice, stage_fff,
-                                      stage_raster, stage_sl1)}  # fmt: skip
+                                      stage_fffwindow, stage_raster, stage_sl1)}  # fmt: skip
 
 
 def child(name: str, spec: dict) -> None:
@@ -369,6 +396,8 @@ class Bench:
         run = {"wall_s": m.wall, "cpu_s": m.cpu, "rss_mb": m.rss_mb, "bytes": out.stat().st_size}
         if out.suffix == ".gcode":
             run["layers"] = peers.gcode_layers(out)
+        elif out.suffix == ".sl1":
+            run["layers"] = peers.sl1_layers(out)
         self._store(key, "peer", run, None)
 
     def medians(self) -> dict:
@@ -413,6 +442,7 @@ def main() -> None:
         }
         stl, stl50 = work / "impeller.stl", work / "impeller50.stl"
         info["stl_triangles"] = export_stl(IMPELLER, None, stl)
+        info["p3d_triangles"] = _tri(load_model(str(IMPELLER)))
         info["stl50_triangles"] = export_stl(IMPELLER, SMALL, stl50)
         b = Bench(work)
         t0 = time.perf_counter()
@@ -448,6 +478,27 @@ def _ratio(a, b) -> str:
     return f"{a / b:.2f}" if ok else "–"
 
 
+def aims(med) -> list[str]:
+    """The per-stage aims the issues state (2, 3, 5, 6), against this run's medians."""
+    sp, fp = med("slice p3d"), med("fff p3d")
+    full = fp.get("load_s", 0) + fp["plan_gcode_s"] if fp else None
+    rows = [
+        ("slicing per layer, median (issue 3)", sp.get("layer_median_s"), 5e-3, 1e3, "ms"),
+        ("first Section after the load (issue 3)", sp.get("first_s"), 50e-3, 1e3, "ms"),
+        ("FFF: load + all G-code (issue 5)", full, 3.0, 1, "s"),
+        ("FFF: first layer's G-code from the start (issue 5)",
+         fp.get("first_layer_from_start_s"), 0.3, 1, "s"),
+        ("FFF: peak RSS (issue 5)", fp.get("rss_mb"), 120, 1, "MiB"),
+        *((f"DLP raster per layer, {c} (issue 6)", med(f"raster {c}").get("layer_median_s"),
+           15e-3, 1e3, "ms") for c in RASTER_CASES),
+    ]  # fmt: skip
+    out = ["", "## Aims from the issues", "", "| aim | this run | aim | met |", "|---|---|---|---|"]
+    for label, got, aim, k, unit in rows:
+        met = "–" if got is None else ("yes" if got < aim else "no")
+        out.append(f"| {label} | {_f(got, k, 2)} {unit} | < {aim * k:g} {unit} | {met} |")
+    return out
+
+
 def markdown(res: dict) -> str:
     """results.md: machine, per-stage table, peers with ratios, raster, scaling, Pi budget."""
     m, r = res["machine"], res["results"]
@@ -479,7 +530,7 @@ def markdown(res: dict) -> str:
         f"| CuraEngine | {m['peers']['CuraEngine']} |",
         f"| PrusaSlicer | {m['peers']['PrusaSlicer']} |",
         "",
-        f"Model: examples/impeller.p3d ({med('load p3d').get('triangles', '?')} triangles, "
+        f"Model: examples/impeller.p3d ({m['p3d_triangles']} triangles, "
         f"14 components: hub, 12 blades, minus the bore) and impeller.stl, its union "
         f"components merged into one STL ({m['stl_triangles']} triangles, overlapping shells, "
         "no bore: a difference needs a 3D Boolean to live in an STL). LIPRO slices the "
@@ -584,9 +635,12 @@ def markdown(res: dict) -> str:
     out += ["", "## Scaling (all-layer slicing of impeller.p3d)", "",
             "Triangles are multiplied by splitting each into 4 at its edge midpoints (the shape "
             "is unchanged); layers by thinner layers. A crossing is one triangle whose z-range "
-            "holds one layer's cut plane; the slicer's z-index means only those are touched.",
+            "holds one layer's cut plane; the slicer's z-index means only those are touched. "
+            f"FFF per layer: median over the layers between z = {SCALE_WINDOW[0]:g} and "
+            f"{SCALE_WINDOW[1]:g} mm (planning + G-code text).",
             "", "| variant | triangles | layers | crossings | slicing, s | µs per crossing | "
-            "time × | triangles × | crossings × |", "|---" * 9 + "|"]  # fmt: skip
+            "time × | triangles × | crossings × | FFF per layer, ms |",
+            "|---" * 10 + "|"]  # fmt: skip
     base = med("scale x1")
     for label in ("x1", "tri x4", "tri x16", "layers x2", "layers x4"):
         x = med(f"scale {label}")
@@ -596,7 +650,9 @@ def markdown(res: dict) -> str:
         out.append(f"| {label} | {x['triangles']} | {x['layers']} | {x['crossings']} | "
                    f"{_f(x['total_s'])} | {_f(per)} | {_ratio(x['total_s'], base.get('total_s'))}"
                    f" | {_ratio(x['triangles'], base.get('triangles'))} | "
-                   f"{_ratio(x['crossings'], base.get('crossings'))} |")  # fmt: skip
+                   f"{_ratio(x['crossings'], base.get('crossings'))} | "
+                   f"{_f(med(f'scale fff {label}').get('layer_median_s'), 1e3, 1)} |")  # fmt: skip
+    out += aims(med)
     out += ["", "## Raspberry Pi budget (FFF, impeller.p3d)", ""]
     if fp:
         out += [
@@ -670,6 +726,8 @@ def run_groups(b: Bench, groups, args, work: Path, stl: Path, stl50: Path, cura,
                 spec = {"model": p3d, "subdiv": sub, "layer_height": lh,
                         "first_layer_height": 2 * lh}  # fmt: skip
                 b.lipro(f"scale {label}", "slice", spec)
+                spec["window"] = SCALE_WINDOW
+                b.lipro(f"scale fff {label}", "fffwindow", spec)
 
 
 if __name__ == "__main__":

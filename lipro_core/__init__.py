@@ -1,7 +1,7 @@
 """LIPRO core: geometry for P3D scripts, direct slicing, and the plugin framework.
 
 A P3D script starts with ``from lipro_core import *`` and gets the paper's
-library: polygon, circle, rectangle, load/Load, sweep, transform, dissect,
+library: polygon, circle, rectangle, load/Load, sweep, revolve, transform, dissect,
 modify, xsect, param, plus a few math names (pi, sqrt, sin, cos, ...).
 Importing lipro_core imports no technology plugin.
 """
@@ -19,6 +19,7 @@ from lipro_core.geometry import (
     load_stl,
     polygon,
     rectangle,
+    revolve,
     sweep,
     transform,
 )
@@ -40,7 +41,7 @@ __version__ = "0.1.0"
 __all__ = [
     "DIFFERENCE", "INTERSECTION", "UNION", "Component", "ExPolygon", "Load", "Mesh", "Model",
     "Section", "circle", "dissect", "load", "load_stl", "modify", "param", "polygon",
-    "rectangle", "sweep", "transform", "xsect", "np", "pi", "sqrt", "sin", "cos", "tan",
+    "rectangle", "revolve", "sweep", "transform", "xsect", "np", "pi", "sqrt", "sin", "cos", "tan",
     "asin", "acos", "atan", "atan2", "hypot", "radians", "degrees",
 ]
 _ = (LiproError, ModelError, SettingsError, hookimpl)

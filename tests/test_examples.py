@@ -7,6 +7,7 @@ full run of each technology on the paper's impeller (marked slow).
 
 from __future__ import annotations
 
+import re
 import time
 import zipfile
 from pathlib import Path
@@ -139,6 +140,31 @@ def test_every_layer_has_a_section(models, name):
     assert len(slicer) == round(size(model)[2] / 0.1)
     empty = [s.index for s in slicer if s.is_empty or s.area <= 0]
     assert empty == []
+
+
+TUTORIAL = Path(__file__).resolve().parent.parent / "docs" / "tutorial.md"
+#: Bounding-box sizes of the tutorial's scripts, in order (step 4 has two) (mm).
+STEPS = [
+    (20, 20, 10 * 2**0.5),
+    (20, 20, 30),
+    (23.28, 23.28, 30),
+    (32, 32, 34),
+    (32, 32, 34),
+    (32, 32, 34),
+    (38.05, 38.05, 20),
+    (38.05, 38.05, 20),
+]
+
+
+def test_tutorial_snippets_run(tmp_path):
+    blocks = re.findall(r"```python\n(.*?)```", TUTORIAL.read_text(), re.S)
+    assert len(blocks) == len(STEPS)
+    for i, (code, expected) in enumerate(zip(blocks, STEPS, strict=True)):
+        path = tmp_path / f"step{i + 1}.p3d"
+        path.write_text(code)
+        model = load(path)
+        assert all(c.mesh.is_closed for c in model.components), f"step {i + 1}"
+        assert size(model) == pytest.approx(expected, abs=0.01), f"step {i + 1}"
 
 
 def run(args: list[str]) -> int:

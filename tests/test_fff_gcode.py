@@ -5,12 +5,14 @@ import math
 import numpy as np
 import pytest
 from lipro_fff import estimate
+from lipro_fff.gcode import Head, write_layer
 from meshes import box
 
 from lipro_core import plugins, profiles
 from lipro_core.errors import SettingsError
 from lipro_core.model import Component, Model
 from lipro_core.printer.gcode import parse
+from lipro_core.toolpath import Path
 
 
 @pytest.fixture(scope="module")
@@ -148,3 +150,20 @@ def test_impeller_gcode_stays_inside_the_build_volume(fff):
             xyz = [args.get(a) for a in "XYZ"]
             assert all(v is None or lo[i] <= v <= hi[i] for i, v in enumerate(xyz)), ln
     assert all(p.material > 0 and p.time > 0 for p in plans)
+
+
+def test_layer_time_of_a_square_loop_and_its_travel(fff):
+    s = profiles.resolve(fff, overrides=["retract_length=0", "acceleration=1000"])
+    ring = np.array([[10.0, 10.0], [30.0, 10.0], [30.0, 30.0], [10.0, 30.0]])
+    loop = Path("external_perimeter", ring, 0.45, 0.2, 30.0, closed=True)
+    moves = write_layer(3, 0.8, 0.2, [loop], s, Head(0.0, 10.0), None)
+    edge = 20 / 30 + 30 / 1000  # right-angle corners: each edge starts and stops at rest
+    v = s["travel_speed"]
+    travel = 10 / v + v / 1000 if v * v / 1000 <= 10 else 2 * math.sqrt(10 / 1000)
+    assert moves.time == pytest.approx(4 * edge + travel)
+    assert moves.material == pytest.approx(80 * (0.25 * 0.2 + math.pi * 0.01), rel=1e-4)
+    assert [p.kind for p in moves.paths] == ["travel", "external_perimeter"]
+    assert moves.lines[:3] == [";LAYER:3", "G0 Z0.800 F9000", "G0 X10.000 Y10.000"]
+    e = 20 * (0.25 * 0.2 + math.pi * 0.01) / (math.pi * 0.875**2)  # 0.67698 mm of filament
+    assert moves.lines[3] == f"G1 X30.000 Y10.000 E{e:.5f} F1800"
+    assert len(moves.lines) == 7

@@ -6,7 +6,7 @@ The renderer (``lipro_core.geometry.render``) is imported on demand; it needs Pi
 
 from lipro_core.geometry.mesh import Mesh, MeshWarning, load_stl
 from lipro_core.geometry.profiles import Load, circle, load, polygon, rectangle, signed_area
-from lipro_core.geometry.sweep import sweep
+from lipro_core.geometry.sweep import revolve, sweep
 from lipro_core.geometry.transform import rotation_matrix, transform
 
 __all__ = [
@@ -18,6 +18,7 @@ __all__ = [
     "load_stl",
     "polygon",
     "rectangle",
+    "revolve",
     "rotation_matrix",
     "signed_area",
     "sweep",

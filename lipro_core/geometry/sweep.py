@@ -22,9 +22,9 @@ import numpy as np
 
 from lipro_core.errors import ModelError
 from lipro_core.geometry.mesh import Mesh
-from lipro_core.geometry.profiles import signed_area
+from lipro_core.geometry.profiles import polygon, signed_area
 
-__all__ = ["initial_frame", "match_profiles", "sweep"]
+__all__ = ["initial_frame", "match_profiles", "revolve", "sweep"]
 
 #: Largest roll between two neighbouring rings (degrees) when the profile twists.
 MAX_ROLL_STEP = 2.0
@@ -345,3 +345,23 @@ def _cap(ring: np.ndarray) -> np.ndarray:
             j = len(tris) - 1
             owner[(p1, c)], owner[(c, p0)] = (j, p0), (j, p1)
     return np.array([t for k, t in enumerate(tris) if k not in dead], dtype=np.int64)
+
+
+def revolve(meridian, n: int = 96) -> Mesh:
+    """Revolve a closed (r, z) meridian once around the z axis: a lathe, made with ``sweep``.
+
+    ``meridian`` is an (m, 2) ring of radius r >= 0 and height z (mm). The guide is
+    the ring ``polygon(10, n)``, on which profile x points to the centre and profile y
+    is z; the profile is pre-shrunk by cos(pi / n) so the ring's mitres give exact
+    radii at its n corners (docs/p3d-geometry.md, "Revolving").
+    """
+    m = _points(meridian, "meridian")
+    if m.shape[1] != 2 or len(m) < 3:
+        raise ModelError(f"meridian: expected an (m, 2) ring of (r, z) points, got shape {m.shape}")
+    if (m[:, 0] < 0).any():
+        raise ModelError(f"meridian: radius {m[:, 0].min():g} is negative; r must be >= 0")
+    n = int(n)
+    if n < 3:
+        raise ModelError(f"revolve: n = {n}; the ring needs at least 3 sides")
+    profile = np.column_stack([(10.0 - m[:, 0]) * math.cos(math.pi / n), m[:, 1]])
+    return sweep(profile, profile, polygon(10.0, n))

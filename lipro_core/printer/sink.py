@@ -45,6 +45,7 @@ class PrinterSink(Sink):
     def open(self, prologue: list[str]) -> None:
         self.limits = Limits.from_settings(self.technology, self.settings)
         self.limits.check_all(prologue, "start G-code")
+        self._check_epilogue()
         port = open_port(self.target, self.settings)
         sender = LineSender(port, name=self.target, **self.sender_options)
         try:
@@ -56,6 +57,18 @@ class PrinterSink(Sink):
         self._started = time.monotonic()
         for line in prologue:
             self.sender.send(line)
+
+    def _check_epilogue(self) -> None:
+        """Refuse a bad end template before the port opens, not after the whole print.
+
+        Positions after the last layer are not known yet, so relative moves are checked
+        again (with the real state) in ``close``; absolute moves, temperatures and feed
+        rates are checked here.
+        """
+        if self.model is None:
+            return
+        end = list(self.technology.epilogue(self.model, self.settings))
+        Limits.from_settings(self.technology, self.settings).check_all(end, "end G-code")
 
     def write(self, layer: LayerPlan) -> None:
         assert self.sender is not None and self.limits is not None, "open() first"
@@ -99,6 +112,18 @@ class PrinterSink(Sink):
 
     def abort(self, reason: str) -> dict:
         """Make the printer safe if it still answers; log and return the resume point."""
+        if self.sender is None:  # never connected: nothing was sent, there is nothing to undo
+            message = f"printer job stopped ({reason}) before anything was sent to {self.target}"
+            log.debug(message)
+            summary = self.summary()
+            summary.update(
+                stopped=reason,
+                safe=False,
+                resume_from=self.resume_from,
+                skipped_abort_lines=[],
+                message=message,
+            )
+            return summary
         safe = False
         skipped: list[str] = []
         try:

@@ -12,16 +12,25 @@ from __future__ import annotations
 import numpy as np
 
 
-def junction_speeds(vectors: np.ndarray, speed: float) -> tuple[np.ndarray, np.ndarray]:
-    """Entry and exit speeds of each segment of one polyline (``vectors`` (n, 2))."""
+def junction_speeds(
+    vectors: np.ndarray, speed: np.ndarray, joined: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Entry and exit speeds of consecutive moves ``vectors`` (n, 2) at feed rates ``speed``.
+
+    ``joined[i]`` False marks move i as not part of a polyline (it and its
+    neighbours stop at rest there); default: one polyline.
+    """
     n = len(vectors)
+    speed = np.broadcast_to(np.asarray(speed, dtype=np.float64), (n,))
     v_in = np.zeros(n)
     v_out = np.zeros(n)
     if n > 1:
         a, b = vectors[:-1], vectors[1:]
-        den = np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1)
+        den = np.hypot(a[:, 0], a[:, 1]) * np.hypot(b[:, 0], b[:, 1])
         cos = np.einsum("ij,ij->i", a, b) / np.where(den > 0, den, 1.0)
-        vj = speed * np.clip(cos, 0.0, 1.0)
+        if joined is not None:
+            cos = np.where(joined[:-1] & joined[1:], cos, 0.0)
+        vj = np.minimum(speed[:-1], speed[1:]) * np.clip(cos, 0.0, 1.0)
         v_out[:-1] = vj
         v_in[1:] = vj
     return v_in, v_out

@@ -145,12 +145,30 @@ def write_layer(
     retract[:1] = True
     retract &= rlen > 0
 
-    moves: list[tuple] = []  # (lengths, speed, v_in, v_out) for the time estimate
-    n_retract = 0
-    e_total = 0.0
+    # every extrusion of the layer at once: points, segment lengths, E, junction speeds
     seq: list[Path] = []
+    if paths:
+        pts = [np.vstack([p.points, p.points[:1]]) if p.closed else p.points for p in paths]
+        counts = np.array([len(q) for q in pts])
+        first = np.cumsum(counts) - counts
+        allp = np.concatenate(pts)
+        owner = np.repeat(np.arange(len(paths)), counts)[1:]  # path of each segment's end
+        vec = np.diff(allp, axis=0)
+        seg = np.hypot(vec[:, 0], vec[:, 1])
+        real = np.ones(len(seg), bool)
+        real[first[1:] - 1] = False  # the jump from one path's end to the next path's start
+        per_mm = np.array([flow.bead_area(p.width, p.height) / fa for p in paths])
+        speed = np.array([p.speed for p in paths])[owner]
+        e = np.where(real, seg * per_mm[owner], 0.0)
+        v_in, v_out = estimate.junction_speeds(vec, speed, real)
+        body = [
+            f"G1 X{px:.3f} Y{py:.3f} E{pe:.5f}"
+            for px, py, pe in zip(
+                allp[1:, 0].tolist(), allp[1:, 1].tolist(), e.tolist(), strict=True
+            )
+        ]
+    n_retract = 0
     feed = 0
-    zero = np.zeros(1)
     for k, path in enumerate(paths):
         x, y = starts[k]
         if retract[k]:
@@ -171,34 +189,23 @@ def write_layer(
                     lines.append(f"G0 Z{z:.3f}")
             feed = f_travel
             seq.append(Path("travel", np.array([prev[k], starts[k]]), speed=s["travel_speed"]))
-            moves.append((tlen[k : k + 1], s["travel_speed"], zero, zero))
         if retract[k]:
             lines.append(f"G1 E{rlen:.5f} F{f_retract}")
             feed = f_retract
         seq.append(path)
-        pts = np.vstack([path.points, path.points[:1]]) if path.closed else path.points
-        vec = np.diff(pts, axis=0)
-        seg = np.hypot(vec[:, 0], vec[:, 1])
-        e = seg * (flow.bead_area(path.width, path.height) / fa)
-        e_total += float(e.sum())
+        a = first[k]
+        chunk = body[a : a + counts[k] - 1]
         f = _feed(path.speed)
-        xs, ys = pts[1:, 0].tolist(), pts[1:, 1].tolist()
-        body = [
-            f"G1 X{px:.3f} Y{py:.3f} E{pe:.5f}"
-            for px, py, pe in zip(xs, ys, e.tolist(), strict=True)
-        ]
-        if body and f != feed:
-            body[0] += f" F{f}"
+        if chunk and f != feed:
+            chunk[0] += f" F{f}"
             feed = f
-        lines.extend(body)
-        moves.append((seg, path.speed, *estimate.junction_speeds(vec, path.speed)))
-    if paths:
-        head.x, head.y = float(ends[-1][0]), float(ends[-1][1])
+        lines.extend(chunk)
     time = n_retract * 2 * rlen / s["retract_speed"]
-    if moves:
-        lengths = np.concatenate([m[0] for m in moves])
-        speed = np.concatenate([np.full(len(m[0]), m[1]) for m in moves])
-        v_in = np.concatenate([m[2] for m in moves])
-        v_out = np.concatenate([m[3] for m in moves])
-        time += estimate.trapezoid_time(lengths, speed, v_in, v_out, accel)
-    return LayerMoves(lines, seq, time, e_total * fa)
+    if not paths:
+        return LayerMoves(lines, seq, time, 0.0)
+    head.x, head.y = float(ends[-1][0]), float(ends[-1][1])
+    hops = tlen[(tlen > 1e-6) | (np.arange(len(tlen)) == 0)]
+    zeros = np.zeros(len(hops))
+    time += estimate.trapezoid_time(hops, s["travel_speed"], zeros, zeros, accel)
+    time += estimate.trapezoid_time(seg[real], speed[real], v_in[real], v_out[real], accel)
+    return LayerMoves(lines, seq, time, float(e.sum()) * fa)

@@ -5,7 +5,8 @@ section of layers k - bottom_layers .. k + top_layers is filled solid. The
 part of it not covered by the very next layer up is ``top_skin``, the part not
 covered by the one just below is ``bottom_skin``, the rest ``solid_infill``;
 everything else is sparse ``infill``. Solid areas thinner than ``2·radius`` are
-dropped (sloped walls would otherwise get a sliver on every layer).
+dropped (sloped walls would otherwise get a sliver on every layer), and so are
+sparse ones (they become solid).
 
 ``Window`` keeps the intersection of the sections in that sliding range with
 a two-stack queue, so each layer costs a few Booleans whatever the range.
@@ -72,7 +73,9 @@ def classify(
     solid = opening(boolean(fill, covered, "difference"), radius)
     if not solid:
         return out
-    out["infill"] = boolean(fill, solid, "difference")
+    # what is left for sparse infill, without slivers: those go to the solid area
+    out["infill"] = opening(boolean(fill, solid, "difference"), radius)
+    solid = boolean(fill, out["infill"], "difference")
     rest = solid
     if above is not None:
         out["top_skin"] = opening(boolean(solid, above, "difference"), radius)
