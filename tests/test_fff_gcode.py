@@ -9,7 +9,7 @@ from lipro_fff.gcode import Head, write_layer
 from meshes import box
 
 from lipro_core import plugins, profiles
-from lipro_core.errors import SettingsError
+from lipro_core.errors import MachineError, SettingsError
 from lipro_core.model import Component, Model
 from lipro_core.printer.gcode import parse
 from lipro_core.toolpath import Path
@@ -167,3 +167,10 @@ def test_layer_time_of_a_square_loop_and_its_travel(fff):
     e = 20 * (0.25 * 0.2 + math.pi * 0.01) / (math.pi * 0.875**2)  # 0.67698 mm of filament
     assert moves.lines[3] == f"G1 X30.000 Y10.000 E{e:.5f} F1800"
     assert len(moves.lines) == 7
+
+
+def test_a_layer_outside_the_build_volume_is_refused(fff):
+    s = profiles.resolve(fff)
+    model = Model((Component(box(210, 100, 0, 230, 120, 1)),))  # the bed is 220 mm wide
+    with pytest.raises(MachineError, match=r"layer 0: .* X 0\.\.220 Y 0\.\.220 Z 0\.\.250 mm"):
+        next(iter(fff.plan(model, s)))

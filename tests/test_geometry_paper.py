@@ -64,5 +64,5 @@ def test_table_1_impeller(compressor_mat):
         assert np.degrees(np.arctan2(c[1], c[0])) % 360 == pytest.approx(i * 30, abs=1.0)
         assert blade.volume == pytest.approx(blades[0].volume, rel=1e-12)
     tip = blades[0].vertices[np.hypot(*blades[0].vertices[:, :2].T) > 37.5 - 1e-9]
-    np.testing.assert_allclose(np.sort(tip[:, 2]), [1, 1, 8, 8], atol=1e-12)  # local x -> z, +1
+    np.testing.assert_allclose([tip[:, 2].min(), tip[:, 2].max()], [1, 8], atol=1e-12)  # x -> z, +1
     np.testing.assert_allclose(hole.bounds[:, 2], [0, 40])

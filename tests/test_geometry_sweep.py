@@ -302,3 +302,24 @@ def test_random_ring_sweeps_are_closed_tori(a, guide, twist):
     assert m.is_closed
     assert m.volume > 0
     assert len(m.faces) == 2 * len(m.vertices)  # no caps
+
+
+def test_twisted_thin_blade_keeps_its_thickness():
+    """A tall, thin profile twisted 20°: every horizontal chord stays near 1.2/cos(roll)."""
+    import shapely
+
+    from lipro_core import transform
+    from lipro_core.section import xsect
+
+    blade = sweep(
+        rectangle(39, 1.2) + [19.5, 0], rectangle(39, 1.2) + [19.5, 0], [[0, 0, 0], [0, 0, 30]], -20
+    )
+    upright = transform(blade, 0, 270, 0, 40, 0, 0)  # guide -> radial -x, profile x -> z
+    sec = xsect([upright], [1], 20).to_shapely()
+    widths = [
+        shapely.LineString([(x, -50), (x, 50)]).intersection(sec).length
+        for x in np.linspace(11, 39, 15)
+    ]
+    # the exact ruled surface gives 1.2 / cos(roll) <= 1.2 / cos(20°) = 1.277; facets
+    # may stray by TWIST_TOLERANCE on each side
+    assert min(widths) > 1.2 - 0.02 and max(widths) < 1.2 / np.cos(np.radians(20)) + 0.02

@@ -28,6 +28,12 @@ __all__ = ["initial_frame", "match_profiles", "revolve", "sweep"]
 
 #: Largest roll between two neighbouring rings (degrees) when the profile twists.
 MAX_ROLL_STEP = 2.0
+#: How far (mm) a twisted sweep's facets may stray from the true twisted surface. A
+#: straight profile edge of length L rolled by dphi between two rings bulges by about
+#: L * dphi / 4 between its triangles, so twisted profiles get their edges split to
+#: TWIST_EDGE mm and the roll step is chosen to keep that bulge under TWIST_TOLERANCE.
+TWIST_TOLERANCE = 0.01
+TWIST_EDGE = 1.0
 
 
 def sweep(start_profile, end_profile, guide, twist: float = 0.0, scale=None) -> Mesh:
@@ -49,6 +55,8 @@ def sweep(start_profile, end_profile, guide, twist: float = 0.0, scale=None) -> 
     pts, closed = _guide(guide)
     twist = _number(twist, "twist")
     knots = _scale(scale)
+    if twist:
+        a, b = _split_edges(a, b, TWIST_EDGE)
 
     seg = (np.roll(pts, -1, axis=0) - pts) if closed else np.diff(pts, axis=0)
     seg_len = np.linalg.norm(seg, axis=1)
@@ -58,7 +66,7 @@ def sweep(start_profile, end_profile, guide, twist: float = 0.0, scale=None) -> 
     u, v, holonomy = _frames(tang, closed)
     roll_total = math.radians(twist) - holonomy  # the closing correction keeps rings matched
 
-    s = _stations(s_vert, closed, roll_total, knots)
+    s = _stations(s_vert, closed, roll_total, knots, _roll_step(a, b))
     k = np.clip(np.searchsorted(s_vert, s, side="right") - 1, 0, len(tang) - 1)
     origin = pts[k] + (s - s_vert[k])[:, None] * tang[k]
     mitre_n = _mitre_normals(tang, k, s == s_vert[k], closed)
@@ -230,13 +238,42 @@ def _frames(tang: np.ndarray, closed: bool) -> tuple[np.ndarray, np.ndarray, flo
     return u, v, holonomy
 
 
-def _stations(s_vert: np.ndarray, closed: bool, roll: float, knots: np.ndarray) -> np.ndarray:
-    """Arc lengths of the rings: every vertex, twist subdivisions and scale knots."""
+def _split_edges(a: np.ndarray, b: np.ndarray, longest: float) -> tuple[np.ndarray, np.ndarray]:
+    """Split the edges of two matched rings alike so no edge of either is over ``longest``."""
+    la = np.linalg.norm(np.roll(a, -1, axis=0) - a, axis=1)
+    lb = np.linalg.norm(np.roll(b, -1, axis=0) - b, axis=1)
+    parts = np.maximum(1, np.ceil(np.maximum(la, lb) / longest)).astype(int)
+    if parts.max() == 1:
+        return a, b
+    edge = np.repeat(np.arange(len(a)), parts)
+    frac = (np.arange(parts.sum()) - np.repeat(np.cumsum(parts) - parts, parts)) / parts[edge]
+
+    def split(r: np.ndarray) -> np.ndarray:
+        nxt = np.roll(r, -1, axis=0)
+        return r[edge] + frac[:, None] * (nxt[edge] - r[edge])
+
+    return split(a), split(b)
+
+
+def _roll_step(a: np.ndarray, b: np.ndarray) -> float:
+    """Largest roll (radians) between rings that keeps a twisted surface within tolerance."""
+    edge = max(np.linalg.norm(np.roll(r, -1, axis=0) - r, axis=1).max() for r in (a, b))
+    radius = max(np.linalg.norm(r, axis=1).max() for r in (a, b))
+    limits = [math.radians(MAX_ROLL_STEP), 4 * TWIST_TOLERANCE / max(edge, 1e-12)]
+    if radius > 0:  # the chord of a point's arc about the guide
+        limits.append(math.sqrt(8 * TWIST_TOLERANCE / radius))
+    return min(limits)
+
+
+def _stations(
+    s_vert: np.ndarray, closed: bool, roll: float, knots: np.ndarray, step: float
+) -> np.ndarray:
+    """Arc lengths of the rings: every vertex, twist subdivisions (``step`` radians of roll
+    at most between rings) and scale knots."""
     length = s_vert[-1]
     verts = s_vert[:-1] if closed else s_vert
     extra = []
     if roll:
-        step = math.radians(MAX_ROLL_STEP)
         seg_len = np.diff(s_vert)
         counts = np.maximum(1, np.ceil(abs(roll) * seg_len / length / step)).astype(int)
         frac = np.concatenate([np.arange(1, c) / c for c in counts]) if counts.max() > 1 else []

@@ -157,16 +157,12 @@ def write_layer(
         seg = np.hypot(vec[:, 0], vec[:, 1])
         real = np.ones(len(seg), bool)
         real[first[1:] - 1] = False  # the jump from one path's end to the next path's start
-        per_mm = np.array([flow.bead_area(p.width, p.height) / fa for p in paths])
+        per_mm = np.array([flow.e_per_mm(p.width, p.height, s["filament_diameter"]) for p in paths])
         speed = np.array([p.speed for p in paths])[owner]
         e = np.where(real, seg * per_mm[owner], 0.0)
         v_in, v_out = estimate.junction_speeds(vec, speed, real)
-        body = [
-            f"G1 X{px:.3f} Y{py:.3f} E{pe:.5f}"
-            for px, py, pe in zip(
-                allp[1:, 0].tolist(), allp[1:, 1].tolist(), e.tolist(), strict=True
-            )
-        ]
+        words = np.column_stack([allp[1:], e]).ravel().tolist()
+        body = (("G1 X%.3f Y%.3f E%.5f\n" * len(e)) % tuple(words)).split("\n")[:-1]
     n_retract = 0
     feed = 0
     for k, path in enumerate(paths):

@@ -46,15 +46,6 @@ def nearest_order(
     return out
 
 
-def order_polylines(lines: Sequence[np.ndarray], pos: np.ndarray) -> list[np.ndarray]:
-    """Open polylines in nearest-neighbour order, each turned to start near the previous end."""
-    if not lines:
-        return []
-    starts = np.array([p[0] for p in lines])
-    ends = np.array([p[-1] for p in lines])
-    return [lines[i][::-1] if rev else lines[i] for i, rev in nearest_order(starts, ends, pos)]
-
-
 def order_loops(rings: Sequence[np.ndarray], pos: np.ndarray) -> list[np.ndarray]:
     """Closed loops (already seam-rolled) in nearest-neighbour order of their seams."""
     if not rings:

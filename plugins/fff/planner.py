@@ -152,12 +152,13 @@ def plan_layer(
     parts = part_geometry(region)
     paths = layer_paths(region, above, below, index, height, settings, start, parts, covered)
     if paths:
-        check_inside(np.concatenate([p.points for p in paths]), z, volume, index)
+        top = z + settings["z_hop"]  # retracted travels lift this high
+        check_inside(np.concatenate([p.points for p in paths]), top, volume, index)
     part = shapely.MultiPolygon(parts) if parts else None
     if part is not None:
         shapely.prepare(part)
     moves = write_layer(index, z, height, paths, settings, head, part)
-    fa = np.pi * (settings["filament_diameter"] / 2) ** 2
+    fa = flow.filament_area(settings["filament_diameter"])
     info = {
         "filament_length": moves.material / fa,
         "mass": moves.material / 1000 * settings["filament_density"],
