@@ -654,7 +654,13 @@ def markdown(res: dict) -> str:
                    f"{_f(med(f'scale fff {label}').get('layer_median_s'), 1e3, 1)} |")  # fmt: skip
     out += aims(med)
     out += ["", "## Raspberry Pi budget (FFF, impeller.p3d)", ""]
-    if fp:
+    fff_runs = sorted(
+        res["runs"].get("fff p3d", {}).get("runs", []), key=lambda x: x["headroom_min"]
+    )
+    if fff_runs:
+        fp = fff_runs[len(fff_runs) // 2]  # the run with the median headroom, all its figures
+        out.append(f"From the run with the median headroom of {len(fff_runs)}:")
+        out.append("")
         out += [
             f"The worst layer to compute is layer {fp['worst_layer']}: "
             f"{_f(fp['layer_worst_s'], 1e3, 0)} ms here, while the printer needs "

@@ -124,6 +124,8 @@ def _points(value, name: str) -> np.ndarray:
 
 def _dedupe(p: np.ndarray, ring: bool) -> np.ndarray:
     """Drop consecutive repeated points (and, for a ring, a last point equal to the first)."""
+    if not len(p):
+        return p
     tol = 1e-12 * max(1.0, float(np.abs(p).max()))
     nxt = np.roll(p, -1, axis=0) if ring else p[1:]
     keep = np.linalg.norm(nxt - p[: len(nxt)], axis=1) > tol

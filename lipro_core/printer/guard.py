@@ -40,6 +40,14 @@ class Limits:
     position: dict[str, float | None] = field(default_factory=lambda: dict.fromkeys(AXES))
     offset: dict[str, float] = field(default_factory=lambda: dict.fromkeys(AXES, 0.0))
 
+    def __post_init__(self) -> None:
+        # NaN compares false with everything: a NaN bound would let every move through
+        if not np.isfinite(self.volume).all():
+            raise MachineError(
+                f"the build volume {np.asarray(self.volume).tolist()} is not finite; "
+                "check the settings that size it (bed_size, max_height, ...)"
+            )
+
     @classmethod
     def from_settings(cls, technology: Any, settings: Mapping[str, Any]) -> Limits:
         volume = np.asarray(technology.build_volume(settings), dtype=float).reshape(2, 3)
