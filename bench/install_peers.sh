@@ -13,7 +13,7 @@ if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
 
 export DEBIAN_FRONTEND=noninteractive
 $SUDO apt-get update
-$SUDO apt-get install -y --no-install-recommends cura-engine prusa-slicer xvfb xauth
+$SUDO apt-get install -y --no-install-recommends cura-engine prusa-slicer
 
 if [ ! -f "$DEST/definitions/fdmprinter.def.json" ]; then
     WORK=$(mktemp -d)

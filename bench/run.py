@@ -152,7 +152,7 @@ def stage_slice(spec: dict) -> dict:
 
     m = load_model(spec["model"], spec.get("params"), spec.get("subdiv", 0))
     lh = spec.get("layer_height", 0.1)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     slicer = Slicer(m, lh, spec.get("first_layer_height", 0.2))
     slicer.section(0)
     first = time.perf_counter() - t0
@@ -161,7 +161,7 @@ def stage_slice(spec: dict) -> dict:
         a = time.perf_counter()
         slicer.section(k)
         per.append(time.perf_counter() - a)
-    total = time.perf_counter() - t0
+    total, cpu = time.perf_counter() - t0, time.process_time() - c0
     cross = crossings(m, [slicer.cut_z(k) for k in range(len(slicer))])
     return {
         "triangles": _tri(m),
@@ -169,6 +169,7 @@ def stage_slice(spec: dict) -> dict:
         "crossings": cross,
         "first_s": first,
         "total_s": total,
+        "total_cpu_s": cpu,
         "layer_median_s": statistics.median(per),
         "layer_worst_s": max(per),
     }
@@ -636,9 +637,10 @@ def markdown(res: dict) -> str:
             "Triangles are multiplied by splitting each into 4 at its edge midpoints (the shape "
             "is unchanged); layers by thinner layers. A crossing is one triangle whose z-range "
             "holds one layer's cut plane; the slicer's z-index means only those are touched. "
+            "Slicing times are CPU seconds of the slicing alone (robust on a shared machine). "
             f"FFF per layer: median over the layers between z = {SCALE_WINDOW[0]:g} and "
             f"{SCALE_WINDOW[1]:g} mm (planning + G-code text).",
-            "", "| variant | triangles | layers | crossings | slicing, s | µs per crossing | "
+            "", "| variant | triangles | layers | crossings | slicing, CPU s | µs per crossing | "
             "time × | triangles × | crossings × | FFF per layer, ms |",
             "|---" * 10 + "|"]  # fmt: skip
     base = med("scale x1")
@@ -646,9 +648,10 @@ def markdown(res: dict) -> str:
         x = med(f"scale {label}")
         if not x:
             continue
-        per = x["total_s"] / x["crossings"] * 1e6 if x.get("crossings") else None
+        t, t1 = x.get("total_cpu_s", x["total_s"]), base.get("total_cpu_s", base.get("total_s"))
+        per = t / x["crossings"] * 1e6 if x.get("crossings") else None
         out.append(f"| {label} | {x['triangles']} | {x['layers']} | {x['crossings']} | "
-                   f"{_f(x['total_s'])} | {_f(per)} | {_ratio(x['total_s'], base.get('total_s'))}"
+                   f"{_f(t)} | {_f(per)} | {_ratio(t, t1)}"
                    f" | {_ratio(x['triangles'], base.get('triangles'))} | "
                    f"{_ratio(x['crossings'], base.get('crossings'))} | "
                    f"{_f(med(f'scale fff {label}').get('layer_median_s'), 1e3, 1)} |")  # fmt: skip
@@ -676,6 +679,7 @@ def markdown(res: dict) -> str:
     else:
         out.append("Not measured (the FFF stage did not run).")
     failed = [(k, e) for k, x in r.items() for e in x["errors"]]
+    failed += [(k, v) for k, v in m["peers"].items() if v.startswith("not run")]
     out += ["", "## What did not run", ""]
     out += [f"- {k}: {e}" for k, e in failed] or ["Everything ran."]
     return "\n".join(out) + "\n"

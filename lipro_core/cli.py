@@ -125,20 +125,46 @@ def print_summary(summary: Mapping[str, Any], out: Any = None) -> None:
         print(f"{label.replace('_', ' ')}: {text}", file=out)
 
 
+# -- options shared with plugin commands ------------------------------------
+
+
+def add_job_options(p: argparse.ArgumentParser) -> None:
+    """``-D NAME=VALUE``, ``--profile`` and ``--set KEY=VALUE``, as ``lipro run`` has them."""
+    p.add_argument(
+        "-D",
+        dest="define",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="set a model parameter (see `lipro params MODEL`); repeatable",
+    )
+    p.add_argument("--profile", metavar="NAME|FILE", help="bundled profile name or .toml path")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override one setting (see `lipro settings --tech TECH`); repeatable",
+    )
+
+
+def job_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The ``params``, ``profile`` and ``overrides`` of ``add_job_options``, for the runner."""
+    params = dict(parse_define(d) for d in args.define)
+    return {"params": params, "profile": args.profile, "overrides": args.set}
+
+
 # -- commands ----------------------------------------------------------------
 
 
 def cmd_run(args: argparse.Namespace) -> int:
     from lipro_core import runner
 
-    params = dict(parse_define(d) for d in args.define)
     quiet, verbose = getattr(args, "quiet", False), getattr(args, "verbose", False)
     summary = runner.run(
         args.model,
         args.tech,
-        params=params,
-        profile=args.profile,
-        overrides=args.set,
+        **job_options(args),
         port=args.port,
         output=args.output,
         layers=args.layers,
@@ -267,32 +293,22 @@ def build_parser() -> Parser:
     parser.add_argument("--version", action="version", version=f"lipro {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
 
-    p = sub.add_parser(
+    def command(name: str, func: Any, help: str, description: str) -> argparse.ArgumentParser:
+        p = sub.add_parser(name, parents=[common], help=help, description=description)
+        p.set_defaults(func=func)
+        return p
+
+    p = command(
         "run",
-        parents=[common],
-        help="make a model with a technology",
-        description="Slice MODEL (.p3d or .stl) with a technology and write its "
-        "output to a file (-o, default MODEL-STEM + the technology's suffix in the "
-        "current directory) or drive a machine (--port).",
+        cmd_run,
+        "make a model with a technology",
+        "Slice MODEL (.p3d or .stl) with a technology and write its output to a file (-o, "
+        "default MODEL-STEM + the technology's suffix in the current directory) or drive a "
+        "machine (--port).",
     )
     p.add_argument("model", metavar="MODEL", help="a .p3d script or an .stl file")
     p.add_argument("--tech", required=True, metavar="TECH", help="technology (see `lipro plugins`)")
-    p.add_argument(
-        "-D",
-        dest="define",
-        action="append",
-        default=[],
-        metavar="NAME=VALUE",
-        help="set a model parameter (see `lipro params MODEL`); repeatable",
-    )
-    p.add_argument("--profile", metavar="NAME|FILE", help="bundled profile name or .toml path")
-    p.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override one setting (see `lipro settings --tech TECH`); repeatable",
-    )
+    add_job_options(p)
     where = p.add_mutually_exclusive_group()
     where.add_argument(
         "--port", metavar="PORT", help="drive a machine: serial device, pyserial URL, or `sim`"
@@ -307,57 +323,51 @@ def build_parser() -> Parser:
     which.add_argument(
         "--resume-from", type=int, metavar="N", help="restart a stopped job at layer N"
     )
-    p.set_defaults(func=cmd_run)
 
-    p = sub.add_parser(
+    command(
         "plugins",
-        parents=[common],
-        help="list technologies and sinks",
-        description="List every registered technology (with its plugin, version and "
-        "origin), every sink, and plugins that failed to load.",
+        cmd_plugins,
+        "list technologies and sinks",
+        "List every registered technology (with its plugin, version and origin), every sink, "
+        "and plugins that failed to load.",
     )
-    p.set_defaults(func=cmd_plugins)
 
-    p = sub.add_parser(
+    p = command(
         "params",
-        parents=[common],
-        help="list a model's parameters",
-        description="List the parameters a P3D script declares (set them with -D).",
+        cmd_params,
+        "list a model's parameters",
+        "List the parameters a P3D script declares (set them with -D).",
     )
     p.add_argument("model", metavar="MODEL")
     p.add_argument("--json", action="store_true", help="print JSON")
-    p.set_defaults(func=cmd_params)
 
-    p = sub.add_parser(
+    p = command(
         "profiles",
-        parents=[common],
-        help="list bundled printer profiles",
-        description="List the bundled printer profiles.",
+        cmd_profiles,
+        "list bundled printer profiles",
+        "List the bundled printer profiles.",
     )
     p.add_argument("--tech", metavar="TECH", help="only profiles for this technology")
-    p.set_defaults(func=cmd_profiles)
 
-    p = sub.add_parser(
+    p = command(
         "settings",
-        parents=[common],
-        help="list a technology's settings",
-        description="List a technology's settings: name, type, unit, default, "
-        "range and help; with --profile/--set also the resolved values.",
+        cmd_settings,
+        "list a technology's settings",
+        "List a technology's settings: name, type, unit, default, range and help; with "
+        "--profile/--set also the resolved values.",
     )
     p.add_argument("--tech", required=True, metavar="TECH")
     p.add_argument("--profile", metavar="NAME|FILE")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     p.add_argument("--json", action="store_true", help="print JSON")
-    p.set_defaults(func=cmd_settings)
 
-    p = sub.add_parser(
+    p = command(
         "stop",
-        parents=[common],
-        help="emergency stop (M112) a printer",
-        description="Send M112 (emergency stop) to the printer on PORT.",
+        cmd_stop,
+        "emergency stop (M112) a printer",
+        "Send M112 (emergency stop) to the printer on PORT.",
     )
     p.add_argument("--port", required=True, metavar="PORT")
-    p.set_defaults(func=cmd_stop)
 
     from lipro_core import plugins
 

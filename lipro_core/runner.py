@@ -24,7 +24,7 @@ import numpy as np
 from lipro_core import plugins, profiles
 from lipro_core.errors import Cancelled, LiproError, ModelError, SettingsError
 from lipro_core.settings import Settings
-from lipro_core.technology import Sink, Technology
+from lipro_core.technology import Sink, Technology, Totals
 from lipro_core.toolpath import LayerPlan
 
 log = logging.getLogger("lipro")
@@ -194,6 +194,40 @@ def check_components(model: Any, settings: Settings) -> None:
             )
 
 
+@dataclass
+class Setup:
+    """A model loaded, checked and placed for one technology at resolved settings."""
+
+    technology: Technology
+    settings: Settings
+    model: Any
+    layer_count: int
+    layers: range
+
+
+def setup(
+    model_path: str | Path,
+    tech: str | Technology,
+    params: Mapping[str, Any] | None = None,
+    profile: str | Path | None = None,
+    overrides: Sequence[str] = (),
+    layers: Any = None,
+    resume_from: int | None = None,
+) -> Setup:
+    """Resolve the settings, load the model, check its components' settings, place it in the
+    build volume and count its layers: what ``lipro run`` and ``lipro view`` share."""
+    technology = plugins.technology(tech) if isinstance(tech, str) else tech
+    settings = profiles.resolve(technology, profile, overrides)
+    model = _load_model(model_path, params)
+    check_components(model, settings)
+    volume = np.asarray(technology.build_volume(settings), dtype=float)
+    model = place(model, volume, bool(settings.get("center", True)))
+    count = int(technology.layer_count(model, settings))
+    if count <= 0:
+        raise ModelError(f"{model_path}: the model has no layers at these settings")
+    return Setup(technology, settings, model, count, layer_range(layers, count, resume_from))
+
+
 def prepare(
     model_path: str | Path,
     tech: str | Technology,
@@ -206,33 +240,23 @@ def prepare(
     resume_from: int | None = None,
 ) -> Job:
     """Validate a whole job and build its (unopened) sink; nothing is opened or sent."""
-    technology = plugins.technology(tech) if isinstance(tech, str) else tech
-    settings = profiles.resolve(technology, profile, overrides)
-    model = _load_model(model_path, params)
-    check_components(model, settings)
-    volume = np.asarray(technology.build_volume(settings), dtype=float)
-    model = place(model, volume, bool(settings.get("center", True)))
-    count = int(technology.layer_count(model, settings))
-    if count <= 0:
-        raise ModelError(f"{model_path}: the model has no layers at these settings")
-    todo = layer_range(layers, count, resume_from)
+    work = setup(model_path, tech, params, profile, overrides, layers, resume_from)
+    technology, settings, model = work.technology, work.settings, work.model
     if output is None and port is None:
         output = Path(model_path).stem + technology.default_suffix
     sink_cls = choose_sink(technology, port, None if output is None else str(output))
-    target = port if port is not None else str(output)
     if resume_from is not None:
         prologue = technology.resume_prologue(model, settings, resume_from)
     else:
         prologue = technology.prologue(model, settings)
     epilogue = technology.epilogue(model, settings)
-    sink = sink_cls(target, technology, settings, model)
     return Job(
         technology,
         settings,
         model,
-        sink,
-        todo,
-        count,
+        sink_cls(port if port is not None else str(output), technology, settings, model),
+        work.layers,
+        work.layer_count,
         list(prologue),
         list(epilogue),
         machine=port is not None,
@@ -402,8 +426,7 @@ def execute(job: Job, progress: Progress | None = None) -> dict:
     """Plan -> queue -> sink; return the summary. On any fault abort the sink and raise."""
     progress = progress or Progress()
     planner = Planner(job)
-    done, last = 0, None
-    time_s = material = 0.0
+    totals, last = Totals(), None
     progress.start(job)
     planner.start()
     try:
@@ -415,15 +438,14 @@ def execute(job: Job, progress: Progress | None = None) -> dict:
                     f"layer {last}; layers must come in increasing order"
                 )
             job.sink.write(layer)
-            done, last = done + 1, layer.index
-            time_s += layer.time
-            material += layer.material
-            progress.layer(done, layer.index, planner.planned - done)
+            totals.add(layer)
+            last = layer.index
+            progress.layer(totals.layers, layer.index, planner.planned - totals.layers)
         summary = dict(job.sink.close(job.epilogue) or {})
     except BaseException as exc:
         planner.cancel.set()
         progress.finish()
-        reason = _reason(exc)
+        reason, done = _reason(exc), totals.layers
         try:
             job.sink.abort(reason)
         except Exception as abort_exc:
@@ -443,28 +465,16 @@ def execute(job: Job, progress: Progress | None = None) -> dict:
     result = {
         "technology": job.technology.name,
         ("port" if job.machine else "output"): job.sink.target,
-        "layers": done,
-        "estimated_time_s": round(time_s, 1),
-        "material_mm3": round(material, 1),
+        "layers": totals.layers,
+        **job.technology.summary(totals, job.settings),
     }
     result.update(summary)
     return result
 
 
-def run(
-    model_path: str | Path,
-    tech: str | Technology,
-    params: Mapping[str, Any] | None = None,
-    profile: str | Path | None = None,
-    overrides: Sequence[str] = (),
-    port: str | None = None,
-    output: str | Path | None = None,
-    layers: Any = None,
-    progress: Progress | None = None,
-    resume_from: int | None = None,
-) -> dict:
-    """Validate and run a job (see ``prepare`` and ``execute``); return its summary."""
-    job = prepare(model_path, tech, params, profile, overrides, port, output, layers, resume_from)
+def run(*args: Any, progress: Progress | None = None, **kwargs: Any) -> dict:
+    """Validate and run a job: ``prepare(*args, **kwargs)`` then ``execute``; its summary."""
+    job = prepare(*args, **kwargs)
     if not job.machine:
         Path(job.sink.target).parent.mkdir(parents=True, exist_ok=True)
     return execute(job, progress)

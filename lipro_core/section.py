@@ -24,6 +24,7 @@ from __future__ import annotations
 import warnings
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
+from itertools import chain
 
 import numpy as np
 import pyclipper
@@ -156,8 +157,7 @@ class Section:
         fill: int = pyclipper.PFT_NONZERO,
     ) -> Section:
         """The union of rings (non-zero fill unless told otherwise) as a Section."""
-        paths = [_to_int(r) for r in rings]
-        return _tree_section(_clip(paths, [], UNION, tree=True, fill=fill), z, index)
+        return _tree_section(_clip(_paths(rings), [], UNION, tree=True, fill=fill), z, index)
 
 
 def _ring(r) -> np.ndarray:
@@ -171,7 +171,8 @@ def _ring(r) -> np.ndarray:
 def ring_area(ring: np.ndarray) -> float:
     """Signed shoelace area (positive for counter-clockwise)."""
     x, y = ring[:, 0], ring[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+    x1, y1 = np.concatenate((x[1:], x[:1])), np.concatenate((y[1:], y[:1]))  # np.roll(., -1)
+    return 0.5 * float(np.dot(x, y1) - np.dot(x1, y))
 
 
 def dissect(mesh, z: float) -> list[np.ndarray]:
@@ -200,22 +201,63 @@ def cut(
     vertices: np.ndarray, faces: np.ndarray, h: float, eps: float = EPS
 ) -> tuple[list[np.ndarray], int]:
     """Vectorised plane cut of the triangles ``faces``: (closed rings, open chain count)."""
+    rings, _, open_seg, _ = _cut(vertices, faces, h, eps)
+    return rings, len(open_seg)
+
+
+def cut_labelled(
+    vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray, h: float, eps: float = EPS
+) -> tuple[list[np.ndarray], np.ndarray, np.ndarray]:
+    """``cut`` of several meshes at once: (rings, label of each ring, label of each open chain).
+
+    ``faces`` index one shared ``vertices`` array (each mesh's faces offset by its first
+    vertex), ``labels[i]`` names the mesh of face i. Edge ids never mix meshes, so every
+    ring lies in one mesh and the rings of each mesh are those ``cut`` gives for it alone,
+    in the same order.
+    """
     faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    labels = np.asarray(labels)
+    rings, ring_seg, open_seg, seg_face = _cut(vertices, faces, h, eps)
+    return rings, labels[seg_face[ring_seg]], labels[seg_face[open_seg]]
+
+
+def _edge_tables() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """For each above-pattern ``a0 + 2 a1 + 4 a2`` of a triangle's vertices: the first edge j
+    (v_j -> v_j+1) leaving the upper side, its end vertex, and the same for the edge entering it.
+    """
+    down, up = np.zeros(8, np.int64), np.zeros(8, np.int64)
+    for code in range(1, 7):
+        a = [(code >> j) & 1 for j in range(3)]
+        down[code] = next(j for j in range(3) if a[j] and not a[(j + 1) % 3])
+        up[code] = next(j for j in range(3) if not a[j] and a[(j + 1) % 3])
+    return down, (down + 1) % 3, up, (up + 1) % 3
+
+
+_DOWN, _DOWN_END, _UP, _UP_END = _edge_tables()
+
+
+def _cut(vertices, faces, h: float, eps: float):
+    """The crossed triangles' segments, chained.
+
+    Returns (rings, first segment of each ring, one segment of each open chain,
+    the face index of each segment).
+    """
+    faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    none = np.zeros(0, dtype=np.int64)
     if not len(faces):
-        return [], 0
+        return [], none, none, none
     zv = vertices[:, 2]
     above = zv[faces] >= h - eps  # (m, 3)
-    n_above = above.sum(axis=1)
-    f = faces[(n_above > 0) & (n_above < 3)]
-    if not len(f):
-        return [], 0
-    a = above[(n_above > 0) & (n_above < 3)]
-    a1 = np.roll(a, -1, axis=1)  # is the end of edge j (v_j -> v_j+1) above?
-    rows = np.arange(len(f))
-    j_down = np.argmax(a & ~a1, axis=1)  # edge leaving the upper side: segment start
-    j_up = np.argmax(~a & a1, axis=1)  # edge entering the upper side: segment end
-    hi_s, lo_s = f[rows, j_down], f[rows, (j_down + 1) % 3]
-    lo_e, hi_e = f[rows, j_up], f[rows, (j_up + 1) % 3]
+    code = np.packbits(above, axis=1, bitorder="little")[:, 0]  # a0 + 2 a1 + 4 a2
+    crossed = np.flatnonzero((code != 0) & (code != 7))
+    if not len(crossed):
+        return [], none, none, none
+    c = code[crossed]
+    base = 3 * crossed
+    flat = faces.ravel()
+    # the segment starts on the edge leaving the upper side and ends on the one entering it
+    hi_s, lo_s = flat[base + _DOWN[c]], flat[base + _DOWN_END[c]]
+    lo_e, hi_e = flat[base + _UP[c]], flat[base + _UP_END[c]]
     nv = len(vertices)
     start = np.minimum(hi_s, lo_s) * nv + np.maximum(hi_s, lo_s)
     end = np.minimum(hi_e, lo_e) * nv + np.maximum(hi_e, lo_e)
@@ -224,11 +266,17 @@ def cut(
     t = np.clip((h - z_lo) / (z_hi - z_lo), 0.0, 1.0)[:, None]
     xy_lo = vertices[lo_s, :2]
     pts = xy_lo + t * (vertices[hi_s, :2] - xy_lo)
-    return _chain(start, end, pts)
+    return (*_link(start, end, pts), crossed)
 
 
 def _chain(start: np.ndarray, end: np.ndarray, pts: np.ndarray) -> tuple[list[np.ndarray], int]:
-    """Link segment i to the segment that starts on the edge where i ends.
+    """Link segment i to the segment that starts on the edge where i ends: (rings, open count)."""
+    rings, _, open_seg = _link(start, end, pts)
+    return rings, len(open_seg)
+
+
+def _link(start: np.ndarray, end: np.ndarray, pts: np.ndarray):
+    """Chain segments into rings: (rings, first segment of each ring, one segment per open chain).
 
     Edges shared by more than two crossing triangles (non-manifold meshes) are
     paired in order, so every segment has at most one predecessor. Chains are
@@ -236,17 +284,7 @@ def _chain(start: np.ndarray, end: np.ndarray, pts: np.ndarray) -> tuple[list[np
     """
     n = len(start)
     idx = np.arange(n)
-    s_order = np.argsort(start, kind="stable")
-    s_sorted = start[s_order]
-    e_order = np.argsort(end, kind="stable")
-    e_sorted = end[e_order]
-    rank = np.empty(n, dtype=np.int64)
-    rank[e_order] = idx - np.searchsorted(e_sorted, e_sorted, "left")
-    pos = np.searchsorted(s_sorted, end, "left") + rank
-    ok = pos < n
-    ok[ok] = s_sorted[pos[ok]] == end[ok]
-    nxt = np.full(n, -1, dtype=np.int64)
-    nxt[ok] = s_order[pos[ok]]
+    nxt = _successors(start, end)
 
     steps = max(1, n.bit_length())
     term = nxt < 0
@@ -266,19 +304,54 @@ def _chain(start: np.ndarray, end: np.ndarray, pts: np.ndarray) -> tuple[list[np
         p = p[p]
     order = np.lexsort((-dist, p))
     last = p[order]
-    cuts = np.flatnonzero(last[1:] != last[:-1]) + 1
-    bounds = np.concatenate(([0], cuts, [n]))
-    closed = cut_here[last[bounds[:-1]]]
-    rings, n_open = [], 0
-    for b0, b1, c in zip(bounds[:-1], bounds[1:], closed, strict=True):
-        if not c:
-            n_open += 1
-        elif b1 - b0 >= 3:
-            r = pts[order[b0:b1]]
-            r = r[np.any(r != np.roll(r, 1, axis=0), axis=1)]  # on-plane vertices repeat
-            if len(r) >= 3:
-                rings.append(r)
-    return rings, n_open
+    new_chain = np.empty(n, dtype=bool)
+    new_chain[0] = True
+    np.not_equal(last[1:], last[:-1], out=new_chain[1:])
+    b0 = np.flatnonzero(new_chain)  # first position of each chain
+    b1 = np.append(b0[1:], n)
+    closed = cut_here[last[b0]]
+    # drop points repeated by on-plane vertices: equal to their cyclic predecessor
+    ordered = np.ascontiguousarray(pts[order], dtype=np.float64)
+    prev = np.arange(-1, n - 1)
+    prev[b0] = b1 - 1
+    as_complex = ordered.view(np.complex128).ravel()  # x == x' and y == y' in one compare
+    keep = as_complex != as_complex[prev]
+    chain_of = np.cumsum(new_chain) - 1
+    size = np.bincount(chain_of[keep], minlength=len(b0))
+    good = closed & (b1 - b0 >= 3) & (size >= 3)
+    pts_kept = ordered[keep & good[chain_of]]
+    rings = [pts_kept[i:j] for i, j in _spans(size[good])]
+    return rings, order[b0[good]], order[b0[~closed]]
+
+
+def _successors(start: np.ndarray, end: np.ndarray) -> np.ndarray:
+    """nxt[i]: the segment starting on the edge where segment i ends (-1 for none).
+
+    The k-th segment (in index order) ending on an edge is paired with the k-th one
+    starting on it. When the start edges are all different and no two segments would
+    get the same successor (every manifold mesh), one sort does it.
+    """
+    n = len(start)
+    s_order = np.argsort(start)
+    s_sorted = start[s_order]
+    if not np.any(s_sorted[1:] == s_sorted[:-1]):
+        pos = np.minimum(np.searchsorted(s_sorted, end), n - 1)
+        nxt = np.where(s_sorted[pos] == end, s_order[pos], -1)
+        if not np.any(np.bincount(nxt + 1, minlength=2)[1:] > 1):
+            return nxt
+    idx = np.arange(n)
+    s_order = np.argsort(start, kind="stable")
+    s_sorted = start[s_order]
+    e_order = np.argsort(end, kind="stable")
+    e_sorted = end[e_order]
+    rank = np.empty(n, dtype=np.int64)
+    rank[e_order] = idx - np.searchsorted(e_sorted, e_sorted, "left")
+    pos = np.searchsorted(s_sorted, end, "left") + rank
+    ok = pos < n
+    ok[ok] = s_sorted[pos[ok]] == end[ok]
+    nxt = np.full(n, -1, dtype=np.int64)
+    nxt[ok] = s_order[pos[ok]]
+    return nxt
 
 
 # -- Booleans -------------------------------------------------------------------
@@ -292,10 +365,29 @@ def _to_int(ring: np.ndarray) -> np.ndarray:
     return np.round(r * SCALE).astype(np.int64)
 
 
-def _clip(subject: list, clip: list, op: int, tree: bool = False, fill: int = _NZ):
+def _paths(rings: Iterable[np.ndarray]) -> list[list[list[int]]]:
+    """Rings as Clipper integer paths: nested lists, which pyclipper reads ~3x faster
+    than numpy arrays (it indexes every point). One rounding pass for all rings."""
+    rings = [np.asarray(r, dtype=np.float64)[:, :2] for r in rings]
+    if not rings:
+        return []
+    flat = _to_int(np.concatenate(rings)).tolist()
+    return [flat[a:b] for a, b in _spans([len(r) for r in rings])]
+
+
+def _spans(lengths) -> list[tuple[int, int]]:
+    """(start, stop) of consecutive pieces with these lengths."""
+    ends = np.cumsum(lengths, dtype=np.int64).tolist()
+    return list(zip([0, *ends[:-1]], ends, strict=True)) if ends else []
+
+
+def _clip(
+    subject: list, clip: list, op: int, tree: bool = False, fill: int = _NZ, strict: bool = True
+):
     """One pyclipper operation, non-zero fill on both operands by default.
 
-    Returns a list of integer paths, or a PolyTree (None if empty) with ``tree``.
+    Returns a list of integer paths, or a PolyTree (None if empty) with ``tree``
+    (``StrictlySimple`` unless ``strict`` is false).
     """
     pc = pyclipper.Pyclipper()
     has_subject = _add(pc, subject, pyclipper.PT_SUBJECT)
@@ -306,7 +398,7 @@ def _clip(subject: list, clip: list, op: int, tree: bool = False, fill: int = _N
     if not has_subject:
         return None if tree else []
     if tree:  # the final result: no self-touching rings (shapely-valid)
-        pc.StrictlySimple = True
+        pc.StrictlySimple = strict
         return pc.Execute2(_CLIP_TYPE[op], fill, fill)
     return pc.Execute(_CLIP_TYPE[op], fill, fill)
 
@@ -360,7 +452,7 @@ def modify(C, P, op: int) -> list[np.ndarray]:
     eq. 9–10 (Clipper does this selection itself).
     """
     op = _check_op(op, "modify")
-    res = _clip([_to_int(r) for r in _rings_of(C)], [_to_int(r) for r in _rings_of(P)], op)
+    res = _clip(_paths(_rings_of(C)), _paths(_rings_of(P)), op)
     return [np.asarray(r, dtype=np.float64) / SCALE for r in res]
 
 
@@ -370,23 +462,71 @@ def combine(cuts: Iterable[tuple[list[np.ndarray], int]], z: float, index: int =
     Each component's rings are applied as one polygon set (non-zero), not
     ring by ring, so a hollow component's hole ring is never mistaken for a
     solid. The last operation builds the PolyTree directly.
+
+    Runs of consecutive unions, and of consecutive differences, go into one
+    Clipper call each, and a union run shares its call with the difference or
+    intersection after it. This is exactly Algorithm 1: let w_A(p) be the
+    winding number of component A's rings around p; Algorithm 1 reads A as
+    NZ(A) = {w_A != 0}. ``_normalised(A)`` (a Clipper union of A alone) has
+    w = 1 on NZ(A) and 0 elsewhere (outer contours +1, holes -1 inside them,
+    no overlaps), so for normalised sets sum(w) != 0 exactly where some w != 0:
+    NZ(norm A + norm B + ...) = NZ(A) ∪ NZ(B) ∪ ..., which is the union run,
+    and (Q - A) - B = Q - (A ∪ B) for a difference run. Components are only
+    normalised when two or more share an operand (a lone operand is read
+    non-zero by Clipper itself); Clipper's own output is normalised already.
+    A raw self-overlapping or inside-out component therefore never has its
+    winding numbers added to another's (tests/test_section_xsect.py).
     """
-    steps = [(rings, op) for rings, op in cuts]
-    q: list = []
-    for i, (rings, op) in enumerate(steps):
-        c = [_to_int(r) for r in rings]
-        last = i == len(steps) - 1
-        if i == 0:
-            q = _clip(c, [], UNION, tree=last)
-        elif op == UNION:
-            q = _clip(q, c, UNION, tree=last)
-        elif not q:  # difference or intersection of nothing
-            q = _clip([], [], UNION, tree=last)
+    steps = _component_paths(cuts)
+    if not steps:
+        return Section(float(z), int(index))
+    subject: list[tuple[list, bool]] = []  # operands of the pending union: (paths, normalised)
+    i, n = 0, len(steps)
+    while i < n:
+        op = UNION if i == 0 else steps[i][1]
+        j = i + 1
+        while j < n and steps[j][1] == op:
+            j += 1
+        run = [paths for paths, _ in steps[i:j]]
+        last = j == n
+        if op == UNION:
+            subject.extend((paths, False) for paths in run)
+            if last:
+                return _last(_merged(subject), [], UNION, z, index)
         else:
-            q = _clip(q, c, op, tree=last)
-        if last:
-            return _tree_section(q, z, index)
-    return Section(float(z), int(index))
+            q = _merged(subject)
+            clips = [_merged([(paths, False) for paths in run])] if op == DIFFERENCE else run
+            for paths in clips[:-1]:  # intersections one by one: Q ∩ A ∩ B has no one-call form
+                q = _clip(q, paths, op)
+            if last:
+                return _last(q, clips[-1], op, z, index)
+            subject = [(_clip(q, clips[-1], op), True)]
+        i = j
+    raise AssertionError("unreachable: the last run returns")
+
+
+def _component_paths(cuts: Iterable[tuple[list[np.ndarray], int]]) -> list[tuple[list, int]]:
+    """Each component's rings as Clipper paths, all converted in one pass."""
+    cuts = [(list(rings), op) for rings, op in cuts]
+    flat = _paths([r for rings, _ in cuts for r in rings])
+    out, at = [], 0
+    for rings, op in cuts:
+        out.append((flat[at : at + len(rings)], op))
+        at += len(rings)
+    return out
+
+
+def _merged(operands: list[tuple[list, bool]]) -> list:
+    """One operand equal to the union of ``operands`` (each read non-zero on its own)."""
+    operands = [(paths, norm) for paths, norm in operands if paths]
+    if len(operands) == 1:
+        return operands[0][0]
+    return [p for paths, norm in operands for p in (paths if norm else _normalised(paths))]
+
+
+def _normalised(paths: list) -> list:
+    """The non-zero region of ``paths`` as oriented Clipper paths (winding 0 or 1)."""
+    return _clip(paths, [], UNION)
 
 
 def xsect(PL: Sequence, OL: Sequence[int], z: float, index: int = 0) -> Section:  # noqa: N803
@@ -408,6 +548,35 @@ def _oriented(ring: np.ndarray, ccw: bool) -> np.ndarray:
     return ring if (ring_area(ring) > 0) == ccw else ring[::-1].copy()
 
 
+def _last(subject: list, clip: list, op: int, z: float, index: int) -> Section:
+    """The last operation of Algorithm 1 as a Section.
+
+    Clipper's StrictlySimple pass is quadratic in a polygon's size (two thirds of
+    a 1000-point layer's Boolean), and it changes the output only where output
+    edges touch: it splits a ring at a repeated vertex, and inserts a vertex where
+    two output edges touch. So the operation first runs without it; the result is
+    kept when no vertex repeats anywhere in it and shapely finds it valid (a ring
+    touching itself is invalid); otherwise the StrictlySimple path runs as before.
+    Two different rings touching vertex-to-edge can stay without the inserted
+    vertex: the same region, valid either way.
+    """
+    fast = _walk(_clip(subject, clip, op, tree=True, strict=False), z, index)
+    if not _repeats_vertex(fast) and _is_valid(fast):
+        return fast
+    return _tree_section(_clip(subject, clip, op, tree=True), z, index)
+
+
+def _repeats_vertex(sec: Section) -> bool:
+    """Whether any two vertices of the Section's rings are equal."""
+    rings = sec.rings()
+    if not rings:
+        return False
+    pts = np.concatenate(rings)
+    order = np.lexsort((pts[:, 1], pts[:, 0]))
+    d = np.diff(pts[order], axis=0)
+    return bool(np.any((d[:, 0] == 0) & (d[:, 1] == 0)))
+
+
 def _tree_section(tree, z: float, index: int) -> Section:
     """The Section of a pyclipper PolyTree, made shapely-valid."""
     sec = _walk(tree, z, index)
@@ -415,7 +584,7 @@ def _tree_section(tree, z: float, index: int) -> Section:
         return sec
     # Clipper 1 now and then leaves two pieces sharing an edge, or a sub-unit
     # self-crossing; a second union pass usually merges them ...
-    again = _walk(_clip([_to_int(r) for r in sec.rings()], [], UNION, tree=True), z, index)
+    again = _walk(_clip(_paths(sec.rings()), [], UNION, tree=True), z, index)
     if _is_valid(again):
         return again
     return _from_valid_polygons(_make_valid(again), z, index)  # ... else GEOS repairs it
@@ -423,25 +592,35 @@ def _tree_section(tree, z: float, index: int) -> Section:
 
 def _walk(tree, z: float, index: int) -> Section:
     """Outer nodes become ExPolygons with their hole children; holes' children go deeper."""
-    expolys: list[ExPolygon] = []
+    groups: list[list] = []  # per ExPolygon: [outer contour, hole contours...] (Clipper lists)
     depth: list[int] = []
     parent: list[int] = []
     level = [(node, 0, -1) for node in tree.Childs] if tree is not None else []
     while level:  # breadth first, so parents precede children
         nxt_level = []
         for node, d, par in level:
-            holes = tuple(_oriented(_float(h.Contour), ccw=False) for h in node.Childs)
-            expolys.append(ExPolygon(_oriented(_float(node.Contour), ccw=True), holes))
+            groups.append([node.Contour, *(h.Contour for h in node.Childs)])
             depth.append(d)
             parent.append(par)
-            me = len(expolys) - 1
+            me = len(groups) - 1
             nxt_level.extend((isl, d + 1, me) for h in node.Childs for isl in h.Childs)
         level = nxt_level
+    rings = iter(_float_rings([c for g in groups for c in g]))
+    expolys = []
+    for g in groups:
+        outer = _oriented(next(rings), ccw=True)
+        holes = tuple(_oriented(next(rings), ccw=False) for _ in g[1:])
+        expolys.append(ExPolygon(outer, holes))
     return Section(float(z), int(index), tuple(expolys), tuple(depth), tuple(parent))
 
 
-def _float(path) -> np.ndarray:
-    return np.asarray(path, dtype=np.float64) / SCALE
+def _float_rings(paths: list) -> list[np.ndarray]:
+    """Clipper paths (lists of [x, y] integers) as (n, 2) float rings in mm, in one pass."""
+    lens = [len(p) for p in paths]
+    total = sum(lens)
+    flat = np.fromiter(chain.from_iterable(chain.from_iterable(paths)), np.int64, 2 * total)
+    pts = flat.reshape(-1, 2) / SCALE
+    return [pts[a:b] for a, b in _spans(lens)]
 
 
 def _is_valid(sec: Section) -> bool:

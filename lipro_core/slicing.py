@@ -30,7 +30,7 @@ from lipro_core.section import (
     OpenMeshWarning,
     Section,
     combine,
-    cut,
+    cut_labelled,
 )
 
 
@@ -58,6 +58,35 @@ class _Index:
             return self.faces[:0]
         n = int(np.searchsorted(self.zmin, c, "left"))
         return self.faces[:n][self.zmax[:n] >= c]
+
+
+class _Merged:
+    """All components' triangles in one index (one cut per layer for the whole model).
+
+    Faces are offset into one shared vertex array and stably sorted by zmin, so
+    each component's faces keep their own order and its rings come out exactly
+    as a cut of that component alone would give them; ``label`` names the
+    component of each face.
+    """
+
+    def __init__(self, parts: list[_Index]):
+        offsets = np.cumsum([0] + [len(ix.vertices) for ix in parts])
+        self.vertices = np.concatenate([ix.vertices for ix in parts]).reshape(-1, 3)
+        faces = np.concatenate([ix.faces + off for ix, off in zip(parts, offsets, strict=False)])
+        label = np.repeat(np.arange(len(parts)), [len(ix.faces) for ix in parts])
+        zmin = np.concatenate([ix.zmin for ix in parts])
+        order = np.argsort(zmin, kind="stable")
+        self.faces = faces.reshape(-1, 3)[order]
+        self.label = label[order]
+        self.zmin = zmin[order]
+        self.zmax = np.concatenate([ix.zmax for ix in parts])[order]
+
+    def at(self, h: float) -> tuple[np.ndarray, np.ndarray]:
+        """(faces, labels) of the triangles that can cross the plane h."""
+        c = h - EPS
+        n = int(np.searchsorted(self.zmin, c, "left"))
+        hit = self.zmax[:n] >= c
+        return self.faces[:n][hit], self.label[:n][hit]
 
 
 class Slicer:
@@ -90,6 +119,7 @@ class Slicer:
         tops = [ix.hi for ix in self._index if ix.op == UNION]
         self.z_max = max(tops)
         self._n = self._count(self.z_max)
+        self._all = _Merged(self._index)
         self._cache: OrderedDict[int, Section] = OrderedDict()
 
     def _count(self, z_max: float) -> int:
@@ -136,19 +166,25 @@ class Slicer:
 
     def _compute(self, k: int) -> Section:
         h = self.cut_z(k)
-        return combine((self._cut(i, ix, h) for i, ix in enumerate(self._index)), h, k)
+        faces, labels = self._all.at(h)
+        rings, ring_label, open_label = cut_labelled(self._all.vertices, faces, labels, h)
+        per: list[list[np.ndarray]] = [[] for _ in self._index]
+        for r, i in zip(rings, ring_label.tolist(), strict=True):
+            per[i].append(r)
+        for i in np.unique(open_label).tolist():
+            self._warn_open(i, h)
+        return combine(((per[i], ix.op) for i, ix in enumerate(self._index)), h, k)
 
-    def _cut(self, i: int, ix: _Index, h: float):
-        rings, n_open = cut(ix.vertices, ix.faces_at(h), h)
-        if n_open and not ix.warned:
+    def _warn_open(self, i: int, h: float) -> None:
+        ix = self._index[i]
+        if not ix.warned:
             ix.warned = True
             warnings.warn(
                 f"component {i} is not a closed mesh (first seen at z={h:g}): open chains of "
                 "its cut were dropped",
                 OpenMeshWarning,
-                stacklevel=4,
+                stacklevel=5,
             )
-        return rings, ix.op
 
     def __iter__(self) -> Iterator[Section]:
         return self.sections()

@@ -7,6 +7,8 @@ implementations (see ``lipro_core.hookspecs``).
 from __future__ import annotations
 
 from collections.abc import Iterator
+from dataclasses import dataclass, field
+from numbers import Real
 from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
@@ -16,6 +18,35 @@ from lipro_core.settings import Schema, Settings
 if TYPE_CHECKING:
     from lipro_core.model import Model
     from lipro_core.toolpath import LayerPlan
+
+
+#: Unit suffixes of summary keys; ``lipro run`` prints the unit (``time_s`` -> "time: 1 min").
+UNIT_SUFFIXES = ("_s", "_mm", "_mm3", "_m", "_g", "_ml")
+#: ``LayerPlan.info`` keys with a shared meaning that the run summary totals: info key ->
+#: (summary key, factor from the info value's unit to the summary key's, decimals shown).
+SHARED_TOTALS = {
+    "filament_length": ("filament_m", 0.001, 3),  # mm of filament -> m
+    "mass": ("mass_g", 1.0, 2),  # g of material
+}
+
+
+@dataclass
+class Totals:
+    """Sums over the layers a job made: count, ``time`` (s), ``material`` (mm³), and every
+    numeric ``LayerPlan.info`` value under its own key (``info``)."""
+
+    layers: int = 0
+    time: float = 0.0
+    material: float = 0.0
+    info: dict[str, float] = field(default_factory=dict)
+
+    def add(self, layer: LayerPlan) -> None:
+        self.layers += 1
+        self.time += float(layer.time)
+        self.material += float(layer.material)
+        for key, value in layer.info.items():
+            if isinstance(value, Real) and not isinstance(value, bool):
+                self.info[key] = self.info.get(key, 0.0) + float(value)
 
 
 class Technology:
@@ -68,7 +99,10 @@ class Technology:
         """
         from lipro_core.errors import LiproError
 
-        raise LiproError(f"technology {self.name!r} cannot resume a job (--resume-from)")
+        raise LiproError(
+            f"technology {self.name!r} cannot resume a job (--resume-from); run it from the "
+            "start, or make some of its layers with --layers A:B"
+        )
 
     def epilogue(self, model: Model, settings: Settings) -> list[str]:
         """Machine commands sent once after the last layer (end G-code)."""
@@ -77,6 +111,25 @@ class Technology:
     def abort(self, settings: Settings) -> list[str]:
         """Commands that make the machine safe after a fault or Ctrl-C (heaters off, lift...)."""
         return []
+
+    def summary(self, totals: Totals, settings: Settings) -> dict:
+        """The job's figures for the run summary, from the totals over the layers made.
+
+        Keys end in a unit suffix (``UNIT_SUFFIXES``). The default gives the estimated
+        time, the material volume in ml (1 ml = 1000 mm³), the ``SHARED_TOTALS`` info keys
+        (FFF: filament in m, mass in g) and every info key that itself ends in a unit suffix.
+        """
+        out = {
+            "estimated_time_s": round(totals.time, 1),
+            "material_ml": round(totals.material / 1000.0, 3),
+        }
+        for key, (name, factor, decimals) in SHARED_TOTALS.items():
+            if key in totals.info:
+                out[name] = round(totals.info[key] * factor, decimals)
+        for key, value in totals.info.items():
+            if key.endswith(UNIT_SUFFIXES) and key not in out:
+                out[key] = round(value, 3)
+        return out
 
 
 class Sink:

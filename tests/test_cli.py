@@ -323,3 +323,16 @@ def test_plugin_commands_are_added_through_the_hook(capsys):
     with installed(SimpleNamespace(lipro_add_commands=hookimpl(add)), "greeter"):
         assert lipro(capsys, "hello", "--name", "LIPRO", "--quiet") == (0, "hello LIPRO\n", "")
         assert lipro(capsys, "hello", "--help")[0] == 0
+
+
+def test_resume_from_on_a_technology_that_cannot_resume_is_one_clear_error(capsys, tmp_path):
+    part = tmp_path / "cube.stl"
+    box_mesh((10, 10, 2)).save_stl(part)
+    report = tmp_path / "report.json"
+    rc, out, err = lipro(capsys, "run", "--tech", "sim", part, "-o", report, "--resume-from", "2")
+    assert (rc, out) == (2, "")
+    assert err == (
+        "lipro: error: technology 'sim' cannot resume a job (--resume-from); run it from the "
+        "start, or make some of its layers with --layers A:B\n"
+    )
+    assert not report.exists()

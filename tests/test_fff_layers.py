@@ -63,14 +63,24 @@ def test_zero_density_keeps_skins_only(settings):
 def test_thin_fin_on_a_block_never_crosses(settings):
     fin = np.array([[120, 108], [140, 108], [140, 108.5], [120, 108.5]], float)
     region = to_region([square(100, 100, 20), fin])
-    paths = layer_paths(region, [region], [region], 3, 0.2, settings)
-    for p in paths:
-        if p.closed:
-            assert shapely.Polygon(p.points).is_valid
-        else:
-            assert shapely.LineString(p.points).is_simple
-    # the 0.5 mm fin is too thin for a 0.45 mm shell plus half a spacing: nothing is put there
+    plain = profiles.resolve(plugins.technology("fff"), overrides=["perimeters=2", "thin_walls=0"])
+    for s in (settings, plain):
+        paths = layer_paths(region, [region], [region], 3, 0.2, s)
+        for p in paths:
+            if p.closed:
+                assert shapely.Polygon(p.points).is_valid
+            else:
+                assert shapely.LineString(p.points).is_simple
+    # the 0.5 mm fin is too thin for a 0.45 mm shell plus half a spacing: without thin walls
+    # nothing is put there, with them one line along its centre, 0.5/2 from both ends
     assert max(p.points[:, 0].max() for p in paths) < 120.5
+    paths = layer_paths(region, [region], [region], 3, 0.2, settings)
+    (wall,) = [p for p in paths if p.points[:, 0].max() > 120.5]
+    assert wall.kind == "thin_wall" and not wall.closed
+    ends = np.sort(wall.points, axis=0)[[0, -1]]
+    assert len(wall.points) == 2
+    assert ends == pytest.approx(np.array([[120.25, 108.25], [139.75, 108.25]]), abs=1e-5)
+    assert wall.width == pytest.approx(0.5)
 
 
 class Shrink:

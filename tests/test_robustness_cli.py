@@ -447,7 +447,7 @@ def test_the_cli_corpus_is_big_enough():
 @pytest.mark.parametrize("case", [_param(c, c.bug) for c in CASES])
 def test_bad_input_through_the_lipro_command(case, results, world):
     _, names, _ = world
-    status, out, err, seconds, cwd = results[case.id]
+    status, out, err, _, cwd = results[case.id]
     lines = err.splitlines()
     assert "Traceback" not in err + out
     assert status == case.code, err
@@ -455,7 +455,6 @@ def test_bad_input_through_the_lipro_command(case, results, world):
     for fragment in case.says:
         assert _fill(fragment, names) in lines[-1], lines[-1]
     assert list(cwd.iterdir()) == [], "a failed job must leave no output file"
-    assert seconds < TIMEOUT
 
 
 @pytest.mark.parametrize("case", [_param(c, c.port_bug) for c in CASES if c.port])

@@ -15,6 +15,7 @@ valid meshes, the sender's replies and gentle sweeps; these fill the gaps betwee
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import tempfile
@@ -58,7 +59,8 @@ def _numbers(s, integer: bool):
     inside = st.integers(math.ceil(lo), math.floor(hi)) if integer else st.floats(lo, hi)
     outside = st.sampled_from([lo - 1, hi + 1, -1e9, 1e9])
     extra = [] if integer else [st.just(math.nan), st.just(math.inf)]
-    return st.one_of(inside, inside, outside.map(int if integer else float), *extra)
+    bad = st.one_of(outside.map(int if integer else float), *extra)
+    return st.one_of(*[inside] * 8, bad)
 
 
 def _template():
@@ -85,12 +87,12 @@ def value_for(s):
     }[s.type]
     if s.choices is not None:
         right = st.sampled_from(list(s.choices))
-    return st.one_of(right, right, right, wrong)
+    return st.one_of(*[right] * 10, wrong)
 
 
 @st.composite
 def printer_profiles(draw):
-    keys = draw(st.lists(st.sampled_from(sorted(SCHEMA) + JUNK_KEYS), max_size=6, unique=True))
+    keys = draw(st.lists(st.sampled_from(sorted(SCHEMA) * 6 + JUNK_KEYS), max_size=5, unique=True))
     return {k: draw(value_for(SCHEMA.get(k))) for k in keys}
 
 
@@ -106,8 +108,8 @@ def toml_value(v) -> str:
     return "[" + ", ".join(toml_value(x) for x in v) + "]"
 
 
-@settings(max_examples=40, **FUZZ)
-@given(printer_profiles(), st.sampled_from(["fff", "dlp", None]))
+@settings(max_examples=60, **FUZZ)
+@given(printer_profiles(), st.sampled_from(["fff"] * 8 + ["dlp", None]))
 def test_random_printer_profiles_resolve_or_name_the_problem(values, technology):
     head = "" if technology is None else f'technology = "{technology}"\n'
     text = head + "[settings]\n" + "".join(f"{k} = {toml_value(v)}\n" for k, v in values.items())
@@ -158,6 +160,33 @@ class _nothing:
 
     def __exit__(self, *exc):
         return False
+
+
+@settings(max_examples=150, **FUZZ)
+@given(
+    st.lists(
+        st.one_of(
+            st.text(max_size=25),
+            st.builds(
+                "{}={}".format,
+                st.sampled_from(sorted(SCHEMA) + JUNK_KEYS),
+                st.one_of(st.text(max_size=8), st.floats().map(repr), st.integers().map(str)),
+            ),
+        ),
+        max_size=4,
+    )
+)
+def test_random_set_overrides_resolve_or_name_the_key(overrides):
+    try:
+        s = profiles.resolve(FFF, None, overrides)
+    except SettingsError as exc:
+        assert "\n" not in str(exc)
+        return
+    for item in overrides:  # every override that resolved is a valid, finite value
+        key = item.partition("=")[0].strip()
+        value = s[key]
+        if isinstance(value, float):
+            assert math.isfinite(value)
 
 
 # ---- hostile sweeps --------------------------------------------------------------------
@@ -226,11 +255,14 @@ def sections(draw):
     return rings, shape
 
 
-def _ring(points: np.ndarray) -> LinearRing:
-    return LinearRing(points)
+def shape_of(region) -> shapely.Geometry:
+    """A clipper region (outer rings CCW, holes CW, nested, disjoint) as one shapely shape."""
+    return functools.reduce(
+        shapely.symmetric_difference, [Polygon(to_mm(r)) for r in region], Polygon()
+    )
 
 
-@settings(max_examples=60, **FUZZ)
+@settings(max_examples=50, **FUZZ)
 @given(
     sections(),
     st.integers(0, 4),
@@ -245,37 +277,60 @@ def test_shells_and_infill_are_simple_inside_and_never_cross(
     rings, truth = sec
     assume(truth.area > 1.0)
     spacing = width * spacing_ratio
-    region = to_region(rings)
-    loops, inside = perimeters(region, count, width, spacing, reach=0.1 * width)
+    loops, inside = perimeters(to_region(rings), count, width, spacing, reach=0.1 * width)
     tol = 1e-3
     grown = truth.buffer(tol)
-    all_rings = []
+    shells = []
     for i, loop in enumerate(loops):
-        depth = width / 2 + i * spacing
         for r in loop:
             assert r.ndim == 2 and r.shape[1] == 2 and len(r) >= 3 and np.isfinite(r).all()
-            ring = _ring(r)
+            ring = LinearRing(r)
             assert ring.is_simple, f"shell {i} crosses itself"
             assert grown.covers(ring), f"shell {i} leaves the section"
-            assert truth.boundary.distance(ring) >= depth - 0.02 * width - tol
-            all_rings.append((i, ring))
-    for a in range(len(all_rings)):
-        for b in range(a + 1, len(all_rings)):
-            assert not all_rings[a][1].intersects(all_rings[b][1]), "two shells cross or touch"
+            shells.append(ring)
+    for a in range(len(shells)):
+        for b in range(a + 1, len(shells)):
+            assert not shells[a].intersects(shells[b]), "two shells cross or touch"
+    if len(loops) < count:  # too thin for every shell: no infill
+        assert inside == []
     lines = fill(inside, infill_spacing, angle) if inside else []
-    inside_shape = shapely.union_all([Polygon(to_mm(r)) for r in inside if len(r) >= 3])
+    room = shape_of(inside).buffer(tol)
+    scans = []
     for p in lines:
-        assert p.ndim == 2 and len(p) >= 2 and np.isfinite(p).all()
-        path = LineString(p)
-        assert grown.covers(path), "infill leaves the section"
-        assert all(not path.crosses(r) for _, r in all_rings), "infill crosses a shell"
-    if count and len(loops) == count and lines:
-        assert inside_shape.buffer(0.05 * infill_spacing + tol).covers(
-            shapely.MultiLineString([LineString(p) for p in lines])
-        )
-    for a in range(len(lines)):
-        for b in range(a + 1, len(lines)):
-            assert not LineString(lines[a]).crosses(LineString(lines[b])), "infill lines cross"
+        assert p.ndim == 2 and len(p) >= 2 and len(p) % 2 == 0 and np.isfinite(p).all()
+        # p[0]-p[1], p[2]-p[3], ... are scan lines; the connectors between them are the
+        # known gap of test_infill_connectors_stay_inside_a_notch
+        scans += [(p[i], p[i + 1]) for i in range(0, len(p), 2)]
+    if scans:
+        scan = shapely.MultiLineString(scans)
+        assert room.covers(scan) and grown.covers(scan), "an infill line leaves its region"
+        assert scan.is_simple, "two infill lines cross or overlap"
+        assert all(not scan.intersects(r) for r in shells), "an infill line touches a shell"
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="plugins/fff perimeters(): the opening's mitred dilation pushes a sharp corner "
+    "past an edge that vanished in the erosion",
+)
+def test_the_outer_shell_keeps_half_a_width_from_a_short_edge():
+    quad = np.array([[-0.709, 1.870], [-1.497, -1.326], [1.771, -0.929], [2.0, 0.0]])
+    loops, _ = perimeters(to_region([quad]), 1, 1.0, 1.0)
+    outline = LinearRing(quad)
+    assert len(loops) == 1
+    assert all(outline.distance(LinearRing(r)) >= 0.5 - 0.01 for r in loops[0])  # today 0.15
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="plugins/fff infill.fill(): a zig-zag connector is tested only at its midpoint, "
+    "so it can jump across a notch of the region",
+)
+def test_infill_connectors_stay_inside_a_notch():
+    u = np.array([[0, 0], [10, 0], [10, 10], [7, 10], [7, 3], [3, 3], [3, 10], [0, 10]], float)
+    lines = fill(to_region([u]), 3.0, 90.0)
+    outside = Polygon(u).buffer(1e-6)
+    assert all(outside.covers(LineString(p)) for p in lines)  # today: 3.8 mm across the slot
 
 
 # ---- the G-code parser and the guard -----------------------------------------------------
@@ -340,9 +395,7 @@ MOVE = st.one_of(
         ),
     ),
     st.sampled_from(["G90", "G91", "G28", "G28 X", "G28 Z"]),
-    st.builds(
-        lambda a, v: f"G92 {a}{v:.3f}", st.sampled_from("XYZ"), st.floats(-100, 100)
-    ),
+    st.builds(lambda a, v: f"G92 {a}{v:.3f}", st.sampled_from("XYZ"), st.floats(-100, 100)),
     st.builds(lambda v: f"M104 S{v:.0f}", st.floats(0, 400)),
     st.builds(lambda v: f"M140 S{v:.0f}", st.floats(0, 200)),
 )

@@ -158,7 +158,7 @@ def test_a_gcode_file_holds_prologue_layers_and_epilogue(cube_stl, tmp_path):
     assert len(lines) == 3 + 4 * 7 + 1
     assert summary["layers"] == 4 and summary["gcode_lines"] == len(lines)
     assert summary["output"] == str(out)
-    assert summary["material_mm3"] == pytest.approx(4 * 40 * 0.4 * 1.0)
+    assert summary["material_ml"] == 0.064  # 4 layers x 40 mm x 0.4 mm x 1 mm = 64 mm³
     assert not list(out.parent.glob("*.part"))
 
 

@@ -235,6 +235,27 @@ def test_bad_templates_are_refused_before_the_port_opens(capfd, cube, setting, s
     assert marlin.last_printer() is None  # the port was never opened
 
 
+def test_a_nan_bed_size_cannot_switch_the_volume_check_off(capfd, cube):
+    """NaN compares false with every bound; the guard refuses such a volume outright."""
+    status, err = lipro(
+        capfd,
+        "run",
+        "--tech",
+        "fff",
+        cube,
+        "--port",
+        "sim",
+        "--set",
+        "bed_size=nan,220",
+        "--set",
+        "center=false",
+        "--set",
+        "end_gcode=G0 X5000 F3000",
+    )
+    assert status in (2, 3) and len(err) == 1 and "nan" in err[0]
+    assert marlin.last_printer() is None
+
+
 # ---- DLP ------------------------------------------------------------------------------
 
 DLP = [
@@ -323,4 +344,20 @@ def test_a_dlp_template_outside_the_volume_is_refused_before_anything_is_shown(
         capfd, "run", "--tech", "dlp", cube, "--port", "sim", *DLP, "--set", "start_gcode=G1 Z900"
     )
     assert status == 3 and len(err) == 1 and "refused 'G1 Z900'" in err[0]
+    assert rec.projectors == [] and marlin.last_printer() is None
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="plugins/dlp projector.ProjectorSink.open() checks only the start G-code; the end "
+    "G-code is refused after the whole print",
+)
+def test_a_dlp_end_template_outside_the_volume_is_refused_before_anything_is_shown(
+    capfd, cube, monkeypatch
+):
+    rec = Recorder(monkeypatch)
+    status, err = lipro(
+        capfd, "run", "--tech", "dlp", cube, "--port", "sim", *DLP, "--set", "end_gcode=G1 Z900"
+    )
+    assert status == 3 and "refused 'G1 Z900'" in err[-1]
     assert rec.projectors == [] and marlin.last_printer() is None

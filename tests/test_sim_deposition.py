@@ -270,3 +270,53 @@ def test_a_dot_is_a_disc_and_a_teardrop_one_pass():
     tear = np.vstack([tip, np.c_[3 + 2 * np.cos(t), 2 * np.sin(t)]])
     parts, wrap = strokes(tear, closed=True)
     assert len(parts) == 1 and not wrap and np.array_equal(parts[0][0], parts[0][-1])
+
+
+class _Slicer:
+    """Stands in for the core's Slicer: records the layers asked for."""
+
+    def __init__(self, made):
+        made.append(self)
+        self.asked = []
+
+    def section(self, k):
+        self.asked.append(k)
+        return section(ExPolygon(square(0, 0, 20, 20)))
+
+
+def test_plan_uses_the_sections_the_fff_plans_carry(monkeypatch):
+    yielded = []
+
+    class Spy(FakeFFF):
+        def plan(self, model, settings, layers=None):
+            for p in super().plan(model, settings, layers):
+                yielded.append(p)
+                yield p
+
+    def no_slicing(model, settings):
+        raise AssertionError("sliced again although the plan carries its Section")
+
+    monkeypatch.setattr(SimTechnology, "fff", staticmethod(lambda: Spy()))
+    monkeypatch.setattr(dep, "slicer_for", no_slicing)
+    sim = SimTechnology()
+    plans = list(sim.plan(None, sim.settings.resolve()))
+    assert len(plans) == len(yielded) == 2
+    assert all(a.info["section"] is b.info["section"] for a, b in zip(plans, yielded, strict=True))
+    assert plans[0].info["deposition"]["section_mm2"] == pytest.approx(400.0)
+
+
+def test_plan_slices_once_when_the_fff_plans_carry_no_section(monkeypatch):
+    class Bare(FakeFFF):
+        def plan(self, model, settings, layers=None):
+            for p in super().plan(model, settings, layers):
+                yield LayerPlan(p.index, p.z, p.height, paths=p.paths, material=p.material)
+
+    made = []
+    monkeypatch.setattr(SimTechnology, "fff", staticmethod(lambda: Bare()))
+    monkeypatch.setattr(dep, "slicer_for", lambda model, settings: _Slicer(made))
+    sim = SimTechnology()
+    plans = list(sim.plan(None, sim.settings.resolve()))
+    (slicer,) = made
+    assert slicer.asked == [0, 1]
+    assert all(p.info["section"].area == pytest.approx(400.0) for p in plans)
+    assert plans[0].info["deposition"]["coverage"] >= 0.99

@@ -11,8 +11,8 @@ from lipro_sim.deposition import deposition_metrics
 
 from lipro_core import model as model_mod
 from lipro_core import plugins, profiles, runner
-from lipro_core.geometry import rectangle, sweep
 from lipro_core.slicing import Slicer
+from lipro_core.testing import box_mesh
 
 pytest.importorskip("lipro_fff.technology")
 
@@ -20,7 +20,7 @@ pytest.importorskip("lipro_fff.technology")
 @pytest.fixture(scope="module")
 def cube(tmp_path_factory):
     path = tmp_path_factory.mktemp("cube") / "cube.stl"
-    sweep(rectangle(20, 20), rectangle(20, 20), [[0, 0, 0], [0, 0, 20]]).save_stl(str(path))
+    box_mesh((20, 20, 20)).save_stl(path)
     return str(path)
 
 

@@ -209,3 +209,30 @@ def test_a_printer_that_never_answers_gets_no_abort_commands(monkeypatch):
     summary = sink.abort("no printer")
     assert len(mute.written) == before and not summary["safe"]
     assert all(w.startswith(b"N0 M110 N0*125") for w in mute.written)
+
+
+def test_abort_after_the_port_never_opened_says_nothing_was_sent(caplog):
+    sink = FastSink("/dev/ttyLIPRO-none", Dummy(), SETTINGS, model=None)
+    with pytest.raises(MachineError, match="does not exist"):
+        sink.open(list(PROLOGUE))
+    with caplog.at_level(logging.DEBUG, logger="lipro.printer"):
+        summary = sink.abort("cannot open the port")
+    assert summary["message"] == (
+        "printer job stopped (cannot open the port) before anything of the job was sent to "
+        "/dev/ttyLIPRO-none"
+    )
+    assert not summary["safe"] and summary["lines"] == 0 and summary["skipped_abort_lines"] == []
+    assert "safe-stop" not in caplog.text and "--resume-from" not in caplog.text
+
+
+def test_lipro_run_to_a_missing_port_is_one_line_without_safe_stop_talk(tmp_path, capsys):
+    from lipro_core import cli
+    from lipro_core.testing import box_mesh
+
+    part = tmp_path / "cube.stl"
+    box_mesh((10, 10, 2)).save_stl(part)
+    rc = cli.main(["run", "--tech", "fff", str(part), "--port", "/dev/ttyLIPRO-none"])
+    out, err = capsys.readouterr()
+    assert rc != 0 and out == ""
+    assert err.startswith("lipro: error: cannot open the printer port '/dev/ttyLIPRO-none'")
+    assert err.count("\n") == 1 and "safe-stop" not in err

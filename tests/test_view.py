@@ -16,6 +16,7 @@ from lipro_core.errors import LiproError, SettingsError
 from lipro_core.section import ExPolygon
 from lipro_core.settings import Schema, Setting
 from lipro_core.technology import Technology
+from lipro_core.testing import box_mesh
 from lipro_core.toolpath import LayerPlan
 
 os.environ["SDL_VIDEODRIVER"] = "dummy"
@@ -183,10 +184,8 @@ def test_bad_arguments_are_one_clear_sentence(source, tmp_path):
 
 @pytest.fixture(scope="module")
 def cube_stl(tmp_path_factory):
-    from lipro_core.geometry import rectangle, sweep
-
     path = tmp_path_factory.mktemp("view") / "cube.stl"
-    sweep(rectangle(20, 20), rectangle(20, 20), [[0, 0, 0], [0, 0, 20]]).save_stl(str(path))
+    box_mesh((20, 20, 20)).save_stl(path)
     return str(path)
 
 
@@ -232,3 +231,36 @@ def test_no_display_is_one_clear_error(source, monkeypatch):
     monkeypatch.setenv("SDL_VIDEODRIVER", "no-such-driver")
     with pytest.raises(LiproError, match="cannot open a viewer window .*--png FILE"):
         Viewer(source).open()
+
+
+def test_the_section_comes_from_the_plan_without_slicing(source, monkeypatch):
+    def no_slicing(model, settings):
+        raise AssertionError("sliced again although the plan carries its Section")
+
+    monkeypatch.setattr("lipro_sim.deposition.slicer_for", no_slicing)
+    assert source.section(3) is source.plan(3).info["section"]
+
+
+def test_a_plan_without_a_section_is_sliced_once_for_the_viewer(monkeypatch):
+    class Bare(CountingFFF):
+        def plan(self, model, settings, layers=None):
+            for p in super().plan(model, settings, layers):
+                yield LayerPlan(p.index, p.z, p.height, paths=p.paths)
+
+    asked = []
+
+    class Slicer:
+        def section(self, k):
+            asked.append(k)
+            return section(ExPolygon(square(0, 0, 10, 10)))
+
+    built = []
+    monkeypatch.setattr(
+        "lipro_sim.deposition.slicer_for", lambda model, settings: built.append(1) or Slicer()
+    )
+    tech = Bare()
+    bare = LayerSource(tech, tech.settings.resolve(), None, COUNT, "cube.stl")
+    assert bare.section(2).area == pytest.approx(100.0)
+    assert bare.section(5).area == pytest.approx(100.0)
+    bare.picture(5, 200)
+    assert (built, asked) == ([1], [2, 5, 5])  # one slicer, kept for the source's life

@@ -111,57 +111,60 @@ class PrinterSink(Sink):
         return self.first_layer or 0
 
     def abort(self, reason: str) -> dict:
-        """Make the printer safe if it still answers; log and return the resume point."""
-        if self.sender is None:  # never connected: nothing was sent, there is nothing to undo
-            message = f"printer job stopped ({reason}) before anything was sent to {self.target}"
-            log.debug(message)
-            summary = self.summary()
-            summary.update(
-                stopped=reason,
-                safe=False,
-                resume_from=self.resume_from,
-                skipped_abort_lines=[],
-                message=message,
+        """Make the printer safe if it still answers; log and return the resume point.
+
+        When the port never opened (or no printer answered) nothing of the job was sent, so
+        nothing is sent now and the message says just that.
+        """
+        safe, skipped = False, []
+        if self.sender is None:
+            message = (
+                f"printer job stopped ({reason}) before anything of the job was sent to "
+                f"{self.target}"
             )
-            return summary
-        safe = False
-        skipped: list[str] = []
+            log.info(message)
+        else:
+            try:
+                safe, skipped = self._safe_stop()
+            except Exception as e:  # abort must never raise: it runs while handling an error
+                log.debug("abort: %s", e)
+            state = (
+                "the printer confirmed the safe-stop commands (heaters off, nozzle lifted)"
+                if safe
+                else "the printer did not confirm the safe-stop commands: check it now, "
+                "its heaters may still be on"
+            )
+            message = (
+                f"printer job stopped ({reason}); {state}; "
+                f"resume with --resume-from {self.resume_from}"
+            )
+            log.warning(message)
+        return {
+            **self.summary(),
+            "stopped": reason,
+            "safe": safe,
+            "resume_from": self.resume_from,
+            "skipped_abort_lines": skipped,
+            "message": message,
+        }
+
+    def _safe_stop(self) -> tuple[bool, list[str]]:
+        """Send the technology's abort lines the guard allows; (confirmed, lines skipped)."""
+        assert self.sender is not None
+        self._note_acknowledged()
+        guard = copy.deepcopy(self.limits)
+        allowed, skipped = [], []
+        for line in self.technology.abort(self.settings):
+            try:
+                if guard is not None:
+                    guard.check(line)
+                allowed.append(line)
+            except MachineError:
+                skipped.append(line)
         try:
-            if self.sender is not None:
-                self._note_acknowledged()
-                lines = list(self.technology.abort(self.settings))
-                guard = copy.deepcopy(self.limits)
-                allowed = []
-                for line in lines:
-                    try:
-                        if guard is not None:
-                            guard.check(line)
-                        allowed.append(line)
-                    except MachineError:
-                        skipped.append(line)
-                safe = self.sender.send_now(allowed, timeout=self.abort_timeout)
-                self.sender.close()
-        except Exception as e:  # abort must never raise: it runs while handling another error
-            log.debug("abort: %s", e)
-        state = (
-            "the printer confirmed the safe-stop commands (heaters off, nozzle lifted)"
-            if safe
-            else "the printer did not confirm the safe-stop commands: check it now, "
-            "its heaters may still be on"
-        )
-        message = (
-            f"printer job stopped ({reason}); {state}; resume with --resume-from {self.resume_from}"
-        )
-        log.warning(message)
-        summary = self.summary()
-        summary.update(
-            stopped=reason,
-            safe=safe,
-            resume_from=self.resume_from,
-            skipped_abort_lines=skipped,
-            message=message,
-        )
-        return summary
+            return self.sender.send_now(allowed, timeout=self.abort_timeout), skipped
+        finally:
+            self.sender.close()
 
     def _note_acknowledged(self) -> None:
         confirmed = self.sender.confirmed if self.sender else 0

@@ -1,16 +1,33 @@
-"""Shells: the paper's curve offsets (step 5a), with pyclipper.
+"""Shells: the paper's curve offsets (step 5a), with pyclipper, and the gaps they leave.
 
 Loop i's centre line lies ``width/2 + i·spacing`` inside the boundary of the
 layer's region, holes included. A part too thin for a loop gets none, never a
-self-crossing or doubled-back path: each offset is an opening (shrink a quarter
+self-crossing or doubled-back path: each loop is an opening (shrink a quarter
 spacing further, grow it back) that cuts off necks narrower than half a spacing,
 and a ring whose mean width (2·area / length) is under half a spacing is dropped.
+Loop i+1 is offset from loop i (the same set as offsetting the boundary, since
+an opening's erosion is the plain erosion).
+
+What the loops leave uncovered is collected for gap fill (``gapfill.py``):
+
+* ``thin``: the parts of the region too narrow for loop 0 (narrower than
+  ``width + spacing/2``);
+* ``gaps``: between loop i's inner bead edge (``spacing/2`` inside it) and loop
+  i+1's outer bead edge, or the fill region, the areas too narrow for one more loop.
+
+Computing a gap costs two offsets and a Boolean, so it is done only where one
+can exist: when shrinking loop i by ``spacing + spacing/4`` changes the area
+otherwise than a mitred offset without topology change would (Steiner's
+formula ``A − L·t + t²·Σ tan(θ/2)``), i.e. when some part of it vanished or split.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+
 import numpy as np
-from lipro_fff.clip import Region, offset, ring_arrays, to_mm
+import pyclipper
+from lipro_fff.clip import SCALE, Region, boolean, offset, ring_arrays, to_mm
 
 
 def loop_depth(index: int, width: float, spacing: float) -> float:
@@ -18,34 +35,107 @@ def loop_depth(index: int, width: float, spacing: float) -> float:
     return width / 2 + index * spacing
 
 
-def _rings(region: Region, min_width: float) -> list[np.ndarray]:
-    rings = [to_mm(r) for r in region]
-    if not rings:
-        return []
+@dataclass
+class Shells:
+    """A region's shells and what they leave for gap fill (regions in clipper units)."""
+
+    loops: list[list[np.ndarray]] = field(default_factory=list)  # loops[i]: rings (mm)
+    fill: Region = field(default_factory=list)  # where infill line centres may go
+    gaps: Region = field(default_factory=list)  # too narrow for another loop
+    thin: Region = field(default_factory=list)  # too narrow for loop 0
+
+
+def ring_measures(rings: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per ring (mm): signed area, length, and Σ tan(θ/2) over its turns θ (left > 0)."""
     pts, nxt, start = ring_arrays(rings)
     q = pts[nxt]
+    edge = q - pts
     area = 0.5 * np.add.reduceat(pts[:, 0] * q[:, 1] - pts[:, 1] * q[:, 0], start)
-    length = np.add.reduceat(np.hypot(*(q - pts).T), start)
-    keep = (area < 0) | (2 * area >= min_width * length)  # holes always, outers unless slivers
-    return [r for r, k in zip(rings, keep.tolist(), strict=True) if k]
+    length = np.add.reduceat(np.hypot(edge[:, 0], edge[:, 1]), start)
+    out = edge[nxt]  # the edge leaving each edge's end point
+    turn = np.arctan2(
+        edge[:, 0] * out[:, 1] - edge[:, 1] * out[:, 0], np.einsum("ij,ij->i", edge, out)
+    )
+    return area, length, np.add.reduceat(np.tan(turn / 2), start)
+
+
+def _event(rings: list[np.ndarray], t: float, shrunk: Region, tol: float) -> bool:
+    """Whether shrinking ``rings`` (mm) by ``t`` (giving ``shrunk``) changed their topology."""
+    if not shrunk:
+        return True
+    area, length, tans = ring_measures(rings)
+    predicted = float(area.sum() - length.sum() * t + tans.sum() * t * t)
+    actual = sum(pyclipper.Area(r) for r in shrunk) / SCALE**2
+    return abs(actual - predicted) > tol
+
+
+def _keep(region: Region, min_width: float) -> tuple[Region, list[np.ndarray], bool]:
+    """(rings kept, the same in mm, whether any was dropped): drops outer slivers."""
+    rings = [to_mm(r) for r in region]
+    if not rings:
+        return [], [], False
+    area, length, _ = ring_measures(rings)
+    keep = ((area < 0) | (2 * area >= min_width * length)).tolist()  # holes always
+    kept = [r for r, k in zip(region, keep, strict=True) if k]
+    return kept, [r for r, k in zip(rings, keep, strict=True) if k], not all(keep)
+
+
+def shells(
+    region: Region,
+    count: int,
+    width: float,
+    spacing: float,
+    reach: float = 0.0,
+    gaps: bool = True,
+    thin: bool = True,
+) -> Shells:
+    """The loops, fill region, gap and thin-wall regions of ``region`` (see the module doc).
+
+    ``fill`` is where infill line centres may go: one spacing inside the
+    innermost loop (the bead edges touch), or ``width/2`` inside with no
+    shells, grown by ``reach`` (the infill overlap); empty unless all
+    ``count`` loops exist somewhere.
+    """
+    out = Shells()
+    if not region:
+        return out
+    r = spacing / 4
+    tol = 0.25 * spacing * spacing  # smaller changes cannot hold a gap-fill line
+    if count == 0:
+        out.fill = offset(region, reach - width / 2)
+        return out
+    eroded = offset(region, -(width / 2 + r))
+    if thin and _event([to_mm(x) for x in region], width / 2 + r, eroded, tol):
+        out.thin = boolean(region, offset(eroded, width / 2 + r), "difference")
+    prev: Region = []
+    prev_mm: list[np.ndarray] = []
+    gap_parts: Region = []
+    for i in range(count):
+        kept, rings, dropped = _keep(offset(eroded, r), spacing / 2) if eroded else ([], [], False)
+        if prev and gaps and (dropped or _event(prev_mm, spacing + r, eroded, tol)):
+            inner_edge = offset(prev, -spacing / 2)
+            gap_parts += boolean(inner_edge, offset(kept, spacing / 2), "difference")
+        if not rings:
+            break
+        out.loops.append(rings)
+        prev, prev_mm = kept, rings
+        if i + 1 < count:
+            eroded = offset(kept, -(spacing + r))
+    if len(out.loops) == count:
+        out.fill = offset(prev, reach - spacing)
+        if gaps and _event(prev_mm, spacing - reach, out.fill, tol):
+            core = offset(prev, -(spacing + r))  # where one more loop would fit
+            gap_parts += boolean(
+                offset(prev, -spacing / 2), offset(core, r + spacing / 2), "difference"
+            )
+            out.fill = boolean(out.fill, offset(core, r + reach), "intersection")
+    out.gaps = gap_parts
+    return out
 
 
 def perimeters(
     region: Region, count: int, width: float, spacing: float, reach: float = 0.0
 ) -> tuple[list[list[np.ndarray]], Region]:
-    """(loops, fill): ``loops[i]`` is the rings (mm) of shell i, ``fill`` the region inside.
-
-    ``fill`` is where infill line centres may go: one spacing inside the
-    innermost loop (the bead edges touch), or ``width/2`` inside with no
-    shells, grown by ``reach`` (the infill overlap).
-    """
-    loops: list[list[np.ndarray]] = []
-    for i in range(count):
-        eroded = offset(region, -(loop_depth(i, width, spacing) + spacing / 4))
-        rings = _rings(offset(eroded, spacing / 4), spacing / 2)
-        if not rings:
-            break
-        loops.append(rings)
-    depth = loop_depth(count, width, spacing) if count else width / 2
-    fill = offset(region, reach - depth) if len(loops) == count else []
-    return loops, fill
+    """(loops, fill): ``loops[i]`` is the rings (mm) of shell i, ``fill`` the region inside."""
+    s = shells(region, count, width, spacing, reach, gaps=False, thin=False)
+    return s.loops, s.fill

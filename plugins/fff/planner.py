@@ -14,10 +14,11 @@ import numpy as np
 import shapely
 from lipro_fff import flow
 from lipro_fff.clip import Region, boolean, intersect_all, islands, offset, to_mm, to_region
+from lipro_fff.gapfill import centre_lines
 from lipro_fff.gcode import Head, check_inside, write_layer
 from lipro_fff.infill import fill as fill_lines
 from lipro_fff.ordering import nearest_order, order_loops, seam_first
-from lipro_fff.perimeters import perimeters
+from lipro_fff.perimeters import Shells, shells
 from lipro_fff.settings import check, line_width
 from lipro_fff.skins import Window, classify
 
@@ -26,6 +27,14 @@ from lipro_core.settings import Settings
 from lipro_core.toolpath import LayerPlan, Path
 
 SOLID_KINDS = ("top_skin", "bottom_skin", "solid_infill")
+
+#: gap fill: strips from this fraction of the line width up to 1.5 bead spacings
+MIN_GAP = 0.2
+#: thin walls: parts from this fraction of the line width up to one that holds a shell
+MIN_THIN = 0.5
+
+#: (kind, polyline, bead width, closed) of one open extrusion before ordering
+Line = tuple[str, np.ndarray, float, bool]
 
 
 def section_region(section: Section) -> Region:
@@ -49,6 +58,25 @@ def _island_of(points: np.ndarray, parts: Sequence[shapely.Polygon]) -> np.ndarr
     return owner
 
 
+def _gap_lines(sh: Shells, w: float, sp: float, height: float, s: Settings) -> list[Line]:
+    """Single centre lines in the gaps between shells and in walls too thin for one.
+
+    A gap g wide between beads gets a bead whose spacing is g (it lays g·h per mm);
+    a thin wall g wide, free on both sides like an external perimeter, a bead g wide.
+    """
+    extra = height * (1 - np.pi / 4)  # bead width - spacing
+    out: list[Line] = []
+    jobs = [
+        ("gap_fill", sh.gaps, MIN_GAP * w, 2 * sp, extra),
+        ("thin_wall", sh.thin, MIN_THIN * w, w + sp, 0.0),
+    ]
+    for kind, region, lo, hi, more in jobs:
+        if region:
+            for c in centre_lines(region, lo, hi, min_length=w / 2, slack=sp / 4):
+                out.append((kind, c.points, max(c.gap + more, 1.01 * height), c.closed))
+    return out
+
+
 def _infill(
     fill: Region,
     covered: Region | None,
@@ -58,7 +86,7 @@ def _infill(
     sp: float,
     w: float,
     s: Settings,
-) -> list[tuple[str, np.ndarray]]:
+) -> list[Line]:
     """(kind, polyline) of the sparse and solid infill of a fill region."""
     if not fill:
         return []
@@ -69,13 +97,14 @@ def _infill(
     regions = classify(fill, covered, up, down, radius=sp / 2)
     overlap = s["infill_overlap"] / 100 * w
     angle = s["infill_angle"] + 90 * (index % 2)
-    lines: list[tuple[str, np.ndarray]] = []
+    lines: list[Line] = []
     for kind, region in regions.items():
         density = 100.0 if kind in SOLID_KINDS else s["infill_density"]
         if not region or density <= 0:
             continue
         clip = region if region is fill else boolean(offset(region, overlap), fill, "intersection")
-        lines += [(kind, p) for p in fill_lines(clip, sp * 100 / density, angle, min_length=w)]
+        for p in fill_lines(clip, sp * 100 / density, angle, min_length=w):
+            lines.append((kind, p, w, False))
     return lines
 
 
@@ -107,11 +136,13 @@ def layer_paths(
     if not parts:
         return []
     overlap = s["infill_overlap"] / 100 * w
-    loops, fill = perimeters(region, s["perimeters"], w, sp, reach=overlap)
-    rings = [(i, seam_first(r, seam)) for i, depth in enumerate(loops) for r in depth]
-    lines = _infill(fill, covered, above, below, index, sp, w, s)
+    sh = shells(region, s["perimeters"], w, sp, overlap, s["gap_fill"], s["thin_walls"])
+    rings = [(i, seam_first(r, seam)) for i, depth in enumerate(sh.loops) for r in depth]
+    lines = _gap_lines(sh, w, sp, height, s) + _infill(
+        sh.fill, covered, above, below, index, sp, w, s
+    )
     ring_owner = _island_of(np.array([r[0] for _, r in rings]).reshape(-1, 2), parts)
-    line_owner = _island_of(np.array([q[0] for _, q in lines]).reshape(-1, 2), parts)
+    line_owner = _island_of(np.array([q[1][0] for q in lines]).reshape(-1, 2), parts)
 
     p = np.asarray(pos, dtype=np.float64)
     centres = np.array([np.asarray(poly.exterior.coords).mean(axis=0) for poly in parts])
@@ -125,13 +156,13 @@ def layer_paths(
                 p = ring[0]
         own = [lines[k] for k in np.nonzero(line_owner == isl)[0]]
         if own:
-            starts = np.array([q[0] for _, q in own])
-            ends = np.array([q[-1] for _, q in own])
+            starts = np.array([q[1][0] for q in own])
+            ends = np.array([q[1][0] if q[3] else q[1][-1] for q in own])
             for k, rev in nearest_order(starts, ends, p):
-                kind, pts = own[k]
-                pts = pts[::-1] if rev else pts
-                out.append(Path(kind, pts, w, height, speed))
-                p = pts[-1]
+                kind, pts, width, closed = own[k]
+                pts = pts[::-1] if rev and not closed else pts
+                out.append(Path(kind, pts, width, height, speed, closed))
+                p = pts[0] if closed else pts[-1]
     return out
 
 
@@ -146,8 +177,12 @@ def plan_layer(
     head: Head,
     volume: np.ndarray,
     covered: Region | None = None,
+    section: Section | None = None,
 ) -> LayerPlan:
-    """One LayerPlan: paths, G-code, time and material (``head`` moves to the layer's end)."""
+    """One LayerPlan: paths, G-code, time and material (``head`` moves to the layer's end).
+
+    ``section`` (the Section ``region`` came from) goes into ``info["section"]``.
+    """
     start = (head.x or 0.0, head.y or 0.0)
     parts = part_geometry(region)
     paths = layer_paths(region, above, below, index, height, settings, start, parts, covered)
@@ -163,6 +198,8 @@ def plan_layer(
         "filament_length": moves.material / fa,
         "mass": moves.material / 1000 * settings["filament_density"],
     }
+    if section is not None:
+        info["section"] = section
     return LayerPlan(
         index=index,
         z=z,
@@ -207,7 +244,7 @@ def plan_layers(
         else range(max(layers.start, 0), min(layers.stop, n), layers.step)
     )
     top, bottom = settings["top_layers"], settings["bottom_layers"]
-    cache: dict[int, Region] = {}
+    cache: dict[int, tuple[Section, Region]] = {}
 
     def region(k: int) -> Region:
         if k < 0 or k >= n:
@@ -216,8 +253,8 @@ def plan_layers(
             section = slicer.section(k)
             if process:
                 section = _process(section, technology, settings)
-            cache[k] = section_region(section)
-        return cache[k]
+            cache[k] = (section, section_region(section))
+        return cache[k][1]
 
     head = Head()
     window, last = Window(), None  # the sections of layers k - bottom .. k + top
@@ -246,4 +283,5 @@ def plan_layers(
             head,
             volume,
             covered,
+            cache[k][0],
         )

@@ -40,6 +40,7 @@ from lipro_core.toolpath import LayerPlan, Path
 if TYPE_CHECKING:
     from lipro_core.model import Model
     from lipro_core.section import Section
+    from lipro_core.slicing import Slicer
 
 #: A path is split into passes (strokes) at vertices turning more than this (degrees).
 SPLIT_ANGLE = 30.0
@@ -355,6 +356,13 @@ def bead_volume(paths: Sequence[Path]) -> float:
 # --------------------------------------------------------------------------- technology
 
 
+def slicer_for(model: Model, settings: Settings) -> Slicer:
+    """The core's Slicer at the settings' layer heights, for plans without ``info["section"]``."""
+    from lipro_core.slicing import Slicer
+
+    return Slicer(model, settings["layer_height"], settings.get("first_layer_height") or None)
+
+
 class SimTechnology(Technology):
     """``sim``: plans with the FFF technology, then checks each layer's deposit on a raster."""
 
@@ -383,25 +391,19 @@ class SimTechnology(Technology):
     def layer_count(self, model: Model, settings: Settings) -> int:
         return self.fff().layer_count(model, settings)
 
-    def _slicer(self, model: Model, settings: Settings):
-        from lipro_core.slicing import Slicer
-
-        first = settings.get("first_layer_height") or None
-        return Slicer(model, settings["layer_height"], first)
-
     def plan(
         self, model: Model, settings: Settings, layers: range | None = None
     ) -> Iterator[LayerPlan]:
-        """The FFF LayerPlans, each with ``info["deposition"]`` holding its metrics."""
+        """The FFF LayerPlans, each with ``info["deposition"]`` holding its metrics and
+        ``info["section"]`` the Section checked (the FFF plan's own when it carries one)."""
         slicer = None
         for plan in self.fff().plan(model, settings, layers):
             section = plan.info.get("section")
             if section is None:
-                slicer = slicer or self._slicer(model, settings)
+                slicer = slicer or slicer_for(model, settings)
                 section = slicer.section(plan.index)
-            yield replace(
-                plan, info={**plan.info, "deposition": self.check(plan, section, settings)}
-            )
+            deposition = self.check(plan, section, settings)
+            yield replace(plan, info={**plan.info, "section": section, "deposition": deposition})
 
     def check(self, plan: LayerPlan, section: Section, settings: Settings) -> dict:
         """One layer's report entry: metrics, travel, time and filament."""
@@ -485,7 +487,6 @@ class ReportSink(Sink):
             "outside": round(summary["outside"], 4),
             "worst_layer": f"{summary['worst_layer']} (coverage {summary['worst_coverage']:.4f})",
             "travel_mm": round(summary["travel_mm"], 1),
-            "filament_mm": round(summary["filament_mm"], 1),
         }
 
     def abort(self, reason: str) -> None:

@@ -59,23 +59,14 @@ class LayerSource:
         overrides: Sequence[str] = (),
     ) -> LayerSource:
         """Load, resolve settings and place the model as ``lipro run`` does."""
-        import numpy as np
-
-        from lipro_core import model as model_mod
-        from lipro_core import plugins, profiles, runner
-
-        technology = plugins.technology(tech)
-        settings = profiles.resolve(technology, profile, overrides)
-        model = model_mod.load(model_path, params=dict(params or {}))
-        runner.check_components(model, settings)
-        volume = np.asarray(technology.build_volume(settings), dtype=float)
-        model = runner.place(model, volume, bool(settings.get("center", True)))
-        count = int(technology.layer_count(model, settings))
-        if count <= 0:
-            raise LiproError(f"{model_path}: the model has no layers at these settings")
         from pathlib import Path
 
-        return cls(technology, settings, model, count, Path(model_path).name)
+        from lipro_core import runner
+
+        work = runner.setup(model_path, tech, params, profile, overrides)
+        return cls(
+            work.technology, work.settings, work.model, work.layer_count, Path(model_path).name
+        )
 
     def check_index(self, k: int) -> int:
         if not 0 <= k < self.count:
@@ -106,15 +97,14 @@ class LayerSource:
         return layer
 
     def section(self, k: int) -> Section | None:
-        """The layer's Section: the one the plan carries, else sliced here."""
+        """The layer's Section: the one the plan carries (``info["section"]``), else sliced."""
         found = self.plan(k).info.get("section")
         if found is not None:
             return found
         if self._slicer is None:
-            from lipro_core.slicing import Slicer
+            from lipro_sim.deposition import slicer_for
 
-            first = self.settings.get("first_layer_height") or None
-            self._slicer = Slicer(self.model, self.settings["layer_height"], first)
+            self._slicer = slicer_for(self.model, self.settings)
         return self._slicer.section(k)
 
     def picture(self, k: int, size: int = 800) -> PILImage.Image:
@@ -123,34 +113,21 @@ class LayerSource:
         from lipro_sim import preview
 
         layer = self.plan(k)
-        title = f"{self.name}  {self.technology.name}".strip()
+        caption = {
+            "index": k,
+            "z": layer.z,
+            "title": f"{self.name}  {self.technology.name}".strip(),
+        }
         if "deposition" in layer.info:
+            raster = float(self.settings["raster"])
             return preview.render_deposition(
-                self.section(k),
-                layer.paths,
-                float(self.settings["raster"]),
-                index=k,
-                z=layer.z,
-                max_size=size,
-                title=title,
+                self.section(k), layer.paths, raster, max_size=size, **caption
             )
         if layer.image is not None:
-            return preview.render_bitmap(
-                layer.image,
-                float(self.settings["pixel_size"]),
-                index=k,
-                z=layer.z,
-                max_size=size,
-                title=title,
-            )
+            pixel = float(self.settings["pixel_size"])
+            return preview.render_bitmap(layer.image, pixel, max_size=size, **caption)
         return preview.render_layer(
-            self.section(k),
-            layer.paths,
-            index=k,
-            z=layer.z,
-            bounds=self.bounds,
-            size=size,
-            title=title,
+            self.section(k), layer.paths, bounds=self.bounds, size=size, **caption
         )
 
     def sheet(self, n: int = 12, size: int = 320, columns: int = 4) -> PILImage.Image:
@@ -253,10 +230,9 @@ def _save(picture: PILImage.Image, path: str) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from lipro_core.cli import parse_define
+    from lipro_core.cli import job_options
 
-    params = dict(parse_define(d) for d in args.define)
-    source = LayerSource.open(args.model, args.tech, params, args.profile, args.overrides)
+    source = LayerSource.open(args.model, args.tech, **job_options(args))
     if args.z is not None:
         start = source.layer_at(args.z)
     else:
@@ -288,6 +264,8 @@ def _at_least(low: int):
 
 def add_command(subparsers: Any) -> None:
     """Add ``lipro view`` to the command line."""
+    from lipro_core.cli import add_job_options
+
     p = subparsers.add_parser(
         "view",
         help="step through a model's layers in a 2D viewer, or write layer previews",
@@ -314,21 +292,5 @@ def add_command(subparsers: Any) -> None:
     p.add_argument(
         "--size", type=_at_least(100), default=800, help="picture size in pixels (default 800)"
     )
-    p.add_argument(
-        "-D",
-        dest="define",
-        action="append",
-        default=[],
-        metavar="NAME=VALUE",
-        help="set a model parameter",
-    )
-    p.add_argument("--profile", help="printer profile name or .toml file")
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override one setting",
-    )
+    add_job_options(p)
     p.set_defaults(func=main)

@@ -1,0 +1,134 @@
+"""Gap fill and thin walls: single centre lines where no further shell fits."""
+
+import math
+
+import numpy as np
+import pytest
+import shapely
+from lipro_fff import flow
+from lipro_fff.clip import to_region
+from lipro_fff.gcode import Head
+from lipro_fff.perimeters import shells
+from lipro_fff.planner import layer_paths, plan_layer
+from meshes import box
+
+from lipro_core import plugins, profiles
+from lipro_core.model import Component, Model
+from lipro_core.printer.gcode import parse
+from lipro_core.section import Section
+
+W, H = 0.45, 0.2
+SP = flow.spacing(W, H)
+VOLUME = np.array([[0.0, 0.0, 0.0], [220.0, 220.0, 250.0]])
+
+
+def wall(width, length=30.0, x0=100.0, y0=100.0):
+    return np.array([[x0, y0], [x0 + length, y0], [x0 + length, y0 + width], [x0, y0 + width]])
+
+
+def settings(*extra):
+    return profiles.resolve(plugins.technology("fff"), overrides=["line_width=0.45", *extra])
+
+
+def extrusions(paths):
+    return [p for p in paths if p.kind != "travel"]
+
+
+def test_square_has_no_gaps_and_costs_no_gap_booleans():
+    sh = shells(to_region([wall(20, 20)]), 5, W, SP)
+    assert len(sh.loops) == 5 and sh.gaps == [] and sh.thin == []
+
+
+def test_wall_of_1_2_mm_gets_one_loop_and_a_centre_line():
+    s = settings()
+    region = to_region([wall(1.2)])
+    plan = plan_layer(3, 0.8, H, region, [region] * 6, [region] * 4, s, Head(), VOLUME)
+    paths = extrusions(plan.paths)
+    assert [p.kind for p in paths] == ["external_perimeter", "gap_fill"]
+    loop, gap = paths
+    edge = W / 2 + SP / 2  # the loop's bead reaches this far in
+    g = 1.2 - 2 * edge  # 0.343 mm left between the two sides
+    assert loop.closed and not gap.closed
+    assert gap.width == pytest.approx(g + H * (1 - math.pi / 4))  # its spacing is g
+    assert len(gap.points) == 2
+    assert gap.points[:, 1] == pytest.approx([100.6, 100.6], abs=1e-5)  # the wall's centre
+    assert sorted(gap.points[:, 0]) == pytest.approx([100 + edge + g / 2, 130 - edge - g / 2])
+    length = 30 - 2 * edge - g
+    assert gap.length == pytest.approx(length, abs=1e-5)
+    # E read back from the G-code: loop, then the gap line laying g·h per mm
+    fa = flow.filament_area(s["filament_diameter"])
+    es = [w["E"] for c, w in map(parse, plan.gcode) if c == "G1" and "X" in w and "E" in w]
+    e_loop = loop.length * flow.e_per_mm(W, H, s["filament_diameter"])
+    assert sum(es) == pytest.approx(e_loop + length * g * H / fa, abs=5e-5)
+    assert es[-1] == pytest.approx(length * g * H / fa, abs=1e-5)
+
+
+def test_wall_of_0_5_mm_gets_a_single_line():
+    s = settings()
+    region = to_region([wall(0.5)])
+    paths = extrusions(layer_paths(region, [region] * 6, [region] * 4, 3, H, s))
+    assert [p.kind for p in paths] == ["thin_wall"]
+    (line,) = paths
+    assert line.points[:, 1] == pytest.approx([100.25, 100.25], abs=1e-5)
+    assert line.length == pytest.approx(30 - 0.5, abs=1e-5)
+    assert line.width == pytest.approx(0.5)  # flush with both faces, like an outer perimeter
+    off = settings("thin_walls=false")
+    assert layer_paths(region, [region] * 6, [region] * 4, 3, H, off) == []
+    # thinner than half a line width: nothing
+    tiny = to_region([wall(0.2)])
+    assert layer_paths(tiny, [tiny] * 6, [tiny] * 4, 3, H, s) == []
+
+
+def test_tube_wall_gets_a_closed_centre_loop():
+    a = np.linspace(0, 2 * np.pi, 200, endpoint=False)
+    circle = np.column_stack([np.cos(a), np.sin(a)])
+    region = to_region([110 + 10 * circle, (110 + 8.8 * circle)[::-1]])
+    paths = extrusions(layer_paths(region, [region] * 6, [region] * 4, 3, H, settings()))
+    gaps = [p for p in paths if p.kind == "gap_fill"]
+    assert [p.kind for p in paths].count("external_perimeter") == 2 and len(gaps) == 1
+    radius = np.hypot(*(gaps[0].points - 110).T)
+    assert gaps[0].closed and radius == pytest.approx(9.4, abs=0.01)
+
+
+@pytest.mark.parametrize("width, least", [(1.2, 0.97), (0.5, 0.9)])
+def test_deposition_check_covers_thin_walls(width, least):
+    deposition = pytest.importorskip("lipro_sim.deposition")
+    assert plugins.technology("sim") is not None
+    ring = wall(width)
+    region = to_region([ring])
+    section = Section.from_rings([ring], 0.7, 3)
+    metrics = {}
+    for flag in ("true", "false"):
+        s = settings(f"gap_fill={flag}", f"thin_walls={flag}")
+        paths = layer_paths(region, [region] * 6, [region] * 4, 3, H, s)
+        metrics[flag] = deposition.deposition_metrics(section, paths, 0.01)
+    assert metrics["false"]["coverage"] < 0.8
+    assert metrics["true"]["coverage"] >= least  # 0.5 mm: a bead's rounded sides
+    assert metrics["true"]["overlap"] <= 0.1
+    assert metrics["true"]["outside"] <= 0.01
+
+
+def test_gap_lines_never_cross_the_shells():
+    s = settings("perimeters=3")
+    blade = np.array([[110, 109.4], [140, 109.2], [140, 110.6], [110, 110.8]])  # tapered
+    hub = wall(20, 20)
+    region = to_region([hub, blade])
+    paths = extrusions(layer_paths(region, [region] * 6, [region] * 4, 3, H, s))
+    gaps = [p for p in paths if p.kind == "gap_fill"]
+    assert len(gaps) == 1
+    lines = [
+        shapely.LinearRing(p.points) if p.closed else shapely.LineString(p.points) for p in paths
+    ]
+    for i, a in enumerate(lines):
+        assert a.is_simple
+        for b in lines[i + 1 :]:
+            assert not a.crosses(b)
+
+
+def test_plan_carries_its_section():
+    model = Model((Component(box(100, 100, 0, 120, 120, 2)),))
+    s = profiles.resolve(plugins.technology("fff"))
+    plan = next(iter(plugins.technology("fff").plan(model, s, layers=range(2, 3))))
+    section = plan.info["section"]
+    assert isinstance(section, Section) and section.index == 2
+    assert section.area == pytest.approx(400.0)
