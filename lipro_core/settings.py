@@ -98,6 +98,11 @@ class Setting:
                     raise SettingsError(
                         f"setting {self.name!r}{where}: {value!r} must be a list of numbers"
                     )
+                if not math.isfinite(x):
+                    raise SettingsError(
+                        f"setting {self.name!r}{where}: {value!r} has {x!r}; every item "
+                        "must be a finite number"
+                    )
             value = [float(x) for x in items]
         for x in items if self.type in ("int", "float", "list") else []:
             if (self.minimum is not None and x < self.minimum) or (

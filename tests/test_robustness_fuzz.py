@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import shapely
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st
 from lipro_fff.clip import to_mm, to_region
 from lipro_fff.infill import fill
@@ -403,6 +403,7 @@ MOVE = st.one_of(
 
 @settings(max_examples=150, **FUZZ)
 @given(st.lists(MOVE, min_size=1, max_size=30))
+@example(["G0 X110", "G0 X-1", "G92 X0", "G0 X91"])  # a refused line once moved the state
 def test_nothing_the_guard_accepts_takes_the_printer_outside_its_limits(moves):
     """The guard and an independent model of Marlin (the virtual printer) agree."""
     guard = Limits.from_settings(_Tech(), LIMITS)

@@ -65,7 +65,10 @@ class Limits:
             self.check(line, f"{where} line {i}" if where else "")
 
     def check(self, line: str, where: str = "") -> None:
-        """Raise MachineError if ``line`` would break a limit; otherwise update the state."""
+        """Raise MachineError if ``line`` would break a limit; otherwise update the state.
+
+        A refused line leaves the state as it was (it never reaches the machine).
+        """
         code, p = parse(line)
         if not code:
             return
@@ -103,6 +106,7 @@ class Limits:
                 f"{at}refused {line.strip()!r}: feed rate F{feed:g} mm/min is above max_speed "
                 f"{self.max_feed / 60:g} mm/s (F{self.max_feed:g})"
             )
+        moved: dict[str, float | None] = {}
         for i, axis in enumerate(AXES):
             value = p.get(axis)
             if value is None:
@@ -114,7 +118,7 @@ class Limits:
             else:
                 current = self.position[axis]
                 target = None if current is None else current + value
-            self.position[axis] = target
+            moved[axis] = target
             if target is None:
                 continue
             lo, hi = self.volume[0, i], self.volume[1, i]
@@ -123,6 +127,7 @@ class Limits:
                     f"{at}refused {line.strip()!r}: {axis} would go to {target:g} mm, outside the "
                     f"build volume {axis} {lo:g}..{hi:g} mm"
                 )
+        self.position.update(moved)  # only a line that passed moves the tracked position
 
     def _set_position(self, p: dict[str, float]) -> None:
         for axis in AXES:

@@ -61,16 +61,26 @@ def winding_block(
 
     Returns ``(r0, c0, mask)``: the boolean ``mask`` covers rows r0.. and columns c0.. (its
     bounding block), or None if nothing is lit.
+
+    Each crossing adds ±1 at the first pixel whose centre is right of it; the winding of a
+    pixel is the running sum along its row. Every row's crossings sum to zero (rings are
+    closed), so the running sum over the whole block read row after row is the same, and it
+    only changes at crossings: the crossings are sorted by their position in the block and
+    the mask is written as runs between them (np.repeat), not summed pixel by pixel.
     """
     i, x, d = crossings(u0, v0, u1, v1, rows)
     if not len(i):
         return None
     j = np.clip(np.ceil(x - 0.5), 0, cols).astype(np.int64)
     r0, c0 = int(i.min()), int(j.min())
-    acc = np.zeros((int(i.max()) + 1 - r0, int(j.max()) + 1 - c0), np.int16)
-    np.add.at(acc, (i - r0, j - c0), d)
-    np.cumsum(acc, axis=1, out=acc)
-    return r0, c0, acc[:, :-1] != 0
+    h, w = int(i.max()) + 1 - r0, int(j.max()) + 1 - c0  # w includes the column past the edge
+    at = (i - r0) * w + (j - c0)
+    order = np.argsort(at)
+    at = at[order]
+    lit = np.cumsum(d[order]) != 0  # winding from this crossing to the next one
+    mask = np.zeros(h * w, bool)
+    mask[at[0] :] = np.repeat(lit, np.diff(at, append=h * w))
+    return r0, c0, mask.reshape(h, w)[:, :-1]
 
 
 def coverage_block(

@@ -9,6 +9,7 @@ releases the GIL) while the archive is written in layer order.
 
 from __future__ import annotations
 
+import functools
 import os
 import re
 import struct
@@ -41,12 +42,21 @@ def encode_png(image: np.ndarray) -> bytes:
 
     Written with zlib directly: about twice as fast as Pillow's adaptive filtering for
     these mostly-black layers, and zlib releases the GIL, so encoder threads overlap.
+    Deflating zeros is most of the work (~5 ms for an empty 2560×1440 layer), so only
+    the rows between the first and last lit one are compressed; the black rows above
+    and below are spliced in as cached pieces of compressed zeros (``_zeros``).
     """
     h, w = image.shape
-    rows = np.zeros((h, w + 1), np.uint8)  # each scanline starts with its filter byte
-    rows[:, 1:] = image
-    z = zlib.compressobj(PNG_LEVEL)
-    data = z.compress(rows.data) + z.flush()
+    lit = np.flatnonzero(image.any(axis=1))
+    r0, r1 = (int(lit[0]), int(lit[-1]) + 1) if len(lit) else (0, 0)
+    rows = np.zeros((r1 - r0, w + 1), np.uint8)  # each scanline starts with its filter byte
+    rows[:, 1:] = image[r0:r1]
+    body = rows.data
+    before, after = r0 * (w + 1), (h - r1) * (w + 1)
+    z = zlib.compressobj(PNG_LEVEL, zlib.DEFLATED, -15)
+    deflated = _zeros(before) + z.compress(body) + z.flush(zlib.Z_SYNC_FLUSH) + _zeros(after)
+    check = _adler_zeros(zlib.adler32(body, _adler_zeros(1, before)), after)
+    data = b"\x78\x01" + deflated + _FINAL_BLOCK + struct.pack(">I", check)
     header = struct.pack(">IIBBBBB", w, h, 8, 0, 0, 0, 0)
     return (
         b"\x89PNG\r\n\x1a\n"
@@ -54,6 +64,31 @@ def encode_png(image: np.ndarray) -> bytes:
         + _chunk(b"IDAT", data)
         + _chunk(b"IEND", b"")
     )
+
+
+#: An empty last deflate block (BFINAL = 1, fixed Huffman codes, end-of-block).
+_FINAL_BLOCK = zlib.compressobj(PNG_LEVEL, zlib.DEFLATED, -15).flush(zlib.Z_FINISH)
+
+
+def _zeros(n: int) -> bytes:
+    """Raw deflate blocks for n zero bytes, ending byte-aligned and not final.
+
+    Each piece comes from a fresh compressor ended by a sync flush, so it refers to no
+    earlier data and pieces can be concatenated; n is split into powers of two.
+    """
+    return b"".join(_zero_piece(k) for k in range(n.bit_length()) if n >> k & 1)
+
+
+@functools.lru_cache(maxsize=64)
+def _zero_piece(k: int) -> bytes:
+    z = zlib.compressobj(PNG_LEVEL, zlib.DEFLATED, -15)
+    return z.compress(bytes(1 << k)) + z.flush(zlib.Z_SYNC_FLUSH)
+
+
+def _adler_zeros(value: int, n: int) -> int:
+    """Adler-32 ``value`` continued over n zero bytes (s1 stays, s2 grows by n·s1)."""
+    s1, s2 = value & 0xFFFF, value >> 16
+    return ((s2 + n * s1) % 65521) << 16 | s1
 
 
 def job_name(target: str) -> str:

@@ -26,8 +26,9 @@ _OPS = {
 
 def to_region(rings: Iterable[np.ndarray]) -> Region:
     """Scale float rings (mm) to a normalised integer region (non-zero union, cleaned)."""
+    # lists, not arrays: pyclipper reads Python lists several times faster
     ints = [np.rint(np.asarray(r, dtype=np.float64) * SCALE).astype(np.int64) for r in rings]
-    ints = [r for r in ints if len(r) >= 3]
+    ints = [r.tolist() for r in ints if len(r) >= 3]
     if not ints:
         return []
     pc = pyclipper.Pyclipper()

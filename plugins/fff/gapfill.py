@@ -1,9 +1,10 @@
 """Gap fill and thin walls: one line along the centre of each narrow area.
 
 A narrow area (a strip between the two sides of a loop, a wall too thin for a
-shell) gets a single bead along its centre whose *spacing* is the strip's
-width ``g`` (bead width ``g + h·(1 − π/4)``, Slic3r's model), so it lays
-exactly ``area × h`` of plastic, like every solid region.
+shell) gets a single bead along its centre. Its width ``g`` is measured from
+its area A and outline length L: ``g + l = L/2``, ``g·l = A`` (exact for a
+rectangle g × l), ``2A/L`` with holes (exact for an annulus). The planner sizes
+the bead from it (Slic3r's model, see ``planner._gap_lines``).
 
 The centre line is a cheap medial-axis approximation: the strip's outline is
 cut at its two farthest-apart points into two sides, both are walked at the
@@ -23,6 +24,7 @@ import numpy as np
 import pyclipper
 import shapely
 from lipro_fff.clip import SCALE, Region, islands, offset, to_mm
+from lipro_fff.perimeters import ring_measures
 
 
 @dataclass(frozen=True)
@@ -32,15 +34,6 @@ class CentreLine:
     points: np.ndarray
     gap: float
     closed: bool = False
-
-
-def strip_width(area: float, length: float, holes: bool) -> float:
-    """Width of a strip from its area and outline length (exact for rectangles, annuli)."""
-    if holes:
-        return 2 * area / length
-    half = length / 2  # a rectangle g × l: g + l = length/2, g·l = area
-    disc = half * half - 4 * area
-    return (half - math.sqrt(disc)) / 2 if disc > 0 else math.sqrt(max(area, 0.0))
 
 
 def _arclength(p: np.ndarray) -> np.ndarray:
@@ -61,9 +54,13 @@ def _trim(p: np.ndarray, cut: float) -> np.ndarray | None:
     return np.vstack([_at(p, s, [cut]), p[inner], _at(p, s, [s[-1] - cut])])
 
 
-def midline(ring: np.ndarray) -> np.ndarray:
-    """The average of the ring's two sides between its farthest-apart vertices."""
-    hull = np.asarray(shapely.convex_hull(shapely.multipoints(ring)).exterior.coords)[:-1]
+def midline(ring: np.ndarray, hull: np.ndarray | None = None) -> np.ndarray:
+    """The average of the ring's two sides between its farthest-apart vertices.
+
+    ``hull``: the ring's convex-hull vertices, when already known.
+    """
+    if hull is None:
+        hull = np.asarray(shapely.convex_hull(shapely.multipoints(ring)).exterior.coords)
     d = ((hull[:, None, :] - hull[None, :, :]) ** 2).sum(axis=2)
     a, b = np.unravel_index(int(np.argmax(d)), d.shape)
     ia = int(np.argmin(((ring - hull[a]) ** 2).sum(axis=1)))
@@ -76,37 +73,83 @@ def midline(ring: np.ndarray) -> np.ndarray:
     return (_at(one, s1 / s1[-1], u) + _at(two, s2 / s2[-1], u)) / 2
 
 
+def _stack(lines: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    return np.concatenate(lines), np.repeat(np.arange(len(lines)), [len(q) for q in lines])
+
+
+def _loops(isl: Region, g: float) -> list[CentreLine]:
+    """The closed centre lines of a strip with holes (an annulus): its outline offset g/2."""
+    shrunk = offset(isl, -g / 2 * 0.999)
+    return [CentreLine(to_mm(r), g, True) for r in shrunk if pyclipper.Orientation(r)]
+
+
+def _inside(line: np.ndarray, poly: shapely.Polygon, slack: float) -> np.ndarray | None:
+    """The longest simple piece of ``line`` within ``slack`` of ``poly`` (None: none)."""
+    room = (poly if poly.is_valid else shapely.make_valid(poly)).buffer(slack)
+    parts = shapely.get_parts(shapely.intersection(shapely.LineString(line), room))
+    parts = [q for q in parts if isinstance(q, shapely.LineString) and q.is_simple]
+    best = max(parts, key=lambda q: q.length, default=None)
+    return None if best is None or best.is_empty else np.asarray(best.coords)
+
+
 def centre_lines(
-    region: Region, min_gap: float, max_gap: float, min_length: float = 0.0, slack: float = 0.0
+    region: Region,
+    min_gap: float,
+    max_gap: float,
+    min_length: float = 0.0,
+    slack: float = 0.0,
+    tolerance: float = 2e-3,
 ) -> list[CentreLine]:
     """Centre lines (at least ``min_length`` long) of the islands of ``region`` whose
-    strip width is in [min_gap, max_gap], each within ``slack`` of its island."""
-    out: list[CentreLine] = []
+    strip width is in [min_gap, max_gap], each within ``slack`` of its island and
+    simplified to ``tolerance`` mm."""
     least = (min_gap * SCALE) ** 2
-    for isl in islands([r for r in region if abs(pyclipper.Area(r)) >= least]):
-        rings = [to_mm(r) for r in isl]
-        poly = shapely.Polygon(rings[0], rings[1:])
-        if poly.area <= 0:
-            continue
-        g = strip_width(poly.area, poly.length, len(rings) > 1)
-        if not min_gap <= g <= max_gap:
-            continue
-        if len(rings) > 1:
-            shrunk = offset(isl, -g / 2 * 0.999)
-            loops = [to_mm(r) for r in shrunk if pyclipper.Orientation(r)]
-            out += [CentreLine(r, g, closed=True) for r in loops if len(r) >= 3]
-            continue
-        line = _trim(midline(rings[0]), g / math.sqrt(2))
-        if line is None or _arclength(line)[-1] < min_length:
-            continue
-        geom = shapely.LineString(line)
-        if shapely.distance(poly, shapely.points(line)).max() > slack:
-            # a bend at a branch: keep the longest piece inside
-            room = (poly if poly.is_valid else shapely.make_valid(poly)).buffer(slack)
-            parts = shapely.get_parts(shapely.intersection(geom, room))
-            parts = [q for q in parts if isinstance(q, shapely.LineString)]
-            geom = max(parts, key=lambda q: q.length, default=shapely.LineString())
-            line = np.asarray(geom.coords)
-        if geom.is_simple and geom.length >= max(min_length, 1e-6):
-            out.append(CentreLine(line, g))
+    isls = islands([r for r in region if abs(pyclipper.Area(r)) >= least])
+    if not isls:
+        return []
+    outer = [to_mm(isl[0]) for isl in isls]
+    area, length, _ = ring_measures(outer)
+    holes = np.array([len(isl) > 1 for isl in isls])
+    for k in np.nonzero(holes)[0]:  # holes: their area and length count too
+        hr = [to_mm(r) for r in isls[k][1:]]
+        ha, hl, _ = ring_measures(hr)
+        area[k] += ha.sum()
+        length[k] += hl.sum()
+    half = length / 2
+    disc = half * half - 4 * area
+    g = np.where(disc > 0, (half - np.sqrt(np.maximum(disc, 0))) / 2, np.sqrt(np.abs(area)))
+    g = np.where(holes, 2 * area / length, g)
+    ok = (g >= min_gap) & (g <= max_gap) & (area > 0)
+    out: list[CentreLine] = []
+    for k in np.nonzero(ok & holes)[0]:
+        out += _loops(isls[k], float(g[k]))
+    todo = np.nonzero(ok & ~holes)[0]
+    if not len(todo):
+        return out
+    pts, owner = _stack([outer[k] for k in todo])
+    polys = shapely.polygons(shapely.linearrings(pts, indices=owner))
+    hulls = shapely.convex_hull(polys)
+    lines, keep = [], []
+    for j, k in enumerate(todo):
+        hull = shapely.get_coordinates(hulls[j])
+        line = _trim(midline(outer[k], hull), float(g[k]) / math.sqrt(2))
+        if line is not None and len(line) >= 2:
+            lines.append(line)
+            keep.append(j)
+    if not lines:
+        return out
+    pts, owner = _stack(lines)
+    far = np.zeros(len(lines))
+    np.maximum.at(far, owner, shapely.distance(polys[np.asarray(keep)][owner], shapely.points(pts)))
+    for i in np.nonzero(far > slack)[0]:  # a bend at a branch: keep the longest piece inside
+        lines[i] = _inside(lines[i], polys[keep[i]], slack)
+    pairs = [(j, q) for j, q in zip(keep, lines, strict=True) if q is not None and len(q) >= 2]
+    if not pairs:
+        return out
+    keep, lines = [j for j, _ in pairs], [q for _, q in pairs]
+    pts, owner = _stack(lines)
+    geoms = shapely.simplify(shapely.linestrings(pts, indices=owner), tolerance)
+    good = shapely.is_simple(geoms) & (shapely.length(geoms) >= max(min_length, 1e-6))
+    for i in np.nonzero(good)[0]:
+        out.append(CentreLine(shapely.get_coordinates(geoms[i]), float(g[todo[keep[i]]])))
     return out

@@ -6,7 +6,11 @@ self-crossing or doubled-back path: each loop is an opening (shrink a quarter
 spacing further, grow it back) that cuts off necks narrower than half a spacing,
 and a ring whose mean width (2·area / length) is under half a spacing is dropped.
 Loop i+1 is offset from loop i (the same set as offsetting the boundary, since
-an opening's erosion is the plain erosion).
+an opening's erosion is the plain erosion), and the opening is done only where
+it changes something: when shrinking loop i by one more spacing changes the area
+otherwise than a mitred offset without topology change would (Steiner's formula
+``A − L·t + t²·Σ tan(θ/2)``), i.e. some part of it vanished or split. Otherwise
+one offset per loop.
 
 What the loops leave uncovered is collected for gap fill (``gapfill.py``):
 
@@ -15,10 +19,8 @@ What the loops leave uncovered is collected for gap fill (``gapfill.py``):
 * ``gaps``: between loop i's inner bead edge (``spacing/2`` inside it) and loop
   i+1's outer bead edge, or the fill region, the areas too narrow for one more loop.
 
-Computing a gap costs two offsets and a Boolean, so it is done only where one
-can exist: when shrinking loop i by ``spacing + spacing/4`` changes the area
-otherwise than a mitred offset without topology change would (Steiner's
-formula ``A − L·t + t²·Σ tan(θ/2)``), i.e. when some part of it vanished or split.
+A gap costs two offsets and a Boolean, so it is computed only next to a loop
+where that test found a topology change (or a sliver ring was dropped).
 """
 
 from __future__ import annotations
@@ -65,8 +67,11 @@ def _event(rings: list[np.ndarray], t: float, shrunk: Region, tol: float) -> boo
         return True
     area, length, tans = ring_measures(rings)
     predicted = float(area.sum() - length.sum() * t + tans.sum() * t * t)
-    actual = sum(pyclipper.Area(r) for r in shrunk) / SCALE**2
-    return abs(actual - predicted) > tol
+    return abs(_area(shrunk) - predicted) > tol
+
+
+def _area(region: Region) -> float:
+    return sum(pyclipper.Area(q) for q in region) / SCALE**2
 
 
 def _keep(region: Region, min_width: float) -> tuple[Region, list[np.ndarray], bool]:
@@ -99,37 +104,54 @@ def shells(
     out = Shells()
     if not region:
         return out
-    r = spacing / 4
-    tol = 0.25 * spacing * spacing  # smaller changes cannot hold a gap-fill line
     if count == 0:
         out.fill = offset(region, reach - width / 2)
         return out
-    eroded = offset(region, -(width / 2 + r))
-    if thin and _event([to_mm(x) for x in region], width / 2 + r, eroded, tol):
-        out.thin = boolean(region, offset(eroded, width / 2 + r), "difference")
-    prev: Region = []
-    prev_mm: list[np.ndarray] = []
-    gap_parts: Region = []
+    r = spacing / 4
+    tol = 0.25 * spacing * spacing  # smaller changes cannot hold a gap-fill line
+    levels: list[Region] = []  # loop i's rings in clipper units
+    flags: set[int] = set()  # i: fill the gap between loops i and i+1 (-1: thin walls)
+    x = offset(region, -width / 2)
+    if thin and _event([to_mm(q) for q in region], width / 2, x, tol):
+        flags.add(-1)
     for i in range(count):
-        kept, rings, dropped = _keep(offset(eroded, r), spacing / 2) if eroded else ([], [], False)
-        if prev and gaps and (dropped or _event(prev_mm, spacing + r, eroded, tol)):
-            inner_edge = offset(prev, -spacing / 2)
-            gap_parts += boolean(inner_edge, offset(kept, spacing / 2), "difference")
+        kept, rings, dropped = _keep(x, spacing / 2)
         if not rings:
+            flags.add(i - 1)
             break
+        last = i + 1 == count
+        step = spacing - reach if last else spacing
+        nxt = offset(kept, -step)  # the next loop, or the fill region, before opening
+        if _event(rings, step, nxt, tol):  # a part vanished or split: open this loop
+            before = _area(kept)
+            kept, rings, dropped = _keep(offset(offset(kept, -r), r), spacing / 2)
+            flags.add(i)
+            if before - _area(kept) > tol:  # the opening cut something off
+                flags.add(i - 1)
+            if not rings:
+                break
+        if dropped:
+            flags.add(i - 1)
+        levels.append(kept)
         out.loops.append(rings)
-        prev, prev_mm = kept, rings
-        if i + 1 < count:
-            eroded = offset(kept, -(spacing + r))
-    if len(out.loops) == count:
-        out.fill = offset(prev, reach - spacing)
-        if gaps and _event(prev_mm, spacing - reach, out.fill, tol):
-            core = offset(prev, -(spacing + r))  # where one more loop would fit
-            gap_parts += boolean(
-                offset(prev, -spacing / 2), offset(core, r + spacing / 2), "difference"
-            )
-            out.fill = boolean(out.fill, offset(core, r + reach), "intersection")
-    out.gaps = gap_parts
+        x = nxt
+    if len(levels) == count:
+        out.fill = x
+    if thin and (-1 in flags):
+        outer = offset(levels[0], width / 2) if levels else []
+        out.thin = boolean(region, outer, "difference")
+    if gaps:
+        for i in sorted(f for f in flags if 0 <= f < len(levels)):
+            inner = offset(levels[i], -spacing / 2)
+            if i + 1 < len(levels):
+                nxt = offset(levels[i + 1], spacing / 2)
+            elif i + 1 == count:  # inside the innermost loop: where infill lines fit
+                core = offset(levels[i], -(spacing + r))
+                nxt = offset(core, r + spacing / 2)
+                out.fill = offset(core, r + reach)
+            else:
+                nxt = []
+            out.gaps += boolean(inner, nxt, "difference")
     return out
 
 
