@@ -1,13 +1,16 @@
-"""Benchmark the Slicer on a ~17k-triangle model at 0.1 mm layers.
+"""Benchmark the Slicer on a ~17k-triangle model at 0.1 mm layers and on the impeller.
 
-Model (numpy only): a finely tessellated tube, minus a vertical bore inside
-its wall, union a twisted square post in the middle. Prints medians of
-several runs of: index build + first Section ("time to first layer"), all
-Sections, and the median per layer.
+Model 1 (numpy only): a finely tessellated tube, minus a vertical bore inside
+its wall, union a twisted square post in the middle, 0.1 mm layers. Model 2:
+examples/impeller.p3d at 50 mm diameter and 24 mm height (14 components, 22k
+triangles), 0.05 mm layers as bench_dlp.py slices it. Prints, per model,
+medians of several runs of: index build + first Section ("time to first
+layer"), all Sections, and the median per layer.
 
-    python bench/bench_slicing.py [--runs 5] [--png docs/slicing_section.png]
+    python bench/bench_slicing.py [--runs 5] [--model tube|impeller|all]
+                                  [--png docs/slicing_section.png]
 
-``--png`` also draws the Section of the middle layer (docs/slicing.md).
+``--png`` also draws the tube's middle-layer Section (docs/slicing.md).
 """
 
 from __future__ import annotations
@@ -26,6 +29,8 @@ import meshes  # noqa: E402
 
 from lipro_core.slicing import Slicer  # noqa: E402
 
+IMPELLER = Path(__file__).resolve().parents[1] / "examples" / "impeller.p3d"
+
 
 def square(side: float, per_side: int) -> np.ndarray:
     t = np.linspace(-side / 2, side / 2, per_side, endpoint=False)
@@ -41,18 +46,35 @@ def model() -> SimpleNamespace:
     return SimpleNamespace(components=comps)
 
 
+def impeller():
+    from lipro_core import model as models
+
+    return models.load(IMPELLER, {"diameter": 50.0, "height": 24.0})
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=5)
-    ap.add_argument("--layer-height", type=float, default=0.1)
-    ap.add_argument("--png", help="draw the middle layer's Section to this PNG file")
+    ap.add_argument("--layer-height", type=float, help="default 0.1 (tube), 0.05 (impeller)")
+    ap.add_argument("--model", choices=("tube", "impeller", "all"), default="all")
+    ap.add_argument("--png", help="draw the tube's middle-layer Section to this PNG file")
     args = ap.parse_args()
-    m = model()
+    for name in ("tube", "impeller") if args.model == "all" else (args.model,):
+        m = model() if name == "tube" else impeller()
+        lh = args.layer_height or (0.1 if name == "tube" else 0.05)
+        slicer = bench(name, m, lh, args.runs)
+        if args.png and name == "tube":
+            draw(slicer.section(len(slicer) // 2), args.png)
+            print(f"wrote {args.png}")
+
+
+def bench(name: str, m, layer_height: float, runs: int) -> Slicer:
+    """Time one model; print the medians; return the last Slicer."""
     n_tri = sum(len(c.mesh.faces) for c in m.components)
     first, total, per_layer = [], [], []
-    for _ in range(args.runs):
+    for _ in range(runs):
         t0 = time.perf_counter()
-        slicer = Slicer(m, args.layer_height)
+        slicer = Slicer(m, layer_height)
         slicer.section(0)
         t1 = time.perf_counter()
         times = []
@@ -64,13 +86,14 @@ def main() -> None:
         first.append(t1 - t0)
         total.append(t2 - t0)
         per_layer.append(statistics.median(times))
-    print(f"model: {n_tri} triangles, {len(slicer)} layers of {args.layer_height} mm")
-    print(f"first Section (index + layer 0): median {statistics.median(first) * 1e3:.1f} ms")
-    print(f"all Sections: median {statistics.median(total) * 1e3:.0f} ms")
-    print(f"per layer: median {statistics.median(per_layer) * 1e3:.2f} ms")
-    if args.png:
-        draw(slicer.section(len(slicer) // 2), args.png)
-        print(f"wrote {args.png}")
+    print(
+        f"{name}: {len(m.components)} components, {n_tri} triangles, {len(slicer)} layers "
+        f"of {layer_height} mm"
+    )
+    print(f"  first Section (index + layer 0): median {statistics.median(first) * 1e3:.1f} ms")
+    print(f"  all Sections: median {statistics.median(total) * 1e3:.0f} ms")
+    print(f"  per layer: median {statistics.median(per_layer) * 1e3:.2f} ms")
+    return slicer
 
 
 def draw(section, path: str, size: int = 480) -> None:

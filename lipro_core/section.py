@@ -475,7 +475,7 @@ def combine(cuts: Iterable[tuple[list[np.ndarray], int]], z: float, index: int =
     normalised when two or more share an operand (a lone operand is read
     non-zero by Clipper itself); Clipper's own output is normalised already.
     A raw self-overlapping or inside-out component therefore never has its
-    winding numbers added to another's (tests/test_section_xsect.py).
+    winding numbers added to another's (tests/test_section_batching.py).
     """
     steps = _component_paths(cuts)
     if not steps:

@@ -10,7 +10,10 @@ Each component keeps its triangles sorted by their lowest z (an interval
 index in the spirit of Minetto et al.'s slicing): a layer at height h looks at
 the triangles with ``zmin < h`` found by ``searchsorted`` and keeps those with
 ``zmax >= h``; components whose z-range misses the layer are skipped.
-Building the index is one argsort per component.
+Building the index is one argsort per component. For speed the layers are cut
+from one merged index of all components (``_Merged``): one vectorised cut and
+chaining per layer instead of one per component, with each ring labelled by
+its component, so Algorithm 1 still sees every component's own rings.
 """
 
 from __future__ import annotations
@@ -72,7 +75,7 @@ class _Merged:
     def __init__(self, parts: list[_Index]):
         offsets = np.cumsum([0] + [len(ix.vertices) for ix in parts])
         self.vertices = np.concatenate([ix.vertices for ix in parts]).reshape(-1, 3)
-        faces = np.concatenate([ix.faces + off for ix, off in zip(parts, offsets, strict=False)])
+        faces = np.concatenate([ix.faces + o for ix, o in zip(parts, offsets[:-1], strict=True)])
         label = np.repeat(np.arange(len(parts)), [len(ix.faces) for ix in parts])
         zmin = np.concatenate([ix.zmin for ix in parts])
         order = np.argsort(zmin, kind="stable")

@@ -347,11 +347,6 @@ def test_a_dlp_template_outside_the_volume_is_refused_before_anything_is_shown(
     assert rec.projectors == [] and marlin.last_printer() is None
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="plugins/dlp projector.ProjectorSink.open() checks only the start G-code; the end "
-    "G-code is refused after the whole print",
-)
 def test_a_dlp_end_template_outside_the_volume_is_refused_before_anything_is_shown(
     capfd, cube, monkeypatch
 ):

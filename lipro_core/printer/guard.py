@@ -162,3 +162,19 @@ class Limits:
                 raise MachineError(
                     f"{at}refused {line.strip()!r}: {value:g} °C is above {name} {limit:g} °C"
                 )
+
+
+def check_templates(technology, settings, model, prologue: Iterable[str]) -> Limits:
+    """Check a job's start and end templates before anything is sent; return the Limits.
+
+    The start lines advance the returned state (the layers are checked from there).
+    Positions after the last layer are not known yet, so the end template is checked
+    on a fresh state here (absolute moves, temperatures, feed rates) and again, with
+    the real state, when it is sent.
+    """
+    limits = Limits.from_settings(technology, settings)
+    limits.check_all(prologue, "start G-code")
+    if model is not None:
+        end = technology.epilogue(model, settings)
+        Limits.from_settings(technology, settings).check_all(end, "end G-code")
+    return limits

@@ -9,7 +9,7 @@ from collections import deque
 from typing import Any, ClassVar
 
 from lipro_core.errors import MachineError
-from lipro_core.printer.guard import Limits
+from lipro_core.printer.guard import Limits, check_templates
 from lipro_core.printer.port import open_port
 from lipro_core.printer.sender import LineSender
 from lipro_core.technology import Sink
@@ -43,9 +43,7 @@ class PrinterSink(Sink):
         self._started = time.monotonic()
 
     def open(self, prologue: list[str]) -> None:
-        self.limits = Limits.from_settings(self.technology, self.settings)
-        self.limits.check_all(prologue, "start G-code")
-        self._check_epilogue()
+        self.limits = check_templates(self.technology, self.settings, self.model, prologue)
         port = open_port(self.target, self.settings)
         sender = LineSender(port, name=self.target, **self.sender_options)
         try:
@@ -57,18 +55,6 @@ class PrinterSink(Sink):
         self._started = time.monotonic()
         for line in prologue:
             self.sender.send(line)
-
-    def _check_epilogue(self) -> None:
-        """Refuse a bad end template before the port opens, not after the whole print.
-
-        Positions after the last layer are not known yet, so relative moves are checked
-        again (with the real state) in ``close``; absolute moves, temperatures and feed
-        rates are checked here.
-        """
-        if self.model is None:
-            return
-        end = list(self.technology.epilogue(self.model, self.settings))
-        Limits.from_settings(self.technology, self.settings).check_all(end, "end G-code")
 
     def write(self, layer: LayerPlan) -> None:
         assert self.sender is not None and self.limits is not None, "open() first"

@@ -8,12 +8,13 @@ blank. On abort the projector goes dark first, then the stage is stopped.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Iterable
 from typing import ClassVar
 
 from lipro_dlp.display import image_size
 
 from lipro_core.errors import MachineError
+from lipro_core.printer.guard import check_templates
 from lipro_core.technology import Sink
 from lipro_core.toolpath import LayerPlan
 
@@ -37,13 +38,6 @@ def open_stage(target: str, settings):
     return sender
 
 
-def line_guard(technology, settings) -> Callable[[str], object]:
-    """The core's G-code guard: refuses moves outside the build volume and too-fast feeds."""
-    from lipro_core.printer.guard import Limits
-
-    return Limits.from_settings(technology, settings).check
-
-
 class ProjectorSink(Sink):
     """Expose each layer on the projector between Z-stage moves (``--port``)."""
 
@@ -56,9 +50,7 @@ class ProjectorSink(Sink):
     stage = None
 
     def open(self, prologue: list[str]) -> None:
-        self.check = line_guard(self.technology, self.settings)
-        for line in prologue:
-            self.check(line)
+        self.check = check_templates(self.technology, self.settings, self.model, prologue).check
         self.display = open_display(self.target, self.settings)
         wanted = image_size(self.settings)
         if tuple(self.display.size) != wanted:

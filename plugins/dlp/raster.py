@@ -101,6 +101,24 @@ def coverage_block(
     cost is that of the binary image plus the extra crossings. Assumes the winding is 0 or
     ±1 everywhere, as for the disjoint ExPolygons of a Section. Returns (r0, c0, coverage).
     """
+    found = coverage_runs(u0, v0, u1, v1, rows, cols, samples)
+    if found is None:
+        return None
+    r0, c0, shape, starts, values = found
+    cover = np.abs(_expand(starts, values, shape))  # mirrored rings wind the other way
+    np.minimum(cover, 1.0, out=cover)
+    return r0, c0, cover
+
+
+def coverage_runs(u0, v0, u1, v1, rows: int, cols: int, samples: int):
+    """``coverage_block`` as runs: (r0, c0, (h, w), run starts, signed coverage of each run).
+
+    The running sum along a row changes only at the pixels that received a crossing's
+    share, so it is computed on those (sorted by position, summed in float32 in the same
+    order as a dense row-by-row ``cumsum`` would add them, so the values are identical)
+    and holds from one of them to the next; each row's first pixel starts a run at 0.
+    Block pixel (r, c) lies at flat position ``r * w + c``; w includes one spare column.
+    """
     i, x, d = crossings(u0, v0, u1, v1, rows * samples)
     if not len(i):
         return None
@@ -108,15 +126,33 @@ def coverage_block(
     x = np.clip(x, 0.0, cols)
     m = np.minimum(np.floor(x), cols - 1).astype(np.int64)
     frac = (x - m).astype(np.float32)
-    w = d.astype(np.float32) / np.float32(samples)  # same dtype as acc: np.add.at's fast path
+    w = d.astype(np.float32) / np.float32(samples)
     r0, c0 = int(i.min()), int(m.min())
-    acc = np.zeros((int(i.max()) + 1 - r0, int(m.max()) + 2 - c0), np.float32)
-    np.add.at(acc, (i - r0, m - c0), w * (1.0 - frac))
-    np.add.at(acc, (i - r0, m + 1 - c0), w * frac)
-    np.cumsum(acc, axis=1, out=acc)
-    cover = np.abs(acc[:, :-1])  # mirrored rings wind the other way
-    np.minimum(cover, 1.0, out=cover)
-    return r0, c0, cover
+    h, width = int(i.max()) + 1 - r0, int(m.max()) + 2 - c0
+    at = (i - r0) * width + (m - c0)
+    # the shares in the order a dense accumulator would receive them: all 1 - frac, then frac
+    pos, inverse = np.unique(np.concatenate([at, at + 1]), return_inverse=True)
+    acc = np.zeros(len(pos), np.float32)
+    np.add.at(acc, inverse, np.concatenate([w * (1.0 - frac), w * frac]))
+    row = pos // width
+    first = np.searchsorted(row, row, "left")  # index of the row's first entry
+    k = np.arange(len(pos)) - first
+    grid = np.zeros((h, int(k.max()) + 1), np.float32)
+    grid[row, k] = acc
+    np.cumsum(grid, axis=1, out=grid)  # each row's running sum, in float32, left to right
+    starts, values = pos, grid[row, k]
+    row_start = np.arange(h) * width  # every row begins at 0 before its first share
+    where = np.searchsorted(starts, row_start, "left")
+    starts = np.insert(starts, where, row_start)
+    values = np.insert(values, where, np.float32(0.0))
+    return r0, c0, (h, width), starts, values
+
+
+def _expand(starts: np.ndarray, values: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """Runs (sorted starts, the first at 0) as the (h, w - 1) block, without the spare column."""
+    h, w = shape
+    flat = np.repeat(values, np.diff(starts, append=h * w))
+    return flat.reshape(h, w)[:, :-1]
 
 
 class Rasterizer:
@@ -170,17 +206,20 @@ class Rasterizer:
         s = self.samples
         u0, v0, u1, v1 = self.to_pixels(e)
         if s > 1:
-            found = coverage_block(u0, v0 * s, u1, v1 * s, rows, cols, s)
+            found = coverage_runs(u0, v0 * s, u1, v1 * s, rows, cols, s)
         else:
             found = winding_block(u0, v0, u1, v1, rows, cols)
         if found is None:
             return out
-        r0, c0, block = found
-        if s > 1:
-            block = (block * np.float32(255.0) + np.float32(0.5)).astype(np.uint8)
+        if s > 1:  # grey levels per run, then expanded: the same per-pixel arithmetic
+            r0, c0, shape, starts, values = found
+            cover = np.minimum(np.abs(values), np.float32(1.0))
+            grey = (cover * np.float32(255.0) + np.float32(0.5)).astype(np.uint8)
             if self.gamma != 1.0:
-                block = np.take(self.lut, block)
+                grey = np.take(self.lut, grey)
+            block = _expand(starts, grey, shape)
         else:
+            r0, c0, block = found
             block = block.view(np.uint8) * np.uint8(255)
         h, w = block.shape
         if self.mask is not None:

@@ -1,0 +1,111 @@
+"""The Slicer cuts all components in one pass (cut_labelled): the same rings as one cut each."""
+
+import warnings
+from types import SimpleNamespace
+
+import meshes as M
+import numpy as np
+import pytest
+
+from lipro_core.section import (
+    _chain,
+    _link,
+    _successors,
+    combine,
+    cut,
+    cut_labelled,
+    xsect,
+)
+from lipro_core.slicing import Slicer, _Index, _Merged
+
+
+def model(*parts):
+    return SimpleNamespace(components=[SimpleNamespace(mesh=m, op=op) for m, op in parts])
+
+
+def parts():
+    return (
+        (M.tube(20.0, 15.0, 10.0, n=48, levels=7), 1),
+        (M.cylinder(2.0, 12.0, n=24, center=(17.5, 0.0), z0=-1.0), -1),
+        (M.twisted(M.ngon(5.0, 8), 10.0, 120.0, 12), 1),
+        (M.box(-30, -30, 4, 30, 30, 6), 2),
+        (M.box(-1, -1, 0, 1, 1, 8), 1),
+    )
+
+
+def test_labelled_cut_gives_each_mesh_its_own_rings_in_order():
+    ixs = [_Index(m, op) for m, op in parts()]
+    merged = _Merged(ixs)
+    for h in (0.05, 2.5, 4.0, 5.0, 7.77, 9.999):
+        faces, labels = merged.at(h)
+        rings, ring_label, open_label = cut_labelled(merged.vertices, faces, labels, h)
+        assert len(open_label) == 0
+        for i, ix in enumerate(ixs):
+            alone, n_open = cut(ix.vertices, ix.faces_at(h), h)
+            mine = [r for r, lab in zip(rings, ring_label, strict=True) if lab == i]
+            assert n_open == 0 and len(mine) == len(alone)
+            for a, b in zip(mine, alone, strict=True):
+                np.testing.assert_array_equal(a, b)
+
+
+def test_slicer_sections_equal_xsect_of_the_component_meshes():
+    ps = parts()
+    s = Slicer(model(*ps), 0.25)
+    meshes, ops = [m for m, _ in ps], [op for _, op in ps]
+    for k in range(len(s)):
+        got, want = s.section(k), xsect(meshes, ops, s.cut_z(k), k)
+        assert (got.depth, got.parent) == (want.depth, want.parent)
+        for a, b in zip(got.expolygons, want.expolygons, strict=True):
+            np.testing.assert_array_equal(a.contour, b.contour)
+            assert len(a.holes) == len(b.holes)
+    # the intersection slab keeps 4 < z < 6; the last union adds a 2x2 post up to z = 8
+    zs = [s.cut_z(k) for k in range(len(s))]
+    post = [k for k, z in enumerate(zs) if z < 4 or 6 < z < 8]
+    assert [s.section(k).area for k in post] == pytest.approx([4.0] * len(post))
+    empty = [k for k in range(len(s)) if s.section(k).is_empty]
+    assert empty == [k for k, z in enumerate(zs) if z > 8]
+    assert all(s.section(k).area > 100 for k, z in enumerate(zs) if 4 < z < 6)
+
+
+def test_open_chains_are_reported_for_their_own_component():
+    b = M.box(0, 0, 0, 1, 1, 2)
+    holed = type(b)(b.vertices, b.faces[1:])
+    s = Slicer(model((M.box(-3, -3, 0, 3, 3, 2), 1), (M.box(5, 5, 0, 6, 6, 2), 1), (holed, 1)), 0.5)
+    with warnings.catch_warnings(record=True) as rec:
+        warnings.simplefilter("always")
+        areas = [x.area for x in s]
+    assert [str(w.message).split(" is")[0] for w in rec] == ["component 2"]
+    assert areas == pytest.approx([37.0] * 4)
+
+
+def test_successors_fast_path_equals_the_general_pairing():
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        n = int(rng.integers(1, 40))
+        start = rng.integers(0, 25, n)
+        end = rng.integers(0, 25, n)
+        got = _successors(start, end)
+        # the general rule: the k-th segment ending on an edge pairs with the k-th starting on it
+        want = np.full(n, -1)
+        for e in np.unique(end):
+            enders, starters = np.flatnonzero(end == e), np.flatnonzero(start == e)
+            for a, b in zip(enders, starters, strict=False):
+                want[a] = b
+        np.testing.assert_array_equal(got, want)
+
+
+def test_chain_drops_repeated_points_and_open_chains():
+    # a square whose corner (1, 0) is repeated by an on-plane vertex, plus an open 2-chain
+    start = np.array([0, 1, 2, 3, 4, 10, 11])
+    end = np.array([1, 2, 3, 4, 0, 11, 12])
+    pts = np.array([[0, 0], [1, 0], [1, 0], [1, 1], [0, 1], [5, 5], [6, 6]], float)
+    rings, n_open = _chain(start, end, pts)
+    assert n_open == 1 and len(rings) == 1
+    np.testing.assert_array_equal(rings[0], [[0, 0], [1, 0], [1, 1], [0, 1]])
+    rings, first, open_first = _link(start, end, pts)
+    assert first.tolist() == [0] and open_first.tolist() == [5]
+
+
+def test_combine_accepts_components_without_rings():
+    sq = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float)
+    assert combine([([sq], 1), ([], 1), ([], -1)], 0.0).area == pytest.approx(1.0)
