@@ -91,6 +91,14 @@ def main() -> None:
         total.append(time.perf_counter() - t0)
         cpu.append(time.process_time() - c0)
         per_layer.append(statistics.median(times))
+    slicing = []
+    for _ in range(args.runs):  # the slicer alone, to tell slicing from planning
+        from lipro_core.slicing import Slicer
+
+        c0 = time.process_time()
+        for _section in Slicer(model, s["layer_height"], s["first_layer_height"]):
+            pass
+        slicing.append(time.process_time() - c0)
     tracemalloc.start()
     for _ in fff.plan(model, s, layers=range(0, 60)):
         pass
@@ -102,6 +110,10 @@ def main() -> None:
     print(
         f"full G-code:        {statistics.median(total):.2f} s "
         f"(CPU {statistics.median(cpu):.2f} s; wall time suffers on a busy machine)"
+    )
+    print(
+        f"of which slicing:   CPU {statistics.median(slicing):.2f} s; planning + G-code "
+        f"CPU {statistics.median(cpu) - statistics.median(slicing):.2f} s"
     )
     print(f"per layer (median): {statistics.median(per_layer) * 1e3:.1f} ms")
     print(

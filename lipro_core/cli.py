@@ -231,14 +231,18 @@ def cmd_params(args: argparse.Namespace) -> int:
     for p in found:
         d = _as_dict(p)
         valid = p.range_text() if hasattr(p, "range_text") else ""
-        rows.append((d.get("name"), _fmt_value(d.get("default")), valid, d.get("help", "")))
-    table(rows, ("name", "default", "valid", "help"))
+        rows.append(
+            (d.get("name"), d.get("type"), _fmt_value(d.get("default")), valid, d.get("help", ""))
+        )
+    table(rows, ("name", "type", "default", "valid", "help"))
     return 0
 
 
 def cmd_profiles(args: argparse.Namespace) -> int:
-    from lipro_core import profiles
+    from lipro_core import plugins, profiles
 
+    if args.tech is not None:
+        plugins.technology(args.tech)  # an unknown name is an error, not an empty table
     rows = [
         (p.name, p.technology, p.description)
         for p in profiles.bundled()

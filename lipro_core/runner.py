@@ -245,6 +245,10 @@ def prepare(
     if output is None and port is None:
         output = Path(model_path).stem + technology.default_suffix
     sink_cls = choose_sink(technology, port, None if output is None else str(output))
+    if output is not None and not Path(output).parent.is_dir():
+        raise SettingsError(
+            f"-o {output}: the folder {Path(output).parent} does not exist; create it first"
+        )
     if resume_from is not None:
         prologue = technology.resume_prologue(model, settings, resume_from)
     else:
@@ -474,7 +478,4 @@ def execute(job: Job, progress: Progress | None = None) -> dict:
 
 def run(*args: Any, progress: Progress | None = None, **kwargs: Any) -> dict:
     """Validate and run a job: ``prepare(*args, **kwargs)`` then ``execute``; its summary."""
-    job = prepare(*args, **kwargs)
-    if not job.machine:
-        Path(job.sink.target).parent.mkdir(parents=True, exist_ok=True)
-    return execute(job, progress)
+    return execute(prepare(*args, **kwargs), progress)

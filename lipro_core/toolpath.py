@@ -13,8 +13,10 @@ import numpy as np
 
 #: Path kinds, as a viewer colours them.
 PATH_KINDS = (
-    "perimeter",
     "external_perimeter",
+    "perimeter",
+    "gap_fill",
+    "thin_wall",
     "infill",
     "solid_infill",
     "top_skin",

@@ -154,6 +154,11 @@ def bad_profile(tmp_path):
             "but the build volume is 5 x 5",
         ),
         (["settings", "--tech", "laser"], "unknown technology 'laser'"),
+        (["profiles", "--tech", "laser"], "unknown technology 'laser'"),
+        (
+            ["run", "--tech", "box", "CUBE", "-o", "no/such/folder/x.gcode"],
+            "-o no/such/folder/x.gcode: the folder no/such/folder does not exist; create it first",
+        ),
         (["params", "missing.p3d"], "missing.p3d"),
     ],
 )
@@ -292,9 +297,9 @@ def test_params_lists_a_models_parameters(capsys, tmp_path):
     rc, out, _ = lipro(capsys, "params", post)
     assert rc == 0
     assert out.splitlines() == [
-        "name    default  valid                  help",
-        "height  6.0      a number from 1 to 50  post height in mm",
-        "sides   6        an int from 3 to 24    number of sides",
+        "name    type   default  valid                  help",
+        "height  float  6.0      a number from 1 to 50  post height in mm",
+        "sides   int    6        an int from 3 to 24    number of sides",
     ]
     rc, out, _ = lipro(capsys, "params", post, "--json")
     assert [(p["name"], p["default"]) for p in json.loads(out)] == [("height", 6.0), ("sides", 6)]

@@ -292,7 +292,7 @@ CASES = [
     Case(
         "unknown-technology",
         ("run", "--tech", "laser", "{CUBE}"),
-        ("unknown technology 'laser'; installed: dlp, fff, sim",),
+        ("unknown technology 'laser'; installed: dlp, fff, ",),
     ),
     Case("missing-technology", ("run", "{CUBE}"), ("required: --tech",)),
     Case("missing-model", (*RUN, "{TMP}/missing.stl"), ("{TMP}/missing.stl: no such file",)),

@@ -142,7 +142,7 @@ def test_port_errors(box):
 
 
 def test_a_gcode_file_holds_prologue_layers_and_epilogue(cube_stl, tmp_path):
-    out = tmp_path / "deep" / "cube.gcode"
+    out = tmp_path / "cube.gcode"
     summary = runner.run(cube_stl, "box", output=out, overrides=["layer_height=1"])
     lines = out.read_text().splitlines()
     assert lines[:3] == ["; box", "G90", "G28"] and lines[-1] == "M84"

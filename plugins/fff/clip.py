@@ -13,7 +13,7 @@ import pyclipper
 
 SCALE = 100_000.0  # clipper units per mm (10 nm resolution)
 MITER_LIMIT = 3.0
-CLEAN = 0.5e-3 * SCALE  # drop vertices within 0.5 µm of their neighbours' line
+CLEAN = 10e-3 * SCALE  # drop vertices within 10 µm of their neighbours' line (slice resolution)
 
 Region = list  # list of integer rings
 

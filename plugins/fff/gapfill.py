@@ -11,8 +11,9 @@ cut at its two farthest-apart points into two sides, both are walked at the
 same fraction of their length and the midpoints joined; the ends are trimmed
 by ``g/√2`` (exact for a rectangle, whose medial axis ends ``g/2`` from its
 short sides). A strip with a hole (an annulus) gets a closed loop, its outline
-offset by ``g/2``. A line that bends out of its strip (at a branch) keeps its
-longest piece inside; one that is not simple is dropped: never a crossing path.
+outer ring offset by ``g/2``. A line that bends out of its strip (at a branch) keeps its
+longest run of points inside; one that is not simple is dropped: never a crossing
+path.
 """
 
 from __future__ import annotations
@@ -54,23 +55,43 @@ def _trim(p: np.ndarray, cut: float) -> np.ndarray | None:
     return np.vstack([_at(p, s, [cut]), p[inner], _at(p, s, [s[-1] - cut])])
 
 
-def midline(ring: np.ndarray, hull: np.ndarray | None = None) -> np.ndarray:
-    """The average of the ring's two sides between its farthest-apart vertices.
-
-    ``hull``: the ring's convex-hull vertices, when already known.
-    """
-    if hull is None:
-        hull = np.asarray(shapely.convex_hull(shapely.multipoints(ring)).exterior.coords)
+def _tips(ring: np.ndarray, hull: np.ndarray) -> tuple[int, int]:
+    """Indices (ascending) of the ring's vertices at its farthest-apart hull vertices."""
     d = ((hull[:, None, :] - hull[None, :, :]) ** 2).sum(axis=2)
     a, b = np.unravel_index(int(np.argmax(d)), d.shape)
     ia = int(np.argmin(((ring - hull[a]) ** 2).sum(axis=1)))
     ib = int(np.argmin(((ring - hull[b]) ** 2).sum(axis=1)))
-    ia, ib = min(ia, ib), max(ia, ib)
-    one = ring[ia : ib + 1]
-    two = np.vstack([ring[ib:], ring[: ia + 1]])[::-1]
-    s1, s2 = _arclength(one), _arclength(two)
-    u = np.union1d(s1 / s1[-1], s2 / s2[-1])
-    return (_at(one, s1 / s1[-1], u) + _at(two, s2 / s2[-1], u)) / 2
+    return min(ia, ib), max(ia, ib)
+
+
+def _params(chains: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """(u, points) of stacked polylines: u = 2·k + the fraction of chain k's length."""
+    pts, owner = _stack(chains)
+    seg = np.hypot(*np.diff(pts, axis=0).T)
+    seg[owner[1:] != owner[:-1]] = 0.0
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    first = np.concatenate([[0], np.nonzero(owner[1:] != owner[:-1])[0] + 1])
+    last = np.concatenate([first[1:] - 1, [len(pts) - 1]])
+    s -= s[first][owner]
+    return 2.0 * owner + s / np.maximum(s[last], 1e-12)[owner], pts
+
+
+def midlines(rings: list[np.ndarray], hulls: list[np.ndarray]) -> list[np.ndarray]:
+    """For each ring, the average of its two sides between its farthest-apart vertices
+    (``hulls``: their convex-hull vertices); all rings in one pass."""
+    ones, twos = [], []
+    for ring, hull in zip(rings, hulls, strict=True):
+        ia, ib = _tips(ring, hull)
+        ones.append(ring[ia : ib + 1])
+        twos.append(np.vstack([ring[ib:], ring[: ia + 1]])[::-1])
+    u1, p1 = _params(ones)
+    u2, p2 = _params(twos)
+    u = np.union1d(u1, u2)
+    mid = np.column_stack(
+        [(np.interp(u, u1, p1[:, i]) + np.interp(u, u2, p2[:, i])) / 2 for i in (0, 1)]
+    )
+    cuts = np.nonzero(np.diff(np.floor(u / 2)))[0] + 1
+    return np.split(mid, cuts)
 
 
 def _stack(lines: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
@@ -78,18 +99,19 @@ def _stack(lines: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _loops(isl: Region, g: float) -> list[CentreLine]:
-    """The closed centre lines of a strip with holes (an annulus): its outline offset g/2."""
-    shrunk = offset(isl, -g / 2 * 0.999)
+    """The closed centre lines of a strip with holes (an annulus): its outer ring offset g/2."""
+    shrunk = offset(isl[:1], -g / 2)
     return [CentreLine(to_mm(r), g, True) for r in shrunk if pyclipper.Orientation(r)]
 
 
-def _inside(line: np.ndarray, poly: shapely.Polygon, slack: float) -> np.ndarray | None:
-    """The longest simple piece of ``line`` within ``slack`` of ``poly`` (None: none)."""
-    room = (poly if poly.is_valid else shapely.make_valid(poly)).buffer(slack)
-    parts = shapely.get_parts(shapely.intersection(shapely.LineString(line), room))
-    parts = [q for q in parts if isinstance(q, shapely.LineString) and q.is_simple]
-    best = max(parts, key=lambda q: q.length, default=None)
-    return None if best is None or best.is_empty else np.asarray(best.coords)
+def _longest_run(ok: np.ndarray) -> slice:
+    """The longest run of True in ``ok``."""
+    edges = np.diff(np.concatenate([[0], ok.astype(np.int8), [0]]))
+    starts, stops = np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0]
+    if not len(starts):
+        return slice(0, 0)
+    k = int(np.argmax(stops - starts))
+    return slice(int(starts[k]), int(stops[k]))
 
 
 def centre_lines(
@@ -98,7 +120,7 @@ def centre_lines(
     max_gap: float,
     min_length: float = 0.0,
     slack: float = 0.0,
-    tolerance: float = 2e-3,
+    tolerance: float = 5e-3,
 ) -> list[CentreLine]:
     """Centre lines (at least ``min_length`` long) of the islands of ``region`` whose
     strip width is in [min_gap, max_gap], each within ``slack`` of its island and
@@ -128,22 +150,23 @@ def centre_lines(
         return out
     pts, owner = _stack([outer[k] for k in todo])
     polys = shapely.polygons(shapely.linearrings(pts, indices=owner))
-    hulls = shapely.convex_hull(polys)
+    hull_pts, hull_of = shapely.get_coordinates(shapely.convex_hull(polys), return_index=True)
+    hulls = np.split(hull_pts, np.nonzero(np.diff(hull_of))[0] + 1)
     lines, keep = [], []
-    for j, k in enumerate(todo):
-        hull = shapely.get_coordinates(hulls[j])
-        line = _trim(midline(outer[k], hull), float(g[k]) / math.sqrt(2))
+    for j, mid in enumerate(midlines([outer[k] for k in todo], hulls)):
+        line = _trim(mid, float(g[todo[j]]) / math.sqrt(2))
         if line is not None and len(line) >= 2:
             lines.append(line)
             keep.append(j)
     if not lines:
         return out
     pts, owner = _stack(lines)
-    far = np.zeros(len(lines))
-    np.maximum.at(far, owner, shapely.distance(polys[np.asarray(keep)][owner], shapely.points(pts)))
-    for i in np.nonzero(far > slack)[0]:  # a bend at a branch: keep the longest piece inside
-        lines[i] = _inside(lines[i], polys[keep[i]], slack)
-    pairs = [(j, q) for j, q in zip(keep, lines, strict=True) if q is not None and len(q) >= 2]
+    near = shapely.distance(polys[np.asarray(keep)][owner], shapely.points(pts)) <= slack
+    first = np.cumsum([0] + [len(q) for q in lines])
+    for i in np.nonzero(~np.logical_and.reduceat(near, first[:-1]))[0]:
+        # a bend out of the strip (at a branch): keep the longest run of points inside
+        lines[i] = lines[i][_longest_run(near[first[i] : first[i + 1]])]
+    pairs = [(j, q) for j, q in zip(keep, lines, strict=True) if len(q) >= 2]
     if not pairs:
         return out
     keep, lines = [j for j, _ in pairs], [q for _, q in pairs]

@@ -108,7 +108,7 @@ def shells(
         out.fill = offset(region, reach - width / 2)
         return out
     r = spacing / 4
-    tol = 0.25 * spacing * spacing  # smaller changes cannot hold a gap-fill line
+    tol = 0.5 * spacing * spacing  # smaller changes cannot hold a gap-fill line
     levels: list[Region] = []  # loop i's rings in clipper units
     flags: set[int] = set()  # i: fill the gap between loops i and i+1 (-1: thin walls)
     x = offset(region, -width / 2)
