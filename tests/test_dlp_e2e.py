@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 import zipfile
 from pathlib import Path
 
@@ -103,5 +104,27 @@ def test_port_sim_shows_every_layer_on_the_virtual_projector(tmp_path, monkeypat
     placed = runner.place(models.load(part), tech.build_volume(s), True)
     for frame, plan in zip(display.frames, tech.plan(placed, s), strict=True):
         np.testing.assert_array_equal(frame.image, plan.image)
-        assert frame.duration >= plan.exposure
+        assert frame.duration == plan.exposure  # simulated time: exactly the plan
     assert display.frames[0].lit_pixels == pytest.approx(np.pi * 5**2 / 0.05**2, rel=0.01)
+
+
+def test_a_20mm_cube_over_port_sim_takes_simulated_time(monkeypatch):
+    """generic-dlp: 400 layers, 35 s bottom, 5 fade layers, 8 s: 56 min of light, not waited."""
+    from lipro_sim.projector import last_projector
+
+    slept, sleep = [], time.sleep
+
+    def short_sleeps_only(seconds):  # model loading polls its child in ms steps
+        slept.append(seconds)
+        sleep(min(seconds, 0.01))
+
+    monkeypatch.setattr(time, "sleep", short_sleeps_only)
+    cube = Path(__file__).resolve().parent.parent / "examples" / "cube.p3d"
+    summary = runner.run(cube, "dlp", None, None, [], port="sim")
+    display = last_projector()
+    assert summary["layers"] == 400 and display.closed and len(display.frames) == 400
+    fade = [35 - 27 * k / 6 for k in range(1, 6)]  # 30.5, 26, 21.5, 17, 12.5
+    assert [f.duration for f in display.frames] == [35.0] * 3 + fade + [8.0] * 392
+    assert display.waits[:4] == [1.0, 35.0, 1.0, 35.0]  # settle_time, exposure, ...
+    assert display.clock() == 400 * 1.0 + 3 * 35 + sum(fade) + 392 * 8
+    assert max(slept, default=0.0) < 1.0  # no settle_time (1 s) or exposure was really waited

@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 
@@ -13,9 +16,9 @@ from lipro_dlp import projector
 from lipro_dlp.display import ALLOW_ENV, PygameDisplay, check_mode
 from lipro_dlp.settings import SCHEMA
 from lipro_dlp.technology import DlpTechnology
-from lipro_sim.projector import VirtualProjector
+from lipro_sim.projector import VirtualProjector, realtime_option
 
-from lipro_core.errors import MachineError
+from lipro_core.errors import MachineError, SettingsError
 from lipro_core.section import ExPolygon, Section
 from lipro_core.toolpath import LayerPlan
 
@@ -225,13 +228,17 @@ def test_virtual_projector_records_frames_and_durations():
     assert vp.size == (48, 64)
     a = np.zeros((64, 48), np.uint8)
     a[3:5, 7] = 255
+    vp.wait(1.5)
     t0 = vp.show(a)
-    time.sleep(0.02)
+    vp.wait(0.02)
+    vp.wait(0.01)
     vp.blank()
     vp.show(np.zeros((64, 48), np.uint8))
     vp.close()
     first, second = vp.frames
-    assert first.shown == t0 and first.duration >= 0.02 and first.lit_pixels == 2
+    # simulated time: nothing slept, the clock advanced by the waits, recorded exactly
+    assert t0 == 1.5 and vp.clock() == 1.53 and vp.waits == [1.5, 0.02, 0.01]
+    assert first.shown == t0 and first.duration == 0.03 and first.lit_pixels == 2
     np.testing.assert_array_equal(first.image, a)
     assert second.duration is not None and second.lit_pixels == 0
     assert first.digest != second.digest and vp.blanks == 1
@@ -239,3 +246,94 @@ def test_virtual_projector_records_frames_and_durations():
         vp.show(a)
     with pytest.raises(MachineError, match="does not fit the 48×64"):
         VirtualProjector((48, 64)).show(a.T.copy())
+
+
+def test_realtime_virtual_projector_really_waits():
+    vp = VirtualProjector((4, 4), realtime=True)
+    before = time.monotonic()
+    shown = vp.show(np.zeros((4, 4), np.uint8))
+    vp.wait(0.02)
+    vp.blank()
+    assert before <= shown and vp.frames[0].duration >= 0.02 and vp.waits == [0.02]
+
+
+def test_sim_port_realtime_option():
+    assert [realtime_option(t) for t in ("sim", "sim:", "sim:?fault=3", "sim:?realtime=1")] == [
+        False,
+        False,
+        False,
+        True,
+    ]
+    assert realtime_option("sim:?lost_ok=5&realtime=0") is False
+    assert VirtualProjector.for_target("sim:?realtime=1", settings()).realtime
+    with pytest.raises(SettingsError, match=r"realtime='soon'; use realtime=1 or 0"):
+        realtime_option("sim:?realtime=soon")
+
+
+def test_on_the_virtual_projector_the_cycle_takes_simulated_time(monkeypatch):
+    s = settings(settle_time=2.0, bottom_exposure_time=30.0, exposure_time=6.0)
+    layer_plans = plans(s, 3)
+    display = VirtualProjector((64, 48))
+    display.log = []
+
+    def no_sleep(seconds):
+        raise AssertionError(f"slept {seconds} s in simulated time")
+
+    monkeypatch.setattr(time, "sleep", no_sleep)  # 44 s of settling and light, none waited
+    sink, summary = run_job(monkeypatch, s, layer_plans, display)
+    assert display.waits == [2.0, 30.0, 2.0, 6.0, 2.0, 6.0]  # settle, then the exposure
+    assert [f.duration for f in display.frames] == [30.0, 6.0, 6.0]
+    assert [f.shown for f in display.frames] == [2.0, 34.0, 42.0]
+    assert sink.exposures == [30.0, 6.0, 6.0] and summary["exposure_s"] == 42.0
+
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def test_no_display_for_the_projector_is_lipros_one_line_on_stderr(tmp_path):
+    env = {
+        k: v
+        for k, v in os.environ.items()
+        if k not in ("SDL_VIDEODRIVER", "DISPLAY", "WAYLAND_DISPLAY", "XDG_RUNTIME_DIR")
+        and not k.startswith("LIPRO_")
+    }
+    code = "import sys; from lipro_core.cli import main; sys.exit(main())"
+    cube = str(ROOT / "examples" / "cube.p3d")
+    done = subprocess.run(
+        [sys.executable, "-c", code, "run", "-q", "--tech", "dlp", cube, "--port", "/dev/ttyACM9"],
+        env=env,
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert done.returncode != 0
+    [line] = done.stderr.splitlines()  # no "error: XDG_RUNTIME_DIR is invalid" from wayland
+    assert line.startswith("lipro: error: SDL video driver 'offscreen' shows nothing")
+
+
+def test_a_display_of_the_old_interface_gets_real_waits(monkeypatch):
+    """A plugin's display without ``wait``/``clock`` still works: real time.sleep."""
+
+    class OldDisplay:
+        size = (64, 48)
+
+        def __init__(self):
+            self.log = []
+
+        def show(self, image):
+            return time.monotonic()
+
+        def blank(self):
+            pass
+
+        def close(self):
+            pass
+
+    slept, sleep = [], time.sleep
+    monkeypatch.setattr(time, "sleep", lambda s: (slept.append(s), sleep(s)))
+    s = settings(settle_time=0.01)
+    layer_plans = plans(s, 2)
+    sink, _ = run_job(monkeypatch, s, layer_plans, OldDisplay())
+    assert slept[0] == 0.01 and slept[2] == 0.01 and len(slept) == 4  # settle, exposure, ...
+    assert all(m >= p.exposure for m, p in zip(sink.exposures, layer_plans, strict=True))

@@ -1,12 +1,13 @@
 """The example P3D scripts (examples/*.p3d): they load, are closed, have their documented
 sizes, slice to non-empty layers, and run through `lipro run` with FFF and DLP.
 
-The FFF/DLP runs use a band of three layers (`--layers 10:13`) on every example, and one
-full run of each technology on the paper's impeller (marked slow).
+Every example runs to the end with both technologies (issue 8), at their default profiles'
+layer heights; the runs over ~3 s are marked slow (they still run in CI).
 """
 
 from __future__ import annotations
 
+import math
 import re
 import time
 import zipfile
@@ -34,7 +35,6 @@ CLASSICS = {
     "teapot_lid": (57, 57, 21),
 }
 NAMES = sorted(p.stem for p in EXAMPLES.glob("*.p3d"))
-BAND = "10:13"
 
 
 def size(model) -> np.ndarray:
@@ -180,37 +180,37 @@ def sl1_layers(path: Path) -> int:
         return sum(1 for n in z.namelist() if n.endswith(".png") and n[-9:-4].isdigit())
 
 
-#: DLP with 0.1 mm pixels (192 x 108 mm) so the paper's parts fit the projector's field.
+#: DLP with 0.1 mm pixels (192 x 108 mm) so the paper's parts fit the projector's field:
+#: generic-dlp's 1920 x 1080 px at 0.05 mm are 96 x 54 mm (docs/examples.md).
 DLP = ["--tech", "dlp", "--set", "pixel_size=0.1"]
+#: Layer heights of the default profiles (generic-marlin, generic-dlp), mm.
+LAYER_HEIGHT = {"fff": 0.2, "dlp": 0.05}
+#: Examples whose full runs take over ~3 s on the 2-core development machine.
+SLOW = {"impeller", "teapot", "worm_gear"}
+FULL = [pytest.param(n, marks=pytest.mark.slow) if n in SLOW else n for n in NAMES]
 
 
-@pytest.mark.parametrize("name", NAMES)
-def test_fff_runs_a_band_of_layers(tmp_path, name):
+def expected_layers(model, layer_height: float) -> int:
+    """Model height / layer height, counting the layers whose mid-height (the cut) lies
+    inside the part: a last part-layer thinner than half a layer is not printed."""
+    return math.ceil(size(model)[2] / layer_height - 0.5 - 1e-9)
+
+
+@pytest.mark.parametrize("name", FULL)
+def test_fff_runs_to_the_end(models, tmp_path, name):
     out = tmp_path / f"{name}.gcode"
-    assert (
-        run([str(EXAMPLES / f"{name}.p3d"), "--tech", "fff", "-o", str(out), "--layers", BAND]) == 0
-    )
-    assert gcode_layers(out) == 3
+    assert run([str(EXAMPLES / f"{name}.p3d"), "--tech", "fff", "-o", str(out)]) == 0
+    assert gcode_layers(out) == expected_layers(models[name], LAYER_HEIGHT["fff"])
 
 
-@pytest.mark.parametrize("name", NAMES)
-def test_dlp_runs_a_band_of_layers(tmp_path, name):
+@pytest.mark.parametrize("name", FULL)
+def test_dlp_runs_to_the_end(models, tmp_path, name):
     out = tmp_path / f"{name}.sl1"
-    assert run([str(EXAMPLES / f"{name}.p3d"), *DLP, "-o", str(out), "--layers", BAND]) == 0
-    assert sl1_layers(out) == 3
+    assert run([str(EXAMPLES / f"{name}.p3d"), *DLP, "-o", str(out)]) == 0
+    assert sl1_layers(out) == expected_layers(models[name], LAYER_HEIGHT["dlp"])
 
 
-@pytest.mark.slow
-def test_fff_runs_the_whole_impeller(tmp_path):
-    out = tmp_path / "impeller.gcode"
-    args = [str(EXAMPLES / "impeller.p3d"), "--tech", "fff", "--set", "layer_height=0.2"]
-    assert run([*args, "--set", "first_layer_height=0.2", "-o", str(out)]) == 0
-    assert gcode_layers(out) == 200  # 40 mm in 0.2 mm layers
-
-
-@pytest.mark.slow
-def test_dlp_runs_the_whole_impeller(tmp_path):
-    out = tmp_path / "impeller.sl1"
-    args = [str(EXAMPLES / "impeller.p3d"), *DLP, "--set", "layer_height=0.2"]
-    assert run([*args, "--set", "first_layer_height=0.2", "-o", str(out)]) == 0
-    assert sl1_layers(out) == 200
+def test_expected_layers_follow_the_mid_height_rule(models):
+    assert expected_layers(models["cube"], 0.2) == 100  # 20 mm
+    assert expected_layers(models["worm_gear"], 0.2) == 117  # 117.5: the half layer is cut
+    assert expected_layers(models["worm_gear"], 0.05) == 470

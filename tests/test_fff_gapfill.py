@@ -132,3 +132,23 @@ def test_plan_carries_its_section():
     section = plan.info["section"]
     assert isinstance(section, Section) and section.index == 2
     assert section.area == pytest.approx(400.0)
+
+
+def test_strip_tips_are_the_farthest_hull_vertices_in_any_batch(monkeypatch):
+    from lipro_fff import gapfill
+
+    rng = np.random.default_rng(3)
+    rings = [rng.integers(0, 8, size=(n, 2)).astype(float) for n in (3, 9, 40, 5, 17)]
+    hulls = [np.unique(r, axis=0) for r in rings]  # a superset of the hull: same farthest pair
+
+    def plain(ring, hull):  # one ring at a time, first pair / first vertex on ties
+        d = ((hull[:, None, :] - hull[None, :, :]) ** 2).sum(axis=2)
+        a, b = np.unravel_index(int(np.argmax(d)), d.shape)
+        ia = int(np.argmin(((ring - hull[a]) ** 2).sum(axis=1)))
+        ib = int(np.argmin(((ring - hull[b]) ** 2).sum(axis=1)))
+        return sorted((ia, ib))
+
+    expected = [plain(r, h) for r, h in zip(rings, hulls, strict=True)]
+    assert gapfill._tips(rings, hulls).tolist() == expected
+    monkeypatch.setattr(gapfill, "_BATCH", 100)  # one or two hulls per padded array
+    assert gapfill._tips(rings, hulls).tolist() == expected

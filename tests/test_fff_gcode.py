@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from lipro_fff import estimate
 from lipro_fff.gcode import Head, write_layer
+from lipro_fff.ordering import nearest_order, seam_first, seams_first
 from meshes import box
 
 from lipro_core import plugins, profiles
@@ -174,3 +175,47 @@ def test_a_layer_outside_the_build_volume_is_refused(fff):
     model = Model((Component(box(210, 100, 0, 230, 120, 1)),))  # the bed is 220 mm wide
     with pytest.raises(MachineError, match=r"layer 0: .* X 0\.\.220 Y 0\.\.220 Z 0\.\.250 mm"):
         next(iter(fff.plan(model, s)))
+
+
+def test_an_empty_layer_is_only_its_comment(fff):
+    s = profiles.resolve(fff)
+    head = Head(5.0, 6.0)
+    moves = write_layer(4, 1.0, 0.2, [], s, head, None)
+    assert moves.lines == [";LAYER:4"] and moves.paths == []
+    assert (moves.time, moves.material, head.x, head.y) == (0.0, 0.0, 5.0, 6.0)
+
+
+def _greedy(starts, ends, pos):
+    """The nearest-neighbour tour written plainly, one item at a time (a start wins ties)."""
+    left, out, p = list(range(len(starts))), [], np.asarray(pos, float)
+    while left:
+        options = [(float(((starts[i] - p) ** 2).sum()), 0, i) for i in left]
+        if ends is not None:
+            options += [(float(((ends[i] - p) ** 2).sum()), 1, i) for i in left]
+        _, rev, i = min(options, key=lambda o: (o[0], o[1], left.index(o[2])))
+        left.remove(i)
+        out.append((i, bool(rev)))
+        p = (starts[i] if rev else ends[i]) if ends is not None else starts[i]
+    return out
+
+
+def test_nearest_order_matches_the_plain_greedy_tour_ties_included():
+    rng = np.random.default_rng(7)
+    grid = rng.integers(0, 6, size=(40, 2)).astype(float)  # many equal distances
+    ends = rng.integers(0, 6, size=(40, 2)).astype(float)
+    assert nearest_order(grid, None, (2.0, 3.0)) == _greedy(grid, None, (2.0, 3.0))
+    tour = nearest_order(grid, ends, (2.0, 3.0))
+    assert tour == _greedy(grid, ends, (2.0, 3.0))
+    assert sorted(i for i, _ in tour) == list(range(40)) and any(rev for _, rev in tour)
+    assert nearest_order(np.zeros((0, 2)), None, (0.0, 0.0)) == []
+
+
+def test_loops_start_at_the_vertex_nearest_the_seam():
+    square = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 10.0]])
+    tri = np.array([[50.0, 50.0], [60.0, 50.0], [55.0, 60.0]])
+    seam = np.array([0.0, 220.0])
+    out = seams_first([square, tri, square[::-1]], seam)
+    assert out[0].tolist() == [[0, 10], [0, 0], [10, 0], [10, 10]]
+    assert out[1].tolist() == [[55, 60], [50, 50], [60, 50]]
+    assert out[2] is not square and out[2].tolist() == [[0, 10], [10, 10], [10, 0], [0, 0]]
+    assert seam_first(tri, seam).tolist() == out[1].tolist()

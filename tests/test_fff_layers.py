@@ -9,6 +9,7 @@ from lipro_fff.skins import Window
 from meshes import box
 
 from lipro_core import plugins, profiles
+from lipro_core.errors import SettingsError
 from lipro_core.hookspecs import hookimpl
 from lipro_core.model import Component, Model
 from lipro_core.section import ExPolygon, Section
@@ -99,3 +100,50 @@ def test_process_section_hook_replaces_the_section(settings):
         plan = next(iter(fff.plan(model, settings, layers=range(3, 4))))
     pts = np.concatenate([p.points for p in plan.paths if p.kind != "travel"])
     assert pts.max(axis=0) == pytest.approx([110 - 0.225, 110 - 0.225], abs=1e-3)
+
+
+def scan_directions(paths):
+    """Unit directions of the scan lines of infill paths (p[0]-p[1], p[2]-p[3], ...)."""
+    d = np.concatenate([p.points[1::2] - p.points[0::2] for p in paths if p.kind == "infill"])
+    d /= np.linalg.norm(d, axis=1)[:, None]
+    return d * np.where(d[:, 1:] < 0, -1, 1)  # fold the two running directions together
+
+
+def test_infill_angle_alternates_45_and_135_degrees_between_layers(settings):
+    model = Model((Component(box(100, 100, 0, 120, 120, 20)),))
+    plans = list(plugins.technology("fff").plan(model, settings, layers=range(40, 43)))
+    c = np.sqrt(0.5)
+    for plan, want in zip(plans, ([c, c], [-c, c], [c, c]), strict=True):
+        d = scan_directions(plan.paths)
+        assert len(d) >= 10  # a 20 mm square at 20 %: 12 or 13 lines
+        assert d == pytest.approx(np.tile(want, (len(d), 1)), abs=1e-6), plan.index
+    turned = settings.replace(infill_angle=0.0)
+    (plan,) = plugins.technology("fff").plan(model, turned, layers=range(41, 42))
+    d = scan_directions(plan.paths)  # odd layer: 0° + 90°
+    assert len(d) >= 8 and d == pytest.approx(np.tile([0.0, 1.0], (len(d), 1)), abs=1e-6)
+
+
+def test_islands_are_visited_nearest_neighbour_from_the_previous_end(settings):
+    # from the start (50, 50): A is nearest; from A's end B (about 28 mm) beats D (about 35 mm),
+    # although D is nearer the start than B: a plain sort by distance would give A, D, B
+    islands = {"A": (58, 48), "B": (86, 48), "D": (48, 83)}
+    region = to_region([square(x, y, 4) for x, y in islands.values()])
+    paths = layer_paths(region, [region], [region], 5, 0.2, settings, (50, 50), covered=region)
+
+    def island(p):
+        x, y = p.points.mean(axis=0)
+        (name,) = [n for n, (x0, y0) in islands.items() if x0 <= x <= x0 + 4 and y0 <= y <= y0 + 4]
+        return name
+
+    visits = [island(p) for p in paths if p.kind != "travel"]
+    assert visits == sorted(visits, key="ABD".index)  # each island's paths together
+    assert list(dict.fromkeys(visits)) == ["A", "B", "D"]
+    assert {p.kind for p in paths} >= {"perimeter", "external_perimeter", "infill"}
+
+
+@pytest.mark.parametrize("bed", ["bed_size=100", "bed_size=100,100,100"])
+def test_build_volume_refuses_a_bed_size_that_is_not_two_numbers(bed):
+    fff = plugins.technology("fff")
+    s = profiles.resolve(fff, overrides=[bed])
+    with pytest.raises(SettingsError, match=r"'bed_size': \[100\.0.*\] must be two numbers"):
+        fff.build_volume(s)

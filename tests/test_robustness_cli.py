@@ -153,8 +153,6 @@ CASES = [
         "profile-bed-size-one-number",
         (*CUBE, "--profile", P("bed_size_one_number")),
         ("setting 'bed_size'", "two numbers"),
-        bug="plugins/fff technology.build_volume() unpacks bed_size before check() runs",
-        port_bug="plugins/fff technology.build_volume() unpacks bed_size before check() runs",
     ),
     Case(
         "profile-start-gcode-too-hot",

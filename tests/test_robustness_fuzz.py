@@ -308,11 +308,6 @@ def test_shells_and_infill_are_simple_inside_and_never_cross(
         assert all(not scan.intersects(r) for r in shells), "an infill line touches a shell"
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="plugins/fff perimeters(): the opening's mitred dilation pushes a sharp corner "
-    "past an edge that vanished in the erosion",
-)
 def test_the_outer_shell_keeps_half_a_width_from_a_short_edge():
     quad = np.array([[-0.709, 1.870], [-1.497, -1.326], [1.771, -0.929], [2.0, 0.0]])
     loops, _ = perimeters(to_region([quad]), 1, 1.0, 1.0)
@@ -321,11 +316,6 @@ def test_the_outer_shell_keeps_half_a_width_from_a_short_edge():
     assert all(outline.distance(LinearRing(r)) >= 0.5 - 0.01 for r in loops[0])  # today 0.15
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="plugins/fff infill.fill(): a zig-zag connector is tested only at its midpoint, "
-    "so it can jump across a notch of the region",
-)
 def test_infill_connectors_stay_inside_a_notch():
     u = np.array([[0, 0], [10, 0], [10, 10], [7, 10], [7, 3], [3, 3], [3, 10], [0, 10]], float)
     lines = fill(to_region([u]), 3.0, 90.0)

@@ -248,8 +248,44 @@ def test_plan_enriches_the_fff_layers_and_the_report_is_written(sim, tmp_path):
     )
     assert report["worst_layer"] == 1 and report["time_s"] == 25.0
     assert report["raster_mm"] == 0.025
-    assert summary["coverage"] == round(report["coverage"], 4)
-    assert summary["worst_layer"].startswith("1 (coverage 0.9")
+    assert summary["travel_mm"] == round(report["travel_mm"], 1)
+    worst = summary["deposition"].splitlines()[4].split()
+    assert worst[0] == "1" and float(worst[2]) == round(report["worst_coverage"], 4)
+
+
+def test_the_terminal_table_lists_totals_and_the_worst_layers():
+    def entry(k, coverage, overlap=0.0, outside=0.0):
+        return {
+            "index": k,
+            "z": 0.2 * (k + 1),
+            "coverage": coverage,
+            "overlap": overlap,
+            "outside": outside,
+        }
+
+    layers = [entry(0, 0.999), entry(1, 0.9), entry(2, 0.95, 0.0125, 0.5), entry(3, 1.0)]
+    totals = {"coverage": 0.96225, "overlap": 0.003, "outside": 0.125}
+    assert dep.summary_table(totals, layers, worst=2) == "\n".join(
+        [
+            "",
+            "  layer  z mm  coverage  overlap  outside",
+            "    all          0.9623   0.0030   0.1250",
+            "  worst 2 of 4 layers by coverage:",
+            "      1  0.40    0.9000   0.0000   0.0000",
+            "      2  0.60    0.9500   0.0125   0.5000",
+        ]
+    )
+    import io
+
+    from lipro_core.cli import print_summary
+
+    out = io.StringIO()
+    print_summary({"deposition": dep.summary_table(totals, layers[:1])}, out)
+    assert out.getvalue().splitlines()[1:] == [
+        "  layer  z mm  coverage  overlap  outside",
+        "    all          0.9623   0.0030   0.1250",
+        "      0  0.20    0.9990   0.0000   0.0000",
+    ]
 
 
 def test_report_sink_refuses_layers_without_metrics(sim, tmp_path):

@@ -35,7 +35,10 @@ def test_solid_cube_is_covered_once(cube, tmp_path):
     assert min(e["coverage"] for e in report["layers"]) >= 0.99
     assert all(e["section_mm2"] == pytest.approx(400.0, abs=0.05) for e in report["layers"])
     assert report["filament_mm"] == pytest.approx(8000 / (np.pi * 1.75**2 / 4), rel=0.03)
-    assert summary["coverage"] == round(report["coverage"], 4)
+    table = summary["deposition"].splitlines()  # the terminal's table under "deposition:"
+    assert table[1].split() == ["layer", "z", "mm", "coverage", "overlap", "outside"]
+    assert table[2].split()[:2] == ["all", f"{report['coverage']:.4f}"]
+    assert len(table) == 3 + 1 + 5  # blank first line, head, totals, "worst 5 of 100", 5 rows
 
 
 def test_a_dropped_perimeter_is_a_coverage_hole(cube):

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import argparse
 import os
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -23,6 +26,14 @@ os.environ["SDL_VIDEODRIVER"] = "dummy"
 pygame = pytest.importorskip("pygame")
 
 COUNT = 25
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(autouse=True)
+def allow_dummy_display(monkeypatch):
+    """The dummy driver is a screen only for tests (as for the dlp projector display)."""
+    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
+    monkeypatch.setenv(viewer.ALLOW_ENV, "1")
 
 
 class CountingFFF(FakeFFF):
@@ -112,7 +123,16 @@ def test_layer_bounds_are_checked(source):
 
 
 def test_z_selects_the_layer_holding_it(source):
-    assert [source.layer_at(z) for z in (0.0, 0.2, 0.21, 0.4, 0.41, 99.0)] == [0, 0, 1, 1, 2, 24]
+    zs = (0.0, 0.2, 0.21, 0.4, 0.41, 4.81, 5.0)
+    assert [source.layer_at(z) for z in zs] == [0, 0, 1, 1, 2, 24, 24]
+
+
+@pytest.mark.parametrize("z", [-5, -0.01, 5.01, 1000])
+def test_z_outside_the_layers_is_one_clear_error(source, z):
+    with pytest.raises(
+        SettingsError, match=rf"^--z {z:g}: the model's 25 layers span z = 0 to 5 mm$"
+    ):
+        source.layer_at(z)
 
 
 def test_dlp_layers_show_their_bitmap():
@@ -229,8 +249,38 @@ def test_lipro_view_window_steps_on_a_real_model(cube_stl, monkeypatch):
 
 def test_no_display_is_one_clear_error(source, monkeypatch):
     monkeypatch.setenv("SDL_VIDEODRIVER", "no-such-driver")
-    with pytest.raises(LiproError, match="cannot open a viewer window .*--png FILE"):
+    with pytest.raises(LiproError, match="^no display: cannot open a viewer window .*--png FILE"):
         Viewer(source).open()
+
+
+@pytest.mark.parametrize("driver", ["dummy", "offscreen"])
+def test_headless_sdl_drivers_are_refused_outside_tests(source, monkeypatch, driver):
+    monkeypatch.setenv("SDL_VIDEODRIVER", driver)
+    monkeypatch.delenv(viewer.ALLOW_ENV)
+    with pytest.raises(LiproError, match=rf"^no display: SDL's '{driver}' video driver .*--sheet"):
+        Viewer(source).open()
+    assert not pygame.display.get_init()
+
+
+def test_lipro_view_with_no_display_exits_at_once_with_one_line():
+    env = {
+        k: v
+        for k, v in os.environ.items()
+        if k not in ("SDL_VIDEODRIVER", "DISPLAY", "WAYLAND_DISPLAY", "XDG_RUNTIME_DIR")
+        and not k.startswith("LIPRO_")
+    }
+    code = "import sys; from lipro_core.cli import main; sys.exit(main())"
+    done = subprocess.run(
+        [sys.executable, "-c", code, "view", str(ROOT / "examples" / "cube.p3d")],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,  # it used to wait for window events forever
+    )
+    assert done.returncode != 0 and done.stdout == ""
+    [line] = done.stderr.splitlines()  # no SDL or wayland noise before it
+    assert line.startswith("lipro: error: no display: SDL's 'offscreen' video driver")
+    assert line.endswith("use --png FILE or --sheet FILE to write pictures instead")
 
 
 def test_the_section_comes_from_the_plan_without_slicing(source, monkeypatch):

@@ -3,12 +3,17 @@
 On a Raspberry Pi console SDL uses its ``kmsdrm`` driver, on a desktop x11 or wayland
 (docs/pi-projector.md). SDL's ``dummy`` and ``offscreen`` drivers show nothing, so they are
 refused unless LIPRO_ALLOW_DUMMY_DISPLAY=1 (tests set it and read the frames back).
+
+``init_video`` and ``shows_nothing`` are the one test of "is this SDL driver a real screen";
+``lipro view`` (sim plugin) keeps a twin of them until they move to the core.
 """
 
 from __future__ import annotations
 
 import os
+import tempfile
 import time
+from typing import Any
 
 import numpy as np
 
@@ -17,6 +22,34 @@ from lipro_core.settings import Settings
 
 HEADLESS_DRIVERS = ("dummy", "offscreen")
 ALLOW_ENV = "LIPRO_ALLOW_DUMMY_DISPLAY"
+
+
+def shows_nothing(driver: str) -> bool:
+    """True for SDL drivers that draw into memory only (dummy, offscreen), unless ALLOW_ENV=1."""
+    return driver in HEADLESS_DRIVERS and os.environ.get(ALLOW_ENV) != "1"
+
+
+def init_video(pygame: Any) -> str:
+    """``pygame.display.init()``; the SDL video driver's name.
+
+    With no valid XDG_RUNTIME_DIR, libwayland prints "error: XDG_RUNTIME_DIR is invalid"
+    while SDL probes for a wayland compositor (there can be none); the probe then runs with
+    an empty private directory there, so lipro's own error stays the only line on stderr.
+    """
+    runtime = os.environ.get("XDG_RUNTIME_DIR")
+    if runtime and os.path.isdir(runtime):
+        pygame.display.init()
+        return pygame.display.get_driver()
+    with tempfile.TemporaryDirectory(prefix="lipro-xdg-") as empty:
+        os.environ["XDG_RUNTIME_DIR"] = empty
+        try:
+            pygame.display.init()
+        finally:
+            if runtime is None:
+                del os.environ["XDG_RUNTIME_DIR"]
+            else:
+                os.environ["XDG_RUNTIME_DIR"] = runtime
+    return pygame.display.get_driver()
 
 
 def image_size(settings: Settings) -> tuple[int, int]:
@@ -36,7 +69,12 @@ def check_mode(native: tuple[int, int], wanted: tuple[int, int], index: int) -> 
 
 
 class PygameDisplay:
-    """Full-screen, cursor hidden, black between exposures; ``show`` returns the flip time."""
+    """Full-screen, cursor hidden, black between exposures; ``show`` returns the flip time.
+
+    The display interface (also the sim plugin's VirtualProjector): ``size``,
+    ``show(image) -> float`` (``clock()`` right after the flip), ``blank()``, ``clock()``,
+    ``wait(seconds)`` and ``close()``.
+    """
 
     def __init__(self, size: tuple[int, int], index: int = 0):
         os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
@@ -44,14 +82,13 @@ class PygameDisplay:
 
         self._pg = pygame
         try:
-            pygame.display.init()
+            driver = init_video(pygame)
         except pygame.error as exc:
             raise MachineError(
                 f"cannot open a display for the projector ({exc}); see docs/pi-projector.md"
             ) from None
-        driver = pygame.display.get_driver()
         headless = driver in HEADLESS_DRIVERS
-        if headless and os.environ.get(ALLOW_ENV) != "1":
+        if shows_nothing(driver):
             pygame.display.quit()
             raise MachineError(
                 f"SDL video driver {driver!r} shows nothing; run on the projector's console "
@@ -101,6 +138,17 @@ class PygameDisplay:
         shown = time.monotonic()
         pg.event.pump()
         return shown
+
+    @staticmethod
+    def clock() -> float:
+        """The display's time base (``show`` returns it): time.monotonic()."""
+        return time.monotonic()
+
+    @staticmethod
+    def wait(seconds: float) -> None:
+        """Really wait: the resin is exposed, the stage settles."""
+        if seconds > 0:
+            time.sleep(seconds)
 
     def blank(self) -> None:
         self.screen.fill((0, 0, 0))

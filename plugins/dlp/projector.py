@@ -2,7 +2,9 @@
 
 Per layer: send the Z moves, wait for M400's ``ok`` (the stage has stopped), wait
 ``settle_time``, show the image, keep it for the layer's exposure measured from the flip,
-blank. On abort the projector goes dark first, then the stage is stopped.
+blank. The waits are the display's (``wait``/``clock``): real time on the pygame display,
+simulated time on the sim plugin's virtual projector. On abort the projector goes dark
+first, then the stage is stopped.
 """
 
 from __future__ import annotations
@@ -72,14 +74,21 @@ class ProjectorSink(Sink):
         self.stage.wait_idle()
 
     def write(self, layer: LayerPlan) -> None:
+        wait, clock = self._waits()
         self._send(layer.gcode)
-        time.sleep(float(self.settings.settle_time))
+        wait(float(self.settings.settle_time))
         shown = self.display.show(layer.image)
-        left = shown + layer.exposure - time.monotonic()
-        if left > 0:
-            time.sleep(left)
+        wait(layer.exposure - (clock() - shown))  # timed from the flip
         self.display.blank()
-        self.exposures.append(time.monotonic() - shown)
+        self.exposures.append(clock() - shown)
+
+    def _waits(self):
+        """The display's ``wait`` and ``clock``; real time for a display without them."""
+        wait = getattr(self.display, "wait", None)
+        clock = getattr(self.display, "clock", None)
+        if wait is None or clock is None:
+            return (lambda s: time.sleep(s) if s > 0 else None), time.monotonic
+        return wait, clock
 
     def close(self, epilogue: list[str]) -> dict:
         try:

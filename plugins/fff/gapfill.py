@@ -27,6 +27,8 @@ import shapely
 from lipro_fff.clip import SCALE, Region, islands, offset, to_mm
 from lipro_fff.perimeters import ring_measures
 
+_BATCH = 200_000  # entries of one padded hull-distance array
+
 
 @dataclass(frozen=True)
 class CentreLine:
@@ -41,27 +43,55 @@ def _arclength(p: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])
 
 
-def _at(p: np.ndarray, s: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """Points of polyline ``p`` (arc lengths ``s``) at arc lengths ``u``."""
-    return np.column_stack([np.interp(u, s, p[:, 0]), np.interp(u, s, p[:, 1])])
-
-
 def _trim(p: np.ndarray, cut: float) -> np.ndarray | None:
     """The polyline without ``cut`` mm at each end (None when nothing is left)."""
     s = _arclength(p)
     if s[-1] <= 2 * cut + 1e-9:
         return None
     inner = (s > cut + 1e-6) & (s < s[-1] - cut - 1e-6)
-    return np.vstack([_at(p, s, [cut]), p[inner], _at(p, s, [s[-1] - cut])])
+    u = [cut, s[-1] - cut]
+    x, y = np.interp(u, s, p[:, 0]), np.interp(u, s, p[:, 1])
+    return np.concatenate([[[x[0], y[0]]], p[inner], [[x[1], y[1]]]])
 
 
-def _tips(ring: np.ndarray, hull: np.ndarray) -> tuple[int, int]:
-    """Indices (ascending) of the ring's vertices at its farthest-apart hull vertices."""
-    d = ((hull[:, None, :] - hull[None, :, :]) ** 2).sum(axis=2)
-    a, b = np.unravel_index(int(np.argmax(d)), d.shape)
-    ia = int(np.argmin(((ring - hull[a]) ** 2).sum(axis=1)))
-    ib = int(np.argmin(((ring - hull[b]) ** 2).sum(axis=1)))
-    return min(ia, ib), max(ia, ib)
+def _far_pairs(hulls: list[np.ndarray]) -> np.ndarray:
+    """(n, 2) points: the farthest-apart vertices of each hull, the hulls padded into batches
+    of (k, h, h) distance arrays of at most ``_BATCH`` entries (the first pair on ties)."""
+    out = np.empty((len(hulls), 2, 2))
+    order = np.argsort([len(q) for q in hulls], kind="stable")
+    i = 0
+    while i < len(order):
+        j = i + 1
+        while j < len(order) and (j + 1 - i) * len(hulls[order[j]]) ** 2 <= _BATCH:
+            j += 1
+        batch = order[i:j]
+        h = len(hulls[batch[-1]])
+        pad = np.zeros((len(batch), h, 2))
+        valid = np.zeros((len(batch), h), bool)
+        for k, m in enumerate(batch):
+            pad[k, : len(hulls[m])] = hulls[m]
+            valid[k, : len(hulls[m])] = True
+        d = ((pad[:, :, None, :] - pad[:, None, :, :]) ** 2).sum(axis=3)
+        d[~(valid[:, :, None] & valid[:, None, :])] = -1.0
+        a, b = np.divmod(d.reshape(len(batch), h * h).argmax(axis=1), h)
+        rows = np.arange(len(batch))
+        out[batch, 0], out[batch, 1] = pad[rows, a], pad[rows, b]
+        i = j
+    return out
+
+
+def _tips(rings: list[np.ndarray], hulls: list[np.ndarray]) -> np.ndarray:
+    """(n, 2) indices (ascending) of each ring's vertices nearest its farthest-apart hull
+    vertices (the first on ties), all rings at once."""
+    tips = _far_pairs(hulls)
+    pts, owner = _stack(rings)
+    start = np.cumsum([0] + [len(r) for r in rings])[:-1]
+    out = np.empty((len(rings), 2), np.int64)
+    for j in (0, 1):
+        dist = ((pts - tips[owner, j]) ** 2).sum(axis=1)
+        hit = np.flatnonzero(dist == np.minimum.reduceat(dist, start)[owner])
+        out[:, j] = hit[np.unique(owner[hit], return_index=True)[1]] - start
+    return np.sort(out, axis=1)
 
 
 def _params(chains: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
@@ -80,8 +110,7 @@ def midlines(rings: list[np.ndarray], hulls: list[np.ndarray]) -> list[np.ndarra
     """For each ring, the average of its two sides between its farthest-apart vertices
     (``hulls``: their convex-hull vertices); all rings in one pass."""
     ones, twos = [], []
-    for ring, hull in zip(rings, hulls, strict=True):
-        ia, ib = _tips(ring, hull)
+    for ring, (ia, ib) in zip(rings, _tips(rings, hulls).tolist(), strict=True):
         ones.append(ring[ia : ib + 1])
         twos.append(np.vstack([ring[ib:], ring[: ia + 1]])[::-1])
     u1, p1 = _params(ones)

@@ -147,6 +147,7 @@ def write_layer(
 
     # every extrusion of the layer at once: points, segment lengths, E, junction speeds
     seq: list[Path] = []
+    first = counts = np.zeros(0, np.int64)
     if paths:
         pts = [np.vstack([p.points, p.points[:1]]) if p.closed else p.points for p in paths]
         counts = np.array([len(q) for q in pts])
@@ -165,14 +166,16 @@ def write_layer(
         body = (("G1 X%.3f Y%.3f E%.5f\n" * len(e)) % tuple(words)).split("\n")[:-1]
     n_retract = 0
     feed = 0
-    for k, path in enumerate(paths):
-        x, y = starts[k]
-        if retract[k]:
+    travels = np.stack([prev[: len(starts)], starts], axis=1)  # each path's travel, (n, 2, 2)
+    moved, back_at = (tlen > 1e-6).tolist(), retract.tolist()
+    todo = zip(paths, starts.tolist(), back_at, moved, first.tolist(), counts.tolist(), strict=True)
+    for k, (path, (x, y), back, move, a, count) in enumerate(todo):
+        if back:
             lines.append(f"G1 E{-rlen:.5f} F{f_retract}")
             n_retract += 1
             feed = f_retract
-        if k == 0 or tlen[k] > 1e-6:
-            zt = z + hop if (hop > 0 and retract[k]) else z
+        if k == 0 or move:
+            zt = z + hop if (hop > 0 and back) else z
             xy = f"G0 X{x:.3f} Y{y:.3f}"
             if k == 0 and head.x is None:  # first move of the job: over the part first, then down
                 lines += [f"{xy} F{f_travel}", f"G0 Z{z:.3f}"]
@@ -184,13 +187,12 @@ def write_layer(
                 if zt != z:
                     lines.append(f"G0 Z{z:.3f}")
             feed = f_travel
-            seq.append(Path("travel", np.array([prev[k], starts[k]]), speed=s["travel_speed"]))
-        if retract[k]:
+            seq.append(Path("travel", travels[k], speed=s["travel_speed"]))
+        if back:
             lines.append(f"G1 E{rlen:.5f} F{f_retract}")
             feed = f_retract
         seq.append(path)
-        a = first[k]
-        chunk = body[a : a + counts[k] - 1]
+        chunk = body[a : a + count - 1]
         f = _feed(path.speed)
         if chunk and f != feed:
             chunk[0] += f" F{f}"

@@ -3,20 +3,32 @@
 Lines lie at ``(j + ½)·S`` across the direction ``angle`` in a frame fixed to
 the bed (so they line up from layer to layer). Clipping is a vectorised
 scanline crossing of every region edge (even-odd pairing); neighbouring lines
-are joined at their ends where the short connector stays inside the region
-(its midpoint lies on the region's scanline halfway between the two lines),
-alternating sides so each run is a zig-zag.
+are joined at their ends where the short straight connector lies entirely
+inside the region (a vectorised shapely ``covers`` test of every candidate
+against the region grown by ``JOIN_TOL``), alternating sides so each run is a
+zig-zag.
 """
 
 from __future__ import annotations
 
 import math
+from collections import ChainMap
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
-from lipro_fff.clip import Region, ring_arrays, to_mm
+import shapely
+from lipro_fff.clip import Region, boolean, islands, offset, ring_arrays, to_mm
 
 #: a connector may be at most this many line spacings long
 MAX_JOIN = 5.0
+#: a connector may leave the region by at most this much (mm): rounding, not geometry
+JOIN_TOL = 1e-7
+#: the kinds of fill region that are solid whatever ``infill_density`` says
+SOLID_KINDS = ("top_skin", "bottom_skin", "solid_infill")
+
+#: a component's own region at one layer and its own settings (a P3D script's SL entry)
+Zone = tuple[Region, Mapping[str, Any]]
 
 
 def _rotation(angle: float) -> np.ndarray:
@@ -57,22 +69,12 @@ def scan(
     return j[0::2], seg
 
 
-def _covered(
-    j: np.ndarray, seg: np.ndarray, qj: np.ndarray, qx: np.ndarray, slack: float
-) -> np.ndarray:
-    """Whether x = qx lies on a segment of line qj (within ``slack``)."""
-    if not len(j):
-        return np.zeros(len(qj), bool)
-    span = float(seg[:, :2].max() - seg[:, :2].min()) + 4 * slack + 1.0
-    j0 = min(int(j.min()), int(qj.min()))
-    keys = (j - j0) * span + seg[:, 0]
-    q = (qj - j0) * span + qx
-    ok = np.zeros(len(qj), bool)
-    idx = np.searchsorted(keys, q + slack, side="right") - 1
-    for c in (idx, idx - 1):
-        cc = np.clip(c, 0, len(j) - 1)
-        ok |= (c >= 0) & (j[cc] == qj) & (seg[cc, 0] - slack <= qx) & (qx <= seg[cc, 1] + slack)
-    return ok
+def _inside(region: Region, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Whether each straight connector a[i]-b[i] (mm, bed frame) lies inside ``region``."""
+    polys = [shapely.Polygon(to_mm(isl[0]), [to_mm(h) for h in isl[1:]]) for isl in islands(region)]
+    room = shapely.buffer(shapely.MultiPolygon(polys), JOIN_TOL, join_style="mitre")
+    shapely.prepare(room)
+    return shapely.covers(room, shapely.linestrings(np.stack([a, b], axis=1)))
 
 
 def _nearest(keys: np.ndarray, query: np.ndarray, line: np.ndarray, want: np.ndarray) -> np.ndarray:
@@ -155,11 +157,8 @@ def fill(
         cand = _links(j, seg, spacing)
         a = np.nonzero(cand >= 0)[0]
         if len(a):
-            # a connector between lines j and j+1 must cross the line halfway between them
-            # inside the region: its midpoint is tested against that line's segments
-            mj, mseg = scan(rings, spacing, angle, phase=1.0)
-            mid = (ends[a, 1, 0] + ends[cand[a], 0, 0]) / 2
-            ok = _covered(mj, mseg, j[a], mid, spacing / 4)
+            rot = _rotation(angle).T
+            ok = _inside(region, ends[a, 1] @ rot, ends[cand[a], 0] @ rot)
             nxt[a[ok]] = cand[a[ok]]
     root, depth = _chains(nxt)
     order = np.lexsort((depth, root))
@@ -168,4 +167,68 @@ def fill(
     out = np.split(pts, cuts * 2)
     if min_length > 0:
         out = [p for p in out if np.linalg.norm(np.diff(p, axis=0), axis=1).sum() >= min_length]
+    return out
+
+
+def zoned(
+    region: Region, zones: Sequence[Zone], settings: Mapping[str, Any]
+) -> list[tuple[Region, Mapping[str, Any]]]:
+    """``region`` split among the components' zones: (piece, settings of that piece).
+
+    A zone's settings override ``settings`` on its piece; where zones overlap the
+    later one (in PL order) wins; what no zone covers keeps ``settings``.
+    """
+    if not zones:
+        return [(region, settings)]
+    out: list[tuple[Region, Mapping[str, Any]]] = []
+    rest = region
+    for zone, own in reversed(zones):
+        if not rest:
+            break
+        piece = boolean(rest, zone, "intersection")
+        if piece:
+            out.append((piece, ChainMap(dict(own), settings)))
+            rest = boolean(rest, zone, "difference")
+    if rest:
+        out.append((rest, settings))
+    return out
+
+
+def region_lines(
+    regions: Mapping[str, Region],
+    fill_region: Region,
+    settings: Mapping[str, Any],
+    index: int,
+    spacing: float,
+    width: float,
+    zones: Sequence[Zone] = (),
+) -> list[tuple[str, np.ndarray]]:
+    """(kind, polyline) of the infill of a layer's classified fill regions.
+
+    ``regions`` is ``skins.classify``'s {kind: region} of ``fill_region``. Solid
+    kinds get lines one ``spacing`` apart, sparse infill ``spacing·100/density``;
+    the direction is ``infill_angle`` (+90° on odd layers). Each region is split
+    among ``zones`` first, so a component's own ``infill_density`` and
+    ``infill_angle`` apply inside its region. A region other than the whole fill
+    region reaches ``infill_overlap`` into its neighbours of other kinds (not
+    into another zone's piece), never out of ``fill_region``.
+    """
+    overlap = settings["infill_overlap"] / 100 * width
+    out: list[tuple[str, np.ndarray]] = []
+    for kind, region in regions.items():
+        if not region:
+            continue
+        pieces = zoned(region, zones, settings)
+        for piece, own in pieces:
+            density = 100.0 if kind in SOLID_KINDS else float(own["infill_density"])
+            if density <= 0:
+                continue
+            if piece is fill_region:
+                clip = piece
+            else:
+                clip = boolean(offset(piece, overlap), fill_region, "intersection")
+                if len(pieces) > 1:
+                    clip = boolean(clip, boolean(region, piece, "difference"), "difference")
+            angle = float(own["infill_angle"]) + 90 * (index % 2)
+            out += [(kind, p) for p in fill(clip, spacing * 100 / density, angle, min_length=width)]
     return out

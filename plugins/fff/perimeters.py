@@ -3,8 +3,9 @@
 Loop i's centre line lies ``width/2 + i·spacing`` inside the boundary of the
 layer's region, holes included. A part too thin for a loop gets none, never a
 self-crossing or doubled-back path: each loop is an opening (shrink a quarter
-spacing further, grow it back) that cuts off necks narrower than half a spacing,
-and a ring whose mean width (2·area / length) is under half a spacing is dropped.
+spacing further, grow it back, clipped to the loop before the opening so a mitred
+corner never comes closer to the boundary) that cuts off necks narrower than half
+a spacing, and a ring whose mean width (2·area / length) is under half a spacing is dropped.
 Loop i+1 is offset from loop i (the same set as offsetting the boundary, since
 an opening's erosion is the plain erosion), and the opening is done only where
 it changes something: when shrinking loop i by one more spacing changes the area
@@ -30,6 +31,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import pyclipper
 from lipro_fff.clip import SCALE, Region, boolean, offset, ring_arrays, to_mm
+
+MICRON = 1e-3 * SCALE  # clipper units
 
 
 def loop_depth(index: int, width: float, spacing: float) -> float:
@@ -124,7 +127,12 @@ def shells(
         nxt = offset(kept, -step)  # the next loop, or the fill region, before opening
         if _event(rings, step, nxt, tol):  # a part vanished or split: open this loop
             before = _area(kept)
-            kept, rings, dropped = _keep(offset(offset(kept, -r), r), spacing / 2)
+            # a mitred dilation can push a sharp corner past an edge that vanished in the
+            # erosion: clip the opening to the loop it came from (w/2 + i·s inside, exactly)
+            # (cleaned at 1 µm: the mitres of a fine curve cross the loop every few nm)
+            opened = boolean(offset(offset(kept, -r), r), kept, "intersection")
+            opened = [q for q in pyclipper.CleanPolygons(opened, MICRON) if len(q) >= 3]
+            kept, rings, dropped = _keep(opened, spacing / 2)
             flags.add(i)
             if before - _area(kept) > tol:  # the opening cut something off
                 flags.add(i - 1)

@@ -17,7 +17,7 @@ from lipro_fff.clip import Region, boolean, intersect_all, islands, offset, to_m
 from lipro_fff.gapfill import centre_lines
 from lipro_fff.gcode import Head, check_inside, write_layer
 from lipro_fff.infill import fill as fill_lines
-from lipro_fff.ordering import nearest_order, order_loops, seam_first
+from lipro_fff.ordering import nearest_order, order_loops, seams_first
 from lipro_fff.perimeters import Shells, shells
 from lipro_fff.settings import check, line_width
 from lipro_fff.skins import Window, classify
@@ -137,7 +137,8 @@ def layer_paths(
         return []
     overlap = s["infill_overlap"] / 100 * w
     sh = shells(region, s["perimeters"], w, sp, overlap, s["gap_fill"], s["thin_walls"])
-    rings = [(i, seam_first(r, seam)) for i, depth in enumerate(sh.loops) for r in depth]
+    depths = [i for i, depth in enumerate(sh.loops) for _ in depth]
+    rings = list(zip(depths, seams_first([r for d in sh.loops for r in d], seam), strict=True))
     lines = _gap_lines(sh, w, sp, height, s) + _infill(
         sh.fill, covered, above, below, index, sp, w, s
     )

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-from typing import TYPE_CHECKING
+from collections.abc import Iterator, Mapping
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from lipro_fff.settings import SCHEMA, check
 
+from lipro_core.errors import SettingsError
 from lipro_core.settings import Settings
 from lipro_core.technology import Technology
 
@@ -19,10 +20,73 @@ if TYPE_CHECKING:
 ABORT_LIFT = 5.0
 
 
+#: the settings a component may set for its own region (a P3D script's SL entries)
+REGION_SETTINGS = ("infill_angle", "infill_density")
+
+
+def check_components(model: Model) -> None:
+    """Refuse a component setting that fff cannot vary inside one layer."""
+    for i, comp in enumerate(model.components):
+        for key in sorted(set(comp.settings) - set(REGION_SETTINGS)):
+            raise SettingsError(
+                f"{getattr(model, 'source', '') or 'the model'}: component {i} sets {key!r}, "
+                f"which fff cannot vary per component; a component may set only "
+                f"{' and '.join(REGION_SETTINGS)} (set {key} for the whole job with --set)"
+            )
+
+
+class ComponentCut:
+    """One component's own cross-section at any height, as a clipper region."""
+
+    def __init__(self, mesh: Any):
+        self.vertices = np.asarray(mesh.vertices, dtype=np.float64)
+        faces = np.asarray(mesh.faces, dtype=np.int64).reshape(-1, 3)
+        tz = self.vertices[:, 2][faces]
+        self.faces, self.zmin, self.zmax = faces, tz.min(axis=1), tz.max(axis=1)
+
+    def region(self, z: float) -> list:
+        from lipro_fff.clip import to_region
+
+        from lipro_core.section import EPS, cut
+
+        hit = (self.zmin < z - EPS) & (self.zmax >= z - EPS)
+        rings, _ = cut(self.vertices, self.faces[hit], z) if hit.any() else ([], 0)
+        return to_region(rings)
+
+
+class ZonedSlicer:
+    """A Slicer whose ``zones(k)`` are the components' own regions and settings at layer k.
+
+    A zone is (the component's own cut at the layer's cut plane, its SL settings),
+    in PL order; ``lipro_fff.infill.region_lines`` intersects it with the layer's
+    fill regions and lets the later component win where zones overlap.
+    """
+
+    def __init__(self, slicer: Any, model: Model):
+        self.slicer = slicer
+        self._cuts = [
+            (ComponentCut(c.mesh), dict(c.settings)) for c in model.components if c.settings
+        ]
+
+    def __len__(self) -> int:
+        return len(self.slicer)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.slicer, name)
+
+    def zones(self, k: int) -> list[tuple[list, Mapping[str, Any]]]:
+        z = self.slicer.cut_z(k)
+        return [(r, own) for cut_, own in self._cuts if (r := cut_.region(z))]
+
+
 def _slicer(model: Model, settings: Settings):
     from lipro_core.slicing import Slicer
 
-    return Slicer(model, settings["layer_height"], settings["first_layer_height"])
+    slicer = Slicer(model, settings["layer_height"], settings["first_layer_height"])
+    if any(c.settings for c in model.components):
+        check_components(model)
+        return ZonedSlicer(slicer, model)
+    return slicer
 
 
 def _model_top(model: Model) -> float:
@@ -49,6 +113,7 @@ class FFFTechnology(Technology):
     default_profile = "generic-marlin"
 
     def build_volume(self, settings: Settings) -> np.ndarray:
+        check(settings)  # bed_size must be two numbers before it is unpacked
         bx, by = settings["bed_size"]
         return np.array([[0.0, 0.0, 0.0], [bx, by, settings["max_height"]]])
 

@@ -451,6 +451,28 @@ def summarise(layers: Sequence[dict]) -> dict:
     }
 
 
+#: Layers listed in the terminal's table, the lowest coverage first.
+WORST_SHOWN = 5
+
+
+def summary_table(summary: dict, layers: Sequence[dict], worst: int = WORST_SHOWN) -> str:
+    """The check's short table for the terminal: the totals, then the ``worst`` layers of
+    lowest coverage (layer, z, coverage, overlap, outside), one row each."""
+    rows = [("all", "", summary["coverage"], summary["overlap"], summary["outside"])]
+    ranked = sorted(layers, key=lambda e: (e["coverage"], e["index"]))[:worst]
+    rows += [
+        (str(e["index"]), f"{e['z']:.2f}", e["coverage"], e["overlap"], e["outside"])
+        for e in ranked
+    ]
+    head = ("layer", "z mm", "coverage", "overlap", "outside")
+    cells = [head] + [(a, b, *(f"{v:.4f}" for v in nums)) for a, b, *nums in rows]
+    widths = [max(len(r[i]) for r in cells) for i in range(len(head))]
+    lines = ["  ".join(c.rjust(w) for c, w in zip(r, widths, strict=True)) for r in cells]
+    if len(layers) > 1:
+        lines.insert(2, f"worst {len(ranked)} of {len(layers)} layers by coverage:")
+    return "\n" + "\n".join("  " + line for line in lines)
+
+
 class ReportSink(Sink):
     """``report``: collects each layer's deposition metrics and writes them as JSON."""
 
@@ -481,12 +503,10 @@ class ReportSink(Sink):
         with open(self.target, "w", encoding="utf-8") as f:
             json.dump(report, f, indent=1)
             f.write("\n")
+        # the runner prints a str value after its key: the table goes under "deposition:"
         return {
-            "coverage": round(summary["coverage"], 4),
-            "overlap": round(summary["overlap"], 4),
-            "outside": round(summary["outside"], 4),
-            "worst_layer": f"{summary['worst_layer']} (coverage {summary['worst_coverage']:.4f})",
             "travel_mm": round(summary["travel_mm"], 1),
+            "deposition": summary_table(summary, self.layers),
         }
 
     def abort(self, reason: str) -> None:

@@ -1,7 +1,10 @@
 """A virtual projector: records every frame shown, when and for how long (``--port sim``).
 
 Same interface as the dlp plugin's pygame display: ``size``, ``show(image) -> float``
-(time.monotonic() after the "flip"), ``blank()``, ``close()``.
+(``clock()`` after the "flip"), ``blank()``, ``clock()``, ``wait(seconds)``, ``close()``.
+Time is simulated by default: ``wait`` advances the projector's own clock at once and
+records the wait, so a job's exposures and settle times cost nothing; ``realtime=True``
+(``--port "sim:?realtime=1"``) waits for real, on time.monotonic().
 """
 
 from __future__ import annotations
@@ -9,10 +12,29 @@ from __future__ import annotations
 import hashlib
 import time
 from dataclasses import dataclass
+from urllib.parse import parse_qsl, urlsplit
 
 import numpy as np
 
-from lipro_core.errors import MachineError
+from lipro_core.errors import MachineError, SettingsError
+
+_last: list[VirtualProjector] = []
+
+
+def last_projector() -> VirtualProjector | None:
+    """The virtual projector most recently made (for tests of ``--port sim`` runs)."""
+    return _last[-1] if _last else None
+
+
+def realtime_option(target: str) -> bool:
+    """The ``realtime`` flag of a ``sim:?realtime=1`` target (false when absent)."""
+    query = urlsplit(target).query if "?" in target else ""
+    for key, text in parse_qsl(query, keep_blank_values=True):
+        if key == "realtime":
+            if text.lower() not in ("0", "1", "true", "false", "yes", "no", "on", "off"):
+                raise SettingsError(f"port {target!r}: realtime={text!r}; use realtime=1 or 0")
+            return text.lower() in ("1", "true", "yes", "on")
+    return False
 
 
 @dataclass
@@ -28,23 +50,52 @@ class Frame:
 
 
 class VirtualProjector:
-    """Records frames instead of lighting resin; keeps the images when ``keep_images``."""
+    """Records frames instead of lighting resin; keeps the images when ``keep_images``.
 
-    def __init__(self, size: tuple[int, int], keep_images: bool = False):
+    ``waits`` lists every ``wait(seconds)`` asked for; ``now`` is the simulated clock.
+    """
+
+    def __init__(self, size: tuple[int, int], keep_images: bool = False, realtime: bool = False):
         self.size = (int(size[0]), int(size[1]))
         self.keep_images = keep_images
+        self.realtime = realtime
         self.frames: list[Frame] = []
+        self.waits: list[float] = []
         self.blanks = 0
         self.closed = False
+        self.now = 0.0
         self._lit: Frame | None = None
+        self._lit_for = 0.0  # simulated seconds waited since the lit frame was shown
+        _last[:] = [self]
 
     @classmethod
-    def for_settings(cls, settings, keep_images: bool = False) -> VirtualProjector:
+    def for_settings(
+        cls, settings, keep_images: bool = False, realtime: bool = False
+    ) -> VirtualProjector:
         """Sized like the dlp images: resolution_x × resolution_y, swapped for rotate 90/270."""
         w, h = int(settings["resolution_x"]), int(settings["resolution_y"])
         if int(settings.get("rotate", 0)) in (90, 270):
             w, h = h, w
-        return cls((w, h), keep_images)
+        return cls((w, h), keep_images, realtime)
+
+    @classmethod
+    def for_target(cls, target: str, settings) -> VirtualProjector:
+        """The projector for a ``sim`` / ``sim:?realtime=1`` port."""
+        return cls.for_settings(settings, realtime=realtime_option(target))
+
+    def clock(self) -> float:
+        """Seconds on the projector's clock: simulated, or time.monotonic() when realtime."""
+        return time.monotonic() if self.realtime else self.now
+
+    def wait(self, seconds: float) -> None:
+        """Let ``seconds`` pass: at once on the simulated clock, for real when realtime."""
+        seconds = max(float(seconds), 0.0)
+        self.waits.append(seconds)
+        if self.realtime:
+            time.sleep(seconds)
+        else:
+            self.now += seconds
+            self._lit_for += seconds
 
     def show(self, image: np.ndarray) -> float:
         if self.closed:
@@ -58,7 +109,7 @@ class VirtualProjector:
         data = np.ascontiguousarray(image)
         frame = Frame(
             number=len(self.frames),
-            shown=time.monotonic(),
+            shown=self.clock(),
             duration=None,
             lit_pixels=int(np.count_nonzero(data)),
             digest=hashlib.sha1(data.data).hexdigest(),
@@ -66,6 +117,7 @@ class VirtualProjector:
         )
         self.frames.append(frame)
         self._lit = frame
+        self._lit_for = 0.0
         return frame.shown
 
     def blank(self) -> None:
@@ -82,7 +134,9 @@ class VirtualProjector:
 
     def _end_frame(self) -> None:
         if self._lit is not None:
-            self._lit.duration = time.monotonic() - self._lit.shown
+            # simulated: the waits themselves, so a planned exposure is recorded exactly
+            lit = self._lit
+            lit.duration = self.clock() - lit.shown if self.realtime else self._lit_for
             self._lit = None
 
     def summary(self) -> dict:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import tempfile
 from collections import OrderedDict
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
@@ -28,6 +29,36 @@ os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")  # no banner when pygam
 
 #: Layers kept planned while stepping back and forth.
 CACHE = 32
+
+# "Is this SDL driver a real screen": a twin of lipro_dlp.display (HEADLESS_DRIVERS,
+# ALLOW_ENV, shows_nothing, init_video), which a sim module may not import; both belong in
+# lipro_core (one copy) and should move there.
+HEADLESS_DRIVERS = ("dummy", "offscreen")
+ALLOW_ENV = "LIPRO_ALLOW_DUMMY_DISPLAY"
+
+
+def shows_nothing(driver: str) -> bool:
+    """True for SDL drivers that draw into memory only (dummy, offscreen), unless ALLOW_ENV=1."""
+    return driver in HEADLESS_DRIVERS and os.environ.get(ALLOW_ENV) != "1"
+
+
+def init_video(pygame: Any) -> str:
+    """``pygame.display.init()`` with no wayland "XDG_RUNTIME_DIR is invalid" line on stderr
+    (the probe gets an empty private directory); the SDL video driver's name."""
+    runtime = os.environ.get("XDG_RUNTIME_DIR")
+    if runtime and os.path.isdir(runtime):
+        pygame.display.init()
+        return pygame.display.get_driver()
+    with tempfile.TemporaryDirectory(prefix="lipro-xdg-") as empty:
+        os.environ["XDG_RUNTIME_DIR"] = empty
+        try:
+            pygame.display.init()
+        finally:
+            if runtime is None:
+                del os.environ["XDG_RUNTIME_DIR"]
+            else:
+                os.environ["XDG_RUNTIME_DIR"] = runtime
+    return pygame.display.get_driver()
 
 
 class LayerSource:
@@ -76,11 +107,17 @@ class LayerSource:
         return k
 
     def layer_at(self, z: float) -> int:
-        """The layer whose slab [bottom, top] holds height ``z`` (clamped to the model)."""
+        """The layer whose slab [bottom, top] holds height ``z``; outside the layers
+        (below 0 or above the last layer's top) is a SettingsError naming the z range."""
         first = float(self.settings.get("first_layer_height") or self.settings["layer_height"])
         step = float(self.settings["layer_height"])
+        top = first + (self.count - 1) * step
+        if not -1e-9 <= z <= top + 1e-9:
+            raise SettingsError(
+                f"--z {z:g}: the model's {self.count} layers span z = 0 to {top:g} mm"
+            )
         k = 0 if z <= first else int(-(-(z - first - 1e-9) // step))
-        return min(max(k, 0), self.count - 1)
+        return min(k, self.count - 1)
 
     def plan(self, k: int) -> LayerPlan:
         if k in self._plans:
@@ -170,16 +207,24 @@ class Viewer:
         return min(max(self.layer + steps.get(key, 0), 0), last)
 
     def open(self) -> None:
+        """Open the window; no screen (SDL fell back to dummy/offscreen) is one LiproError."""
         import pygame
 
+        advice = "use --png FILE or --sheet FILE to write pictures instead"
         try:
-            pygame.display.init()
+            driver = init_video(pygame)
+            if shows_nothing(driver):
+                raise LiproError(
+                    f"no display: SDL's {driver!r} video driver shows no window (no X11, "
+                    f"Wayland or console screen found); {advice}"
+                )
             self.screen = pygame.display.set_mode((self.size, self.size))
         except pygame.error as exc:
             pygame.display.quit()
-            raise LiproError(
-                f"cannot open a viewer window ({exc}); write a picture with --png FILE instead"
-            ) from None
+            raise LiproError(f"no display: cannot open a viewer window ({exc}); {advice}") from None
+        except LiproError:
+            pygame.display.quit()
+            raise
 
     def show(self) -> None:
         """Draw the current layer into the window."""
