@@ -83,8 +83,11 @@ def lipro_open_display(target: str, settings: Settings) -> Any:
     ``target`` is the ``--port`` value of the job ("sim" for the sim plugin's
     virtual projector). The display object has ``size`` (width, height) in
     pixels, ``show(image) -> float`` (puts the (H, W) uint8 image on screen and
-    returns ``time.monotonic()`` right after the frame is flipped), ``blank()``
-    and ``close()``. The dlp plugin answers last with a pygame full-screen window.
+    returns its ``clock()`` right after the frame is flipped), ``blank()``,
+    ``close()``, and optionally ``clock() -> float`` and ``wait(seconds)`` (a real
+    display: time.monotonic and time.sleep; the virtual projector advances its own clock,
+    so a simulated job costs no real time). Sinks time exposures with them when present.
+    The dlp plugin answers last with a pygame full-screen window.
     """
 
 

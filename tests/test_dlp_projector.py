@@ -13,11 +13,12 @@ os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 import numpy as np
 import pytest
 from lipro_dlp import projector
-from lipro_dlp.display import ALLOW_ENV, PygameDisplay, check_mode
+from lipro_dlp.display import PygameDisplay, check_mode
 from lipro_dlp.settings import SCHEMA
 from lipro_dlp.technology import DlpTechnology
 from lipro_sim.projector import VirtualProjector, realtime_option
 
+from lipro_core.display import ALLOW_ENV
 from lipro_core.errors import MachineError, SettingsError
 from lipro_core.section import ExPolygon, Section
 from lipro_core.toolpath import LayerPlan

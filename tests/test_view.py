@@ -15,6 +15,7 @@ from lipro_sim.viewer import LayerSource, Viewer
 from PIL import Image
 from test_sim_deposition import FakeFFF, section, solid_square_paths, square
 
+from lipro_core.display import ALLOW_ENV
 from lipro_core.errors import LiproError, SettingsError
 from lipro_core.section import ExPolygon
 from lipro_core.settings import Schema, Setting
@@ -33,7 +34,7 @@ ROOT = Path(__file__).resolve().parent.parent
 def allow_dummy_display(monkeypatch):
     """The dummy driver is a screen only for tests (as for the dlp projector display)."""
     monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
-    monkeypatch.setenv(viewer.ALLOW_ENV, "1")
+    monkeypatch.setenv(ALLOW_ENV, "1")
 
 
 class CountingFFF(FakeFFF):
@@ -256,7 +257,7 @@ def test_no_display_is_one_clear_error(source, monkeypatch):
 @pytest.mark.parametrize("driver", ["dummy", "offscreen"])
 def test_headless_sdl_drivers_are_refused_outside_tests(source, monkeypatch, driver):
     monkeypatch.setenv("SDL_VIDEODRIVER", driver)
-    monkeypatch.delenv(viewer.ALLOW_ENV)
+    monkeypatch.delenv(ALLOW_ENV)
     with pytest.raises(LiproError, match=rf"^no display: SDL's '{driver}' video driver .*--sheet"):
         Viewer(source).open()
     assert not pygame.display.get_init()

@@ -4,52 +4,19 @@ On a Raspberry Pi console SDL uses its ``kmsdrm`` driver, on a desktop x11 or wa
 (docs/pi-projector.md). SDL's ``dummy`` and ``offscreen`` drivers show nothing, so they are
 refused unless LIPRO_ALLOW_DUMMY_DISPLAY=1 (tests set it and read the frames back).
 
-``init_video`` and ``shows_nothing`` are the one test of "is this SDL driver a real screen";
-``lipro view`` (sim plugin) keeps a twin of them until they move to the core.
+The test of "is this SDL driver a real screen" is the core's (``lipro_core.display``).
 """
 
 from __future__ import annotations
 
 import os
-import tempfile
 import time
-from typing import Any
 
 import numpy as np
 
+from lipro_core.display import HEADLESS_DRIVERS, init_video, shows_nothing
 from lipro_core.errors import MachineError
 from lipro_core.settings import Settings
-
-HEADLESS_DRIVERS = ("dummy", "offscreen")
-ALLOW_ENV = "LIPRO_ALLOW_DUMMY_DISPLAY"
-
-
-def shows_nothing(driver: str) -> bool:
-    """True for SDL drivers that draw into memory only (dummy, offscreen), unless ALLOW_ENV=1."""
-    return driver in HEADLESS_DRIVERS and os.environ.get(ALLOW_ENV) != "1"
-
-
-def init_video(pygame: Any) -> str:
-    """``pygame.display.init()``; the SDL video driver's name.
-
-    With no valid XDG_RUNTIME_DIR, libwayland prints "error: XDG_RUNTIME_DIR is invalid"
-    while SDL probes for a wayland compositor (there can be none); the probe then runs with
-    an empty private directory there, so lipro's own error stays the only line on stderr.
-    """
-    runtime = os.environ.get("XDG_RUNTIME_DIR")
-    if runtime and os.path.isdir(runtime):
-        pygame.display.init()
-        return pygame.display.get_driver()
-    with tempfile.TemporaryDirectory(prefix="lipro-xdg-") as empty:
-        os.environ["XDG_RUNTIME_DIR"] = empty
-        try:
-            pygame.display.init()
-        finally:
-            if runtime is None:
-                del os.environ["XDG_RUNTIME_DIR"]
-            else:
-                os.environ["XDG_RUNTIME_DIR"] = runtime
-    return pygame.display.get_driver()
 
 
 def image_size(settings: Settings) -> tuple[int, int]:

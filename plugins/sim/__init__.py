@@ -41,7 +41,7 @@ def lipro_open_display(target, settings):
         return None
     from lipro_sim.projector import VirtualProjector
 
-    return VirtualProjector.for_settings(settings)
+    return VirtualProjector.for_target(target, settings)
 
 
 @hookimpl

@@ -37,6 +37,11 @@ AMBIENT = 20.0
 REPORT_INTERVAL = 2.0
 
 
+#: ``sim:?...`` keys that are options of the virtual machine rather than faults
+#: (``realtime=1``: the virtual projector really waits out each exposure).
+PORT_OPTIONS = ("realtime",)
+
+
 @dataclass
 class Faults:
     """What goes wrong, and when (line numbers as a period or an explicit tuple)."""
@@ -68,6 +73,8 @@ class Faults:
         aliases = {"resend": "resend_every", "disconnect": "disconnect_after"}
         values: dict[str, Any] = {}
         for key, text in parse_qsl(query, keep_blank_values=True):
+            if key in PORT_OPTIONS:
+                continue  # read by the virtual projector, not a printer fault
             name = aliases.get(key, key)
             if name not in kinds:
                 raise SettingsError(f"unknown sim printer fault {key!r}; valid: {', '.join(kinds)}")

@@ -10,11 +10,11 @@ from __future__ import annotations
 
 import argparse
 import os
-import tempfile
 from collections import OrderedDict
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
+from lipro_core.display import init_video, shows_nothing
 from lipro_core.errors import LiproError, SettingsError
 
 if TYPE_CHECKING:
@@ -29,36 +29,6 @@ os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")  # no banner when pygam
 
 #: Layers kept planned while stepping back and forth.
 CACHE = 32
-
-# "Is this SDL driver a real screen": a twin of lipro_dlp.display (HEADLESS_DRIVERS,
-# ALLOW_ENV, shows_nothing, init_video), which a sim module may not import; both belong in
-# lipro_core (one copy) and should move there.
-HEADLESS_DRIVERS = ("dummy", "offscreen")
-ALLOW_ENV = "LIPRO_ALLOW_DUMMY_DISPLAY"
-
-
-def shows_nothing(driver: str) -> bool:
-    """True for SDL drivers that draw into memory only (dummy, offscreen), unless ALLOW_ENV=1."""
-    return driver in HEADLESS_DRIVERS and os.environ.get(ALLOW_ENV) != "1"
-
-
-def init_video(pygame: Any) -> str:
-    """``pygame.display.init()`` with no wayland "XDG_RUNTIME_DIR is invalid" line on stderr
-    (the probe gets an empty private directory); the SDL video driver's name."""
-    runtime = os.environ.get("XDG_RUNTIME_DIR")
-    if runtime and os.path.isdir(runtime):
-        pygame.display.init()
-        return pygame.display.get_driver()
-    with tempfile.TemporaryDirectory(prefix="lipro-xdg-") as empty:
-        os.environ["XDG_RUNTIME_DIR"] = empty
-        try:
-            pygame.display.init()
-        finally:
-            if runtime is None:
-                del os.environ["XDG_RUNTIME_DIR"]
-            else:
-                os.environ["XDG_RUNTIME_DIR"] = runtime
-    return pygame.display.get_driver()
 
 
 class LayerSource:
