@@ -55,7 +55,8 @@ class Technology:
     name          short id used on the command line (``--tech NAME``)
     description   one line for ``lipro plugins``
     settings      the Schema of everything it reads from a profile / --set
-    outputs       what its LayerPlans carry: a subset of {"gcode", "image", "paths"}
+    outputs       what its LayerPlans carry: a subset of {"gcode", "image", "paths",
+                  "deposition"}
     default_suffix file suffix written when no -o is given (".gcode", ".sl1", ...)
     port_sink     name of the sink used with ``--port`` (e.g. "printer", "projector")
     default_profile bundled profile used when no --profile is given (or None)

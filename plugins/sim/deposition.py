@@ -370,7 +370,7 @@ class SimTechnology(Technology):
     description = (
         "deposition check of the FFF tool paths (coverage, overlap, outside) -> report.json"
     )
-    outputs = frozenset({"paths"})
+    outputs = frozenset({"paths", "deposition"})
     default_suffix = ".json"
     port_sink = None
     default_profile = "generic-marlin"
@@ -479,7 +479,7 @@ class ReportSink(Sink):
     name = "report"
     description = "deposition report (coverage, overlap, outside per layer) as JSON"
     suffixes = (".json",)
-    needs = frozenset({"paths"})
+    needs = frozenset({"deposition"})
 
     def open(self, prologue: list[str]) -> None:
         self.layers: list[dict] = []
