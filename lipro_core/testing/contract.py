@@ -27,7 +27,7 @@ from lipro_core.technology import Technology
 from lipro_core.testing.helpers import RecordingSink, cube_model
 from lipro_core.toolpath import LayerPlan
 
-OUTPUT_KINDS = frozenset({"gcode", "image", "paths"})
+OUTPUT_KINDS = frozenset({"gcode", "image", "paths", "deposition"})
 SETTING_TYPES = ("int", "float", "bool", "str", "list")
 
 
