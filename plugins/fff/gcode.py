@@ -149,10 +149,15 @@ def write_layer(
     seq: list[Path] = []
     first = counts = np.zeros(0, np.int64)
     if paths:
-        pts = [np.vstack([p.points, p.points[:1]]) if p.closed else p.points for p in paths]
-        counts = np.array([len(q) for q in pts])
+        # every path's points, a loop's first point repeated at its end
+        sizes = np.array([len(p.points) for p in paths])
+        closed = np.array([p.closed for p in paths])
+        counts = sizes + closed
         first = np.cumsum(counts) - counts
-        allp = np.concatenate(pts)
+        raw = np.cumsum(sizes) - sizes  # each path's first point among the raw points
+        take = np.arange(counts.sum()) - np.repeat(first - raw, counts)
+        take[(first + sizes)[closed]] = raw[closed]
+        allp = np.concatenate([p.points for p in paths])[take]
         owner = np.repeat(np.arange(len(paths)), counts)[1:]  # path of each segment's end
         vec = np.diff(allp, axis=0)
         seg = np.hypot(vec[:, 0], vec[:, 1])
