@@ -97,10 +97,6 @@ def infill_e_by_side(plan, inner, x_split):
     return e
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="plugins/fff planner.py does not pass slicer.zones(k) to infill.region_lines yet",
-)
 def test_a_component_of_no_infill_next_to_a_solid_one(fff):
     s = profiles.resolve(fff, overrides=["perimeters=2", "layer_height=0.2"])
     left = Component(box(100, 100, 0, 120, 120, 10), 1, {"infill_density": 0})

@@ -13,10 +13,10 @@ from typing import Any
 import numpy as np
 import shapely
 from lipro_fff import flow
-from lipro_fff.clip import Region, boolean, intersect_all, islands, offset, to_mm, to_region
+from lipro_fff.clip import Region, intersect_all, islands, to_mm, to_region
 from lipro_fff.gapfill import centre_lines
 from lipro_fff.gcode import Head, check_inside, write_layer
-from lipro_fff.infill import fill as fill_lines
+from lipro_fff.infill import Zone, region_lines
 from lipro_fff.ordering import nearest_order, order_loops, seams_first
 from lipro_fff.perimeters import Shells, shells
 from lipro_fff.settings import check, line_width
@@ -25,8 +25,6 @@ from lipro_fff.skins import Window, classify
 from lipro_core.section import Section
 from lipro_core.settings import Settings
 from lipro_core.toolpath import LayerPlan, Path
-
-SOLID_KINDS = ("top_skin", "bottom_skin", "solid_infill")
 
 #: gap fill: strips from this fraction of the line width up to 1.5 bead spacings
 MIN_GAP = 0.2
@@ -86,6 +84,7 @@ def _infill(
     sp: float,
     w: float,
     s: Settings,
+    zones: Sequence[Zone] = (),
 ) -> list[Line]:
     """(kind, polyline) of the sparse and solid infill of a fill region."""
     if not fill:
@@ -95,17 +94,7 @@ def _infill(
     up = above[0] if above else None
     down = below[0] if below else None
     regions = classify(fill, covered, up, down, radius=sp / 2)
-    overlap = s["infill_overlap"] / 100 * w
-    angle = s["infill_angle"] + 90 * (index % 2)
-    lines: list[Line] = []
-    for kind, region in regions.items():
-        density = 100.0 if kind in SOLID_KINDS else s["infill_density"]
-        if not region or density <= 0:
-            continue
-        clip = region if region is fill else boolean(offset(region, overlap), fill, "intersection")
-        for p in fill_lines(clip, sp * 100 / density, angle, min_length=w):
-            lines.append((kind, p, w, False))
-    return lines
+    return [(kind, p, w, False) for kind, p in region_lines(regions, fill, s, index, sp, w, zones)]
 
 
 def layer_paths(
@@ -118,6 +107,7 @@ def layer_paths(
     pos: Sequence[float] = (0.0, 0.0),
     parts: Sequence[shapely.Polygon] | None = None,
     covered: Region | None = None,
+    zones: Sequence[Zone] = (),
 ) -> list[Path]:
     """The extrusion paths of one layer, in print order.
 
@@ -140,7 +130,7 @@ def layer_paths(
     depths = [i for i, depth in enumerate(sh.loops) for _ in depth]
     rings = list(zip(depths, seams_first([r for d in sh.loops for r in d], seam), strict=True))
     lines = _gap_lines(sh, w, sp, height, s) + _infill(
-        sh.fill, covered, above, below, index, sp, w, s
+        sh.fill, covered, above, below, index, sp, w, s, zones
     )
     ring_owner = _island_of(np.array([r[0] for _, r in rings]).reshape(-1, 2), parts)
     line_owner = _island_of(np.array([q[1][0] for q in lines]).reshape(-1, 2), parts)
@@ -179,6 +169,7 @@ def plan_layer(
     volume: np.ndarray,
     covered: Region | None = None,
     section: Section | None = None,
+    zones: Sequence[Zone] = (),
 ) -> LayerPlan:
     """One LayerPlan: paths, G-code, time and material (``head`` moves to the layer's end).
 
@@ -186,7 +177,7 @@ def plan_layer(
     """
     start = (head.x or 0.0, head.y or 0.0)
     parts = part_geometry(region)
-    paths = layer_paths(region, above, below, index, height, settings, start, parts, covered)
+    paths = layer_paths(region, above, below, index, height, settings, start, parts, covered, zones)
     if paths:
         top = z + settings["z_hop"]  # retracted travels lift this high
         check_inside(np.concatenate([p.points for p in paths]), top, volume, index)
@@ -285,4 +276,5 @@ def plan_layers(
             volume,
             covered,
             cache[k][0],
+            slicer.zones(k) if hasattr(slicer, "zones") else (),
         )
