@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.lipro-installed
 MODEL ?= examples/impeller.p3d
 
-.PHONY: venv demo test lint bench clean
+.PHONY: venv demo test lint bench pictures clean
 
 ## venv: create the virtual environment and install LIPRO with its dev tools
 venv: $(STAMP)
@@ -35,6 +35,10 @@ lint: venv
 ## bench: every benchmark in bench/ (medians of several runs; not part of the tests)
 bench: venv
 	@for f in bench/*.py; do echo "== $$f"; $(BIN)/python $$f || exit 1; done
+
+## pictures: regenerate docs/img/*.png and docs/slicing_section.png
+pictures: venv
+	$(BIN)/python docs/pictures.py
 
 clean:
 	rm -rf out build dist .pytest_cache .ruff_cache

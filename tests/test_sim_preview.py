@@ -124,3 +124,37 @@ def test_deposition_map_paints_each_raster_pixel():
     assert red * 0.025**2 == pytest.approx(m["uncovered_mm2"])
     grey = np.all(rgb == colours["covered"], axis=-1).sum()
     assert grey * 0.025**2 == pytest.approx(m["deposit_mm2"] - m["overlap_mm2"], abs=0.01)
+
+
+def test_every_path_kind_has_its_own_colour():
+    from lipro_core.toolpath import PATH_KINDS
+
+    assert set(PATH_KINDS) <= set(COLOURS)
+    assert len(set(COLOURS.values())) == len(COLOURS)
+    assert preview.OTHER not in COLOURS.values()
+
+
+def test_gap_fill_and_thin_wall_are_drawn_and_listed_in_the_legend():
+    from lipro_core.toolpath import Path
+
+    box = (-1.0, -1.0, 21.0, 21.0)
+    sec = section(ExPolygon(square(0, 0, 20, 20)))
+    paths = [
+        Path("external_perimeter", square(0.2, 0.2, 19.8, 19.8), 0.4, 0.2, 30, closed=True),
+        Path("gap_fill", np.array([[5.0, 2.0], [5.0, 18.0]]), 0.3, 0.2, 20),
+        Path("thin_wall", np.array([[15.0, 2.0], [15.0, 18.0]]), 0.5, 0.2, 20),
+    ]
+    img = render_layer(sec, paths, bounds=box, scale=20.0)
+    px = img.load()
+    assert px[mm_to_px(20, 5, 10, box)] == COLOURS["gap_fill"]
+    assert px[mm_to_px(20, 15, 10, box)] == COLOURS["thin_wall"]
+    assert px[mm_to_px(20, 10, 10, box)] == SECTION_FILL  # between them: nothing laid
+    # the legend (one row, under the drawing) has a swatch per kind, in PATH_KINDS order
+    side = 22 * 20 + 2 * MARGIN
+    rows = preview._legend_rows(
+        [("external perimeter", 0), ("gap fill", 0), ("thin wall", 0)], preview.font(11), side
+    )
+    assert len(rows) == 1
+    y = CAPTION_H + side + 4 + 8
+    swatches = [px[x + 6, y] for _, _, x in rows[0]]
+    assert swatches == [COLOURS[k] for k in ("external_perimeter", "gap_fill", "thin_wall")]

@@ -28,6 +28,8 @@ SECTION_EDGE = (90, 90, 90)
 COLOURS = {
     "external_perimeter": (200, 30, 45),
     "perimeter": (245, 140, 30),
+    "gap_fill": (230, 50, 170),
+    "thin_wall": (120, 25, 25),
     "infill": (40, 110, 210),
     "solid_infill": (130, 60, 190),
     "top_skin": (30, 160, 80),
