@@ -32,9 +32,10 @@ test: venv
 lint: venv
 	$(BIN)/ruff check .
 
-## bench: every benchmark in bench/ (medians of several runs; not part of the tests)
+## bench: the benchmark report, bench/results.md and .json (LIPRO per stage, scaling, and
+## CuraEngine/PrusaSlicer when installed: bench/install_peers.sh); `make bench ARGS=--quick`
 bench: venv
-	@for f in bench/*.py; do echo "== $$f"; $(BIN)/python $$f || exit 1; done
+	$(BIN)/python bench/run.py $(ARGS)
 
 ## pictures: regenerate docs/img/*.png and docs/slicing_section.png
 pictures: venv
