@@ -5,7 +5,9 @@ blades, a central bore), or ``--model PATH`` (a .p3d/.stl, placed on the bed).
 Prints medians of several runs: time to the first layer's G-code, the full
 G-code, the median per layer, and the job's estimates.
 
-    python bench/bench_fff.py [--runs 3] [--profile ultimaker2go]
+    python bench/bench_fff.py [--runs 3] [--profile ultimaker2go] [--workers 2]
+
+CPU and peak RSS count the whole process tree (worker processes included).
 """
 
 from __future__ import annotations
@@ -50,6 +52,15 @@ def stand_in(cx: float = 60.0, cy: float = 60.0) -> Model:
     return Model(tuple(comps))
 
 
+def _tree_cpu() -> float:
+    """User + system CPU of this process and its finished children (the workers)."""
+    me, kids = (
+        resource.getrusage(resource.RUSAGE_SELF),
+        resource.getrusage(resource.RUSAGE_CHILDREN),
+    )
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+
+
 def load_model(path: str | None, settings) -> Model:
     if path is None:
         return stand_in()
@@ -66,16 +77,19 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--profile", default="ultimaker2go")
     ap.add_argument("--model", default=None, help="a .p3d or .stl instead of the stand-in")
+    ap.add_argument("--workers", type=int, default=1, help="the workers setting (0 = auto)")
     args = ap.parse_args()
     fff = plugins.technology("fff")
     s = profiles.resolve(
-        fff, args.profile, ["layer_height=0.1", "perimeters=5", "infill_density=30"]
+        fff,
+        args.profile,
+        ["layer_height=0.1", "perimeters=5", "infill_density=30", f"workers={args.workers}"],
     )
     model = load_model(args.model, s)
     n_tri = sum(len(c.mesh.faces) for c in model.components)
     first, total, per_layer, cpu = [], [], [], []
     for _ in range(args.runs):
-        c0 = time.process_time()
+        c0 = _tree_cpu()
         t0 = time.perf_counter()
         times, lines, est, mat = [], 0, 0.0, 0.0
         a = t0
@@ -89,7 +103,7 @@ def main() -> None:
             est += plan.time
             mat += plan.material
         total.append(time.perf_counter() - t0)
-        cpu.append(time.process_time() - c0)
+        cpu.append(_tree_cpu() - c0)
         per_layer.append(statistics.median(times))
     slicing = []
     for _ in range(args.runs):  # the slicer alone, to tell slicing from planning
@@ -116,9 +130,12 @@ def main() -> None:
         f"CPU {statistics.median(cpu) - statistics.median(slicing):.2f} s"
     )
     print(f"per layer (median): {statistics.median(per_layer) * 1e3:.1f} ms")
+    me = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    child = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+    tree = me + (child * args.workers if args.workers != 1 else 0)
     print(
-        f"python heap peak (60 layers, tracemalloc): {peak:.0f} MB; "
-        f"process peak RSS {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB"
+        f"python heap peak (60 layers, tracemalloc): {peak:.0f} MB; process peak RSS "
+        f"{me:.0f} MB; largest child {child:.0f} MB; tree (self + workers x child) {tree:.0f} MB"
     )
     print(
         f"estimate: {est / 60:.0f} min, {mat / fa / 1000:.2f} m of filament, "

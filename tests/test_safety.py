@@ -275,7 +275,7 @@ DLP = [
 class Recorder:
     """Wraps the sim projector: every show/blank with how many commands the stage had run."""
 
-    def __init__(self, monkeypatch, interrupt_on_frame=None, fake_clock=True):
+    def __init__(self, monkeypatch, interrupt_on_frame=None):
         self.events: list[tuple[str, int]] = []
         self.projectors: list = []
         rec = self
@@ -293,17 +293,12 @@ class Recorder:
                 super().blank()
                 rec.events.append(("blank", rec._stage_log()))
 
-        def sleep(seconds):  # the exposure and settle waits, without the wait
-            p = rec.projectors[-1] if rec.projectors else None
-            if p is not None and p.is_lit and len(p.frames) == interrupt_on_frame:
-                raise KeyboardInterrupt
+            def wait(self, seconds):  # the exposure and settle waits, on the virtual clock
+                if self.is_lit and len(self.frames) == interrupt_on_frame:
+                    raise KeyboardInterrupt
+                super().wait(seconds)
 
         monkeypatch.setattr(sim_projector, "VirtualProjector", Projector)
-        from lipro_dlp import projector as dlp_projector
-
-        monkeypatch.setattr(
-            dlp_projector, "time", SimpleNamespace(sleep=sleep, monotonic=time.monotonic)
-        )
 
     @staticmethod
     def _stage_log() -> int:

@@ -7,7 +7,13 @@ keeps the few neighbouring sections the skins need, and writes G-code.
 
 from __future__ import annotations
 
+import multiprocessing
+import os
+from collections import deque
 from collections.abc import Iterator, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -22,6 +28,7 @@ from lipro_fff.perimeters import Shells, shells
 from lipro_fff.settings import check, line_width
 from lipro_fff.skins import Window, classify
 
+from lipro_core.errors import LiproError
 from lipro_core.section import Section
 from lipro_core.settings import Settings
 from lipro_core.toolpath import LayerPlan, Path
@@ -30,6 +37,11 @@ from lipro_core.toolpath import LayerPlan, Path
 MIN_GAP = 0.2
 #: thin walls: parts from this fraction of the line width up to one that holds a shell
 MIN_THIN = 0.5
+
+#: layers per task sent to a worker process (each task also slices the skins' margin)
+CHUNK = 24
+#: tasks in flight per worker (bounds the layers held in memory)
+AHEAD = 2
 
 #: (kind, polyline, bead width, closed) of one open extrusion before ordering
 Line = tuple[str, np.ndarray, float, bool]
@@ -97,6 +109,83 @@ def _infill(
     return [(kind, p, w, False) for kind, p in region_lines(regions, fill, s, index, sp, w, zones)]
 
 
+@dataclass(frozen=True)
+class LayerWork:
+    """The part of one layer's plan that does not depend on where the nozzle is.
+
+    Loops (with their depth, seam first) and open lines (gap fill, thin walls,
+    infill), each with the index of the island of ``parts`` that owns it.
+    """
+
+    parts: list[shapely.Polygon]
+    rings: list[tuple[int, np.ndarray]]
+    lines: list[Line]
+    ring_owner: np.ndarray
+    line_owner: np.ndarray
+
+
+def layer_work(
+    region: Region,
+    above: Sequence[Region],
+    below: Sequence[Region],
+    index: int,
+    height: float,
+    settings: Settings,
+    parts: Sequence[shapely.Polygon] | None = None,
+    covered: Region | None = None,
+    zones: Sequence[Zone] = (),
+) -> LayerWork:
+    """Shells, gap fill and infill of one layer, before ordering (see ``layer_paths``)."""
+    s = settings
+    parts = part_geometry(region) if parts is None else list(parts)
+    if not parts:
+        return LayerWork([], [], [], np.zeros(0, int), np.zeros(0, int))
+    w = line_width(s)
+    sp = flow.spacing(w, height)
+    seam = np.array([0.0, s["bed_size"][1]])
+    overlap = s["infill_overlap"] / 100 * w
+    sh = shells(region, s["perimeters"], w, sp, overlap, s["gap_fill"], s["thin_walls"])
+    depths = [i for i, depth in enumerate(sh.loops) for _ in depth]
+    rings = list(zip(depths, seams_first([r for d in sh.loops for r in d], seam), strict=True))
+    lines = _gap_lines(sh, w, sp, height, s) + _infill(
+        sh.fill, covered, above, below, index, sp, w, s, zones
+    )
+    ring_owner = _island_of(np.array([r[0] for _, r in rings]).reshape(-1, 2), parts)
+    line_owner = _island_of(np.array([q[1][0] for q in lines]).reshape(-1, 2), parts)
+    return LayerWork(parts, rings, lines, ring_owner, line_owner)
+
+
+def ordered_paths(
+    work: LayerWork, index: int, height: float, settings: Settings, pos: Sequence[float]
+) -> list[Path]:
+    """A layer's paths in print order, starting from the nozzle position ``pos``."""
+    if not work.parts:
+        return []
+    s, w = settings, line_width(settings)
+    speed = s["first_layer_speed"] if index == 0 else s["print_speed"]
+    rings, lines = work.rings, work.lines
+    p = np.asarray(pos, dtype=np.float64)
+    centres = np.array([np.asarray(poly.exterior.coords).mean(axis=0) for poly in work.parts])
+    out: list[Path] = []
+    for isl, _ in nearest_order(centres, None, p):
+        mine = [rings[k] for k in np.nonzero(work.ring_owner == isl)[0]]
+        for depth in sorted({d for d, _ in mine}, reverse=True):  # inner shells first
+            kind = "external_perimeter" if depth == 0 else "perimeter"
+            for ring in order_loops([r for d, r in mine if d == depth], p):
+                out.append(Path(kind, ring, w, height, speed, closed=True))
+                p = ring[0]
+        own = [lines[k] for k in np.nonzero(work.line_owner == isl)[0]]
+        if own:
+            starts = np.array([q[1][0] for q in own])
+            ends = np.array([q[1][0] if q[3] else q[1][-1] for q in own])
+            for k, rev in nearest_order(starts, ends, p):
+                kind, pts, width, closed = own[k]
+                pts = pts[::-1] if rev and not closed else pts
+                out.append(Path(kind, pts, width, height, speed, closed))
+                p = pts[0] if closed else pts[-1]
+    return out
+
+
 def layer_paths(
     region: Region,
     above: Sequence[Region],
@@ -117,71 +206,30 @@ def layer_paths(
     (as many as ``top_layers`` / ``bottom_layers``; empty beyond the part);
     ``covered``, their intersection, saves recomputing it.
     """
-    s = settings
-    w = line_width(s)
-    sp = flow.spacing(w, height)
-    speed = s["first_layer_speed"] if index == 0 else s["print_speed"]
-    seam = np.array([0.0, s["bed_size"][1]])
-    parts = part_geometry(region) if parts is None else parts
-    if not parts:
-        return []
-    overlap = s["infill_overlap"] / 100 * w
-    sh = shells(region, s["perimeters"], w, sp, overlap, s["gap_fill"], s["thin_walls"])
-    depths = [i for i, depth in enumerate(sh.loops) for _ in depth]
-    rings = list(zip(depths, seams_first([r for d in sh.loops for r in d], seam), strict=True))
-    lines = _gap_lines(sh, w, sp, height, s) + _infill(
-        sh.fill, covered, above, below, index, sp, w, s, zones
-    )
-    ring_owner = _island_of(np.array([r[0] for _, r in rings]).reshape(-1, 2), parts)
-    line_owner = _island_of(np.array([q[1][0] for q in lines]).reshape(-1, 2), parts)
-
-    p = np.asarray(pos, dtype=np.float64)
-    centres = np.array([np.asarray(poly.exterior.coords).mean(axis=0) for poly in parts])
-    out: list[Path] = []
-    for isl, _ in nearest_order(centres, None, p):
-        mine = [rings[k] for k in np.nonzero(ring_owner == isl)[0]]
-        for depth in sorted({d for d, _ in mine}, reverse=True):  # inner shells first
-            kind = "external_perimeter" if depth == 0 else "perimeter"
-            for ring in order_loops([r for d, r in mine if d == depth], p):
-                out.append(Path(kind, ring, w, height, speed, closed=True))
-                p = ring[0]
-        own = [lines[k] for k in np.nonzero(line_owner == isl)[0]]
-        if own:
-            starts = np.array([q[1][0] for q in own])
-            ends = np.array([q[1][0] if q[3] else q[1][-1] for q in own])
-            for k, rev in nearest_order(starts, ends, p):
-                kind, pts, width, closed = own[k]
-                pts = pts[::-1] if rev and not closed else pts
-                out.append(Path(kind, pts, width, height, speed, closed))
-                p = pts[0] if closed else pts[-1]
-    return out
+    work = layer_work(region, above, below, index, height, settings, parts, covered, zones)
+    return ordered_paths(work, index, height, settings, pos)
 
 
-def plan_layer(
+def finish_layer(
+    work: LayerWork,
     index: int,
     z: float,
     height: float,
-    region: Region,
-    above: Sequence[Region],
-    below: Sequence[Region],
     settings: Settings,
     head: Head,
     volume: np.ndarray,
-    covered: Region | None = None,
     section: Section | None = None,
-    zones: Sequence[Zone] = (),
 ) -> LayerPlan:
-    """One LayerPlan: paths, G-code, time and material (``head`` moves to the layer's end).
+    """One LayerPlan from its LayerWork: order, check, G-code (``head`` moves to its end).
 
-    ``section`` (the Section ``region`` came from) goes into ``info["section"]``.
+    ``section`` (the Section the layer came from) goes into ``info["section"]``.
     """
     start = (head.x or 0.0, head.y or 0.0)
-    parts = part_geometry(region)
-    paths = layer_paths(region, above, below, index, height, settings, start, parts, covered, zones)
+    paths = ordered_paths(work, index, height, settings, start)
     if paths:
         top = z + settings["z_hop"]  # retracted travels lift this high
         check_inside(np.concatenate([p.points for p in paths]), top, volume, index)
-    part = shapely.MultiPolygon(parts) if parts else None
+    part = shapely.MultiPolygon(work.parts) if work.parts else None
     if part is not None:
         shapely.prepare(part)
     moves = write_layer(index, z, height, paths, settings, head, part)
@@ -204,6 +252,28 @@ def plan_layer(
     )
 
 
+def plan_layer(
+    index: int,
+    z: float,
+    height: float,
+    region: Region,
+    above: Sequence[Region],
+    below: Sequence[Region],
+    settings: Settings,
+    head: Head,
+    volume: np.ndarray,
+    covered: Region | None = None,
+    section: Section | None = None,
+    zones: Sequence[Zone] = (),
+) -> LayerPlan:
+    """One LayerPlan: paths, G-code, time and material (``head`` moves to the layer's end).
+
+    ``section`` (the Section ``region`` came from) goes into ``info["section"]``.
+    """
+    work = layer_work(region, above, below, index, height, settings, None, covered, zones)
+    return finish_layer(work, index, z, height, settings, head, volume, section)
+
+
 def _process(section: Section, technology: Any, settings: Settings) -> Section:
     """Apply every ``lipro_process_section`` hook in plugin order, each to the last result."""
     from lipro_core.plugins import manager
@@ -219,22 +289,19 @@ def _process(section: Section, technology: Any, settings: Settings) -> Section:
     return section
 
 
-def plan_layers(
+def layer_works(
     slicer: Any,
     settings: Settings,
-    layers: range | None,
-    technology: Any,
-    volume: np.ndarray,
+    todo: range,
+    technology: Any = None,
     process: bool = True,
-) -> Iterator[LayerPlan]:
-    """LayerPlans for ``layers`` of a slicer: ``len``, ``top(k)``, ``height(k)``, ``section(k)``."""
-    check(settings)
+) -> Iterator[tuple[int, Section, LayerWork]]:
+    """(k, section, LayerWork) for the layers ``todo`` of a slicer, in order.
+
+    Keeps only the sections the skins need (``bottom_layers`` below to
+    ``top_layers`` above); ``process`` applies the ``lipro_process_section`` hooks.
+    """
     n = len(slicer)
-    todo = (
-        range(n)
-        if layers is None
-        else range(max(layers.start, 0), min(layers.stop, n), layers.step)
-    )
     top, bottom = settings["top_layers"], settings["bottom_layers"]
     cache: dict[int, tuple[Section, Region]] = {}
 
@@ -248,7 +315,6 @@ def plan_layers(
             cache[k] = (section, section_region(section))
         return cache[k][1]
 
-    head = Head()
     window, last = Window(), None  # the sections of layers k - bottom .. k + top
     for k in todo:
         for old in [key for key in cache if key < k - bottom]:
@@ -264,17 +330,139 @@ def plan_layers(
         above = [region(k + i) for i in range(1, top + 1)]
         below = [region(k - i) for i in range(1, bottom + 1)]
         covered = window.value() if top or bottom else None
-        yield plan_layer(
-            k,
-            slicer.top(k),
-            slicer.height(k),
-            region(k),
-            above,
-            below,
-            settings,
-            head,
-            volume,
-            covered,
-            cache[k][0],
-            slicer.zones(k) if hasattr(slicer, "zones") else (),
+        zones = slicer.zones(k) if hasattr(slicer, "zones") else ()
+        work = layer_work(
+            region(k), above, below, k, slicer.height(k), settings, None, covered, zones
         )
+        yield k, cache[k][0], work
+
+
+def _hooked() -> bool:
+    """Whether any ``lipro_process_section`` hook is registered (workers would miss it)."""
+    from lipro_core.plugins import manager
+
+    return bool(manager().hook.lipro_process_section.get_hookimpls())
+
+
+def plan_layers(
+    slicer: Any,
+    settings: Settings,
+    layers: range | None,
+    technology: Any,
+    volume: np.ndarray,
+    process: bool = True,
+    model: Any = None,
+) -> Iterator[LayerPlan]:
+    """LayerPlans for ``layers`` of a slicer: ``len``, ``top(k)``, ``height(k)``, ``section(k)``.
+
+    With ``model`` and the ``workers`` setting not 1, the position-independent
+    part of each layer runs in worker processes (``parallel_works``), unless
+    a ``lipro_process_section`` hook is registered; the output is the same.
+    """
+    check(settings)
+    n = len(slicer)
+    todo = (
+        range(n)
+        if layers is None
+        else range(max(layers.start, 0), min(layers.stop, n), layers.step)
+    )
+    head = Head()
+    works: Iterator[tuple[int, Section, LayerWork]]
+    workers = worker_count(settings)
+    if workers > 1 and model is not None and not (process and _hooked()):
+        works = parallel_works(model, slicer, settings, todo, workers)
+    else:
+        works = layer_works(slicer, settings, todo, technology, process)
+    try:
+        for k, section, work in works:
+            yield finish_layer(
+                work, k, slicer.top(k), slicer.height(k), settings, head, volume, section
+            )
+    finally:
+        close = getattr(works, "close", None)
+        if close is not None:
+            close()
+
+
+def worker_count(settings: Settings) -> int:
+    """Processes for ``workers``: 0 = min(CPU count, 4), 1 = plan in-process."""
+    n = int(settings["workers"]) if "workers" in settings else 1
+    return min(os.cpu_count() or 1, 4) if n == 0 else n
+
+
+_WORKER: dict[str, Any] = {}
+
+
+def _worker_init(model: Any, settings: Settings) -> None:
+    """Build a worker process's slicer once from the model's meshes.
+
+    Ctrl-C is the caller's to handle (it closes the generator, which ends the workers).
+    """
+    import signal
+
+    from lipro_fff.technology import _slicer
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _WORKER.update(slicer=_slicer(model, settings), settings=settings)
+
+
+def _worker_chunk(todo: range) -> list[tuple[int, Section, LayerWork]]:
+    return list(layer_works(_WORKER["slicer"], _WORKER["settings"], todo, process=False))
+
+
+def _stop(pool: ProcessPoolExecutor) -> None:
+    """Drop the queued tasks and end the workers now (a running chunk is not waited for)."""
+    procs = list((getattr(pool, "_processes", None) or {}).values())  # private; may go
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in procs:
+        proc.terminate()
+    for proc in procs:
+        proc.join()
+
+
+def parallel_works(
+    model: Any, slicer: Any, settings: Settings, todo: range, workers: int, chunk: int = 0
+) -> Iterator[tuple[int, Section, LayerWork]]:
+    """``layer_works`` computed by ``workers`` spawned processes, ``chunk`` layers a task.
+
+    The first chunk is planned in-process and the pool starts after its first
+    layer (so that comes as fast as in-process); at most ``AHEAD`` tasks per
+    worker are in flight. Closing the generator cancels the queued tasks and
+    terminates the workers.
+    """
+    chunk = chunk or CHUNK
+    chunks = [todo[i : i + chunk] for i in range(0, len(todo), chunk)]
+    if len(chunks) < 3:
+        yield from layer_works(slicer, settings, todo, process=False)
+        return
+    pool = None
+    pending: deque = deque()
+    following = iter(chunks[1:])
+
+    def submit() -> None:
+        while len(pending) < AHEAD * workers:
+            part = next(following, None)
+            if part is None:
+                return
+            pending.append(pool.submit(_worker_chunk, part))
+
+    try:
+        for item in layer_works(slicer, settings, chunks[0], process=False):
+            yield item
+            if pool is None:  # after the first layer: the pool starts while chunk 0 goes on
+                ctx = multiprocessing.get_context("spawn")
+                pool = ProcessPoolExecutor(workers, ctx, _worker_init, (model, settings))
+                submit()
+        while pending:
+            try:
+                done = pending.popleft().result()
+            except BrokenProcessPool as exc:
+                raise LiproError(
+                    f"fff: a worker process died ({exc}); a script that plans must guard its "
+                    "code with `if __name__ == '__main__':`, or set workers=1"
+                ) from exc
+            submit()
+            yield from done
+    finally:
+        if pool is not None:
+            _stop(pool)

@@ -133,6 +133,15 @@ SCHEMA = Schema(
             0,
             200,
         ),
+        _s(
+            "workers",
+            "int",
+            1,
+            "",
+            "processes planning layers ahead (0 = auto, min(CPU count, 4); 1 = in-process)",
+            0,
+            64,
+        ),
         _s("baudrate", "int", 115200, "baud", "serial speed with --port", 300, 4000000),
         _s(
             "start_gcode",

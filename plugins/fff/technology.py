@@ -89,6 +89,15 @@ def _slicer(model: Model, settings: Settings):
     return slicer
 
 
+#: settings of the host, not the print: left out of the G-code header (same file either way)
+HOST_ONLY = ("workers",)
+
+
+def _recorded(settings: Settings) -> dict[str, Any]:
+    """The settings the G-code header records."""
+    return {k: v for k, v in settings.items() if k not in HOST_ONLY}
+
+
 def _model_top(model: Model) -> float:
     bounds = getattr(model, "bounds", None)
     if bounds is not None:
@@ -126,9 +135,9 @@ class FFFTechnology(Technology):
     ) -> Iterator[LayerPlan]:
         from lipro_fff.planner import plan_layers
 
-        yield from plan_layers(
-            _slicer(model, settings), settings, layers, self, self.build_volume(settings)
-        )
+        volume = self.build_volume(settings)
+        slicer = _slicer(model, settings)
+        yield from plan_layers(slicer, settings, layers, self, volume, model=model)
 
     def prologue(self, model: Model, settings: Settings) -> list[str]:
         """The settings header, the start template, then G90 / M83 / G92 E0 and the fan."""
@@ -136,7 +145,7 @@ class FFFTechnology(Technology):
 
         check(settings)
         values = gcode.template_values(settings, park_z=self._park_z(model, settings))
-        lines = gcode.header(settings)
+        lines = gcode.header(_recorded(settings))
         lines += gcode.render("start_gcode", settings["start_gcode"], values)
         lines += ["G90", "M83", "G92 E0"]
         fan_now = settings["fan_speed"] > 0 and settings["fan_from_layer"] == 0
@@ -160,7 +169,7 @@ class FFFTechnology(Technology):
         )
         bed = settings["bed_temperature"]
         z = min(_layer_top(settings, layer) + ABORT_LIFT, settings["max_height"])
-        lines = [*gcode.header(settings), f";RESUME_FROM_LAYER:{layer}"]
+        lines = [*gcode.header(_recorded(settings)), f";RESUME_FROM_LAYER:{layer}"]
         lines += [f"M140 S{f(bed)}"] if bed > 0 else []
         lines.append(f"M104 S{f(temp)}")
         lines += [f"M190 S{f(bed)}"] if bed > 0 else []

@@ -1,0 +1,167 @@
+"""fff planning in worker processes (setting ``workers``): same output, bounded, cancellable."""
+
+import os
+import threading
+from multiprocessing import resource_tracker
+from pathlib import Path
+
+import numpy as np
+import pytest
+from lipro_fff import planner
+from meshes import box
+
+from lipro_core import model as model_mod
+from lipro_core import plugins, profiles
+from lipro_core.errors import SettingsError
+from lipro_core.model import Component, Model
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def fff():
+    return plugins.technology("fff")
+
+
+@pytest.fixture
+def small_chunks(monkeypatch):
+    monkeypatch.setattr(planner, "CHUNK", 5)  # many tasks, even on a small model
+
+
+@pytest.fixture
+def pools(monkeypatch):
+    """How many times plan() went to worker processes."""
+    calls = []
+    real = planner.parallel_works
+
+    def spy(*args, **kwargs):
+        calls.append(args[-1])
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(planner, "parallel_works", spy)
+    return calls
+
+
+def children() -> set[int]:
+    """Live child processes of this one (not multiprocessing's resource tracker).
+
+    Tests compare against the set before they start: other tests may leave
+    children of their own (model loaders) running for a while.
+    """
+    me, tracker = os.getpid(), getattr(resource_tracker._resource_tracker, "_pid", None)
+    out = set()
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                stat = Path(f"/proc/{entry}/stat").read_text()
+            except OSError:
+                continue
+            fields = stat.rsplit(")", 1)[1].split()
+            if int(fields[1]) == me and fields[0] != "Z" and int(entry) != tracker:
+                out.add(int(entry))
+    return out
+
+
+def assert_same(a, b):
+    assert [p.index for p in a] == [p.index for p in b]
+    for x, y in zip(a, b, strict=True):
+        assert x.gcode == y.gcode
+        assert (x.z, x.height, x.time, x.material) == (y.z, y.height, y.time, y.material)
+        assert x.info["filament_length"] == y.info["filament_length"]
+        assert x.info["mass"] == y.info["mass"]
+        assert len(x.paths) == len(y.paths)
+        for p, q in zip(x.paths, y.paths, strict=True):
+            assert (p.kind, p.width, p.height, p.speed, p.closed) == (
+                q.kind,
+                q.width,
+                q.height,
+                q.speed,
+                q.closed,
+            )
+            assert np.array_equal(p.points, q.points)
+        sx, sy = x.info["section"], y.info["section"]
+        assert sx.area == sy.area and len(sx.expolygons) == len(sy.expolygons)
+
+
+def stepped_wall() -> Model:
+    """A 20 mm plate, a 1.2 mm wall on it (gap fill) and a zone with its own density."""
+    plate = Component(box(100, 100, 0, 120, 120, 3))
+    wall = Component(box(100, 100, 3, 101.2, 120, 6))
+    block = Component(box(110, 100, 3, 120, 110, 6), settings={"infill_density": 60.0})
+    return Model((plate, wall, block))
+
+
+def test_small_model_with_skins_gap_fill_and_zones_is_identical(fff, small_chunks, pools):
+    base = ["perimeters=2", "top_layers=3", "bottom_layers=2"]
+    one = profiles.resolve(fff, overrides=[*base, "workers=1"])
+    two = profiles.resolve(fff, overrides=[*base, "workers=2"])
+    model, before = stepped_wall(), children()
+    serial = list(fff.plan(model, one))
+    parallel = list(fff.plan(model, two))
+    kinds = {p.kind for plan in serial for p in plan.paths}
+    assert {"gap_fill", "top_skin", "bottom_skin", "solid_infill", "infill"} <= kinds
+    assert len(serial) == 30
+    assert_same(serial, parallel)
+    assert pools == [2]
+    assert children() - before == set()
+
+
+def test_impeller_band_is_identical(fff, small_chunks, pools):
+    one = profiles.resolve(fff, "ultimaker2go", ["workers=1"])
+    two = profiles.resolve(fff, "ultimaker2go", ["workers=2"])
+    m = model_mod.load(ROOT / "examples" / "impeller.p3d")
+    lo, hi = m.bounds
+    m = m.translated(60 - (lo[0] + hi[0]) / 2, 60 - (lo[1] + hi[1]) / 2, -lo[2])
+    band = range(100, 125)
+    assert_same(list(fff.plan(m, one, band)), list(fff.plan(m, two, band)))
+    assert pools == [2]
+
+
+def test_closing_early_from_a_thread_leaves_no_processes(fff, small_chunks):
+    s = profiles.resolve(fff, overrides=["perimeters=2", "workers=2"])
+    seen: dict[str, object] = {}
+    before = children()
+
+    def consume():  # the runner plans on a worker thread
+        gen = fff.plan(Model((Component(box(100, 100, 0, 120, 120, 10)),)), s)
+        seen["first"] = [next(gen).index for _ in range(7)]
+        seen["running"] = len(children() - before)
+        gen.close()
+        seen["after"] = children() - before
+
+    t = threading.Thread(target=consume)
+    t.start()
+    t.join(60)
+    assert not t.is_alive()
+    assert seen["first"] == list(range(7))
+    assert seen["running"] == 2
+    assert seen["after"] == set()
+
+
+def test_workers_setting(fff):
+    assert planner.worker_count(profiles.resolve(fff, overrides=["workers=1"])) == 1
+    assert planner.worker_count(profiles.resolve(fff, overrides=["workers=3"])) == 3
+    auto = planner.worker_count(profiles.resolve(fff, overrides=["workers=0"]))
+    assert auto == min(os.cpu_count() or 1, 4)
+    with pytest.raises(SettingsError, match="workers"):
+        profiles.resolve(fff, overrides=["workers=-1"])
+
+
+def test_a_section_hook_keeps_planning_in_process(fff, small_chunks, pools, monkeypatch):
+    monkeypatch.setattr(planner, "_hooked", lambda: True)
+    s = profiles.resolve(fff, overrides=["perimeters=2", "workers=2"])
+    before = children()
+    gen = fff.plan(Model((Component(box(100, 100, 0, 120, 120, 10)),)), s)
+    assert [next(gen).index for _ in range(12)] == list(range(12))
+    assert children() - before == set() and pools == []
+    gen.close()
+
+
+def test_the_gcode_header_does_not_record_workers(fff):
+    model = stepped_wall()
+    one = profiles.resolve(fff, overrides=["workers=1"])
+    two = profiles.resolve(fff, overrides=["workers=2"])
+    assert fff.prologue(model, one) == fff.prologue(model, two)
+    assert fff.resume_prologue(model, one, 3) == fff.resume_prologue(model, two, 3)
+    assert not any("workers" in line for line in fff.prologue(model, two))
+    assert ";  perimeters = 3" in fff.prologue(model, two)  # generic-marlin
