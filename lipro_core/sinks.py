@@ -56,13 +56,14 @@ class GcodeFileSink(Sink):
         self._emit(prologue)
 
     def _emit(self, lines: Any) -> None:
+        """Check a block of lines against the limits, then write it."""
         assert self._file is not None
-        for line in lines:
-            if self.limits is not None:
-                self.limits.check(line)
-            self._file.write(line)
-            self._file.write("\n")
-            self.lines += 1
+        lines = list(lines)
+        if self.limits is not None:
+            self.limits.check_all(lines)
+        if lines:
+            self._file.write("\n".join(lines) + "\n")
+        self.lines += len(lines)
 
     def write(self, layer: LayerPlan) -> None:
         self._emit(layer.gcode)

@@ -2,6 +2,8 @@
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from lipro_core.errors import MachineError
 from lipro_core.printer.guard import Limits
@@ -118,3 +120,56 @@ def test_malformed_lines_refused(line, msg):
 def test_where_names_the_line():
     with pytest.raises(MachineError, match=r"^layer 3 line 2: refused 'G1 X999'"):
         limits().check_all(["G28", "G1 X999"], "layer 3")
+
+
+_LINE = st.one_of(
+    st.builds(
+        lambda code, words: code + "".join(f" {a}{v}" for a, v in words),
+        st.sampled_from(["G0", "G1"]),
+        st.lists(
+            st.tuples(
+                st.sampled_from("XYZEF"),
+                st.sampled_from(["0", "5", "199.5", "250", "-1", "1.", ".5", "nan", "3e2", "0.0"]),
+            ),
+            max_size=4,
+        ),
+    ),
+    st.sampled_from(
+        [
+            "G90",
+            "G91",
+            "G92 X10",
+            "G28",
+            ";LAYER:1",
+            "G1 X5 ; c",
+            "M106 S255",
+            "G1 X5*3",
+            "M104 S300",
+            "",
+        ]
+    ),
+)
+
+
+@given(st.lists(_LINE, max_size=30))
+@settings(max_examples=300, deadline=None)
+def test_block_check_is_the_same_as_line_by_line(lines):
+    """check_all's numpy fast path refuses exactly what check() refuses, with the same
+    message, and leaves the same tracked position."""
+    fast, slow = limits(), limits()
+    fast_error = slow_error = None
+    try:
+        fast.check_all(lines, "layer 3")
+    except MachineError as e:
+        fast_error = str(e)
+    try:
+        for i, line in enumerate(lines, 1):
+            slow.check(line, f"layer 3 line {i}")
+    except MachineError as e:
+        slow_error = str(e)
+    assert fast_error == slow_error
+    assert (fast.position, fast.offset, fast.absolute) == (
+        slow.position,
+        slow.offset,
+        slow.absolute,
+    )

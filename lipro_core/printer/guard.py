@@ -11,6 +11,7 @@ Arcs (G2/G3) are checked at their end point.
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -26,6 +27,12 @@ NOZZLE = frozenset({"M104", "M109"})
 BED = frozenset({"M140", "M190"})
 #: Tolerance on the build volume, mm (rounding in printed coordinates).
 EPS = 1e-4
+
+_NUMBER = r"-?(?:\d+\.?\d*|\.\d+)"
+#: A block of plain moves once comments are gone: "G1 X1.5 Y2 E0.03 F1800" lines only.
+_PLAIN = re.compile(rf"(?:G[01](?: +[XYZEF]{_NUMBER})* *(?:\n|$))*")
+_COMMENT = re.compile(r";[^\n]*")
+_WORDS = {a: re.compile(rf"{a}({_NUMBER})") for a in (*AXES, "F")}
 
 
 @dataclass
@@ -60,9 +67,43 @@ class Limits:
         )
 
     def check_all(self, lines: Iterable[str], where: str = "") -> None:
-        """Check every line in order (the state advances as it goes)."""
-        for i, line in enumerate(lines, 1):
-            self.check(line, f"{where} line {i}" if where else "")
+        """Check every line in order (the state advances as it goes).
+
+        Runs of plain absolute G0/G1 moves (what a layer mostly is) are checked at once
+        with numpy; anything else, and any run where something is out of bounds, goes
+        line by line through ``check``, so the result and the message are the same.
+        """
+        lines = list(lines)
+        i = 0
+        while i < len(lines):
+            j = i
+            while j < len(lines) and lines[j].startswith(("G1 ", "G0 ")):
+                j += 1
+            if j - i > 1 and self.absolute and self._plain_moves(lines[i:j]):
+                i = j
+                continue
+            for k in range(i, max(j, i + 1)):
+                self.check(lines[k], f"{where} line {k + 1}" if where else "")
+            i = max(j, i + 1)
+
+    def _plain_moves(self, block: list[str]) -> bool:
+        """Check a run of absolute moves with numpy; False to have it checked line by line."""
+        body = _COMMENT.sub("", "\n".join(block))
+        if "*" in body or not _PLAIN.fullmatch(body):
+            return False
+        feed = np.array(_WORDS["F"].findall(body), dtype=float)
+        if len(feed) and (feed.min() <= 0 or (self.max_feed and feed.max() > self.max_feed + EPS)):
+            return False
+        last: dict[str, float] = {}
+        for i, axis in enumerate(AXES):
+            v = np.array(_WORDS[axis].findall(body), dtype=float) + self.offset[axis]
+            if not len(v):
+                continue
+            if v.min() < self.volume[0, i] - EPS or v.max() > self.volume[1, i] + EPS:
+                return False
+            last[axis] = float(v[-1])
+        self.position.update(last)
+        return True
 
     def check(self, line: str, where: str = "") -> None:
         """Raise MachineError if ``line`` would break a limit; otherwise update the state.
