@@ -45,8 +45,6 @@ class Case:
     says: tuple[str, ...]  # fragments the error line must contain ({X} placeholders)
     code: int = 2
     port: bool = True  # also run in-process with --port sim and check nothing was sent
-    bug: str = ""  # a known bug elsewhere: the subprocess check is xfail(strict)
-    port_bug: str = ""  # a known bug elsewhere: the --port sim check is xfail(strict)
 
 
 def P(name: str) -> str:
@@ -425,11 +423,6 @@ def results(world):
         return dict(pool.map(one, CASES))
 
 
-def _param(case: Case, bug: str):
-    marks = [pytest.mark.xfail(strict=True, reason=bug)] if bug else []
-    return pytest.param(case, id=case.id, marks=marks)
-
-
 def test_the_cli_corpus_is_big_enough():
     ids = [c.id for c in CASES]
     assert len(ids) == len(set(ids)) and len(ids) >= 30
@@ -442,7 +435,7 @@ def test_the_cli_corpus_is_big_enough():
     assert used == {p.stem for p in PROFILES.glob("*.toml")}
 
 
-@pytest.mark.parametrize("case", [_param(c, c.bug) for c in CASES])
+@pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
 def test_bad_input_through_the_lipro_command(case, results, world):
     _, names, _ = world
     status, out, err, _, cwd = results[case.id]
@@ -455,7 +448,7 @@ def test_bad_input_through_the_lipro_command(case, results, world):
     assert list(cwd.iterdir()) == [], "a failed job must leave no output file"
 
 
-@pytest.mark.parametrize("case", [_param(c, c.port_bug) for c in CASES if c.port])
+@pytest.mark.parametrize("case", [c for c in CASES if c.port], ids=[c.id for c in CASES if c.port])
 def test_bad_input_sends_nothing_to_a_printer(case, world, capsys):
     _, names, _ = world
     marlin._last.clear()

@@ -298,8 +298,8 @@ def test_shells_and_infill_are_simple_inside_and_never_cross(
     scans = []
     for p in lines:
         assert p.ndim == 2 and len(p) >= 2 and len(p) % 2 == 0 and np.isfinite(p).all()
-        # p[0]-p[1], p[2]-p[3], ... are scan lines; the connectors between them are the
-        # known gap of test_infill_connectors_stay_inside_a_notch
+        # p[0]-p[1], p[2]-p[3], ... are scan lines; the connectors between them are
+        # checked by test_infill_connectors_stay_inside_a_notch
         scans += [(p[i], p[i + 1]) for i in range(0, len(p), 2)]
     if scans:
         scan = shapely.MultiLineString(scans)
