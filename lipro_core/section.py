@@ -44,6 +44,9 @@ MAX_COORD = 1e9
 EPS = 1e-9
 #: Polygons smaller than this (mm²) left over by a repair are dropped.
 _SPECK = 1e-9
+#: A component's cut is simplified this tightly (mm) before the Booleans: runs of
+#: mesh vertices on one straight line (split edges) collapse; nothing visible moves.
+SIMPLIFY = 1e-4
 
 _CLIP_TYPE = {
     UNION: pyclipper.CT_UNION,
@@ -505,13 +508,38 @@ def combine(cuts: Iterable[tuple[list[np.ndarray], int]], z: float, index: int =
     raise AssertionError("unreachable: the last run returns")
 
 
+def simplify_rings(rings: Sequence[np.ndarray], tolerance: float = SIMPLIFY) -> list[np.ndarray]:
+    """Douglas-Peucker of every ring at once (GEOS); rings that collapse are dropped.
+
+    Each point moves at most ``tolerance``; a ring's orientation and first point stay.
+    """
+    simple, kept = _simplified(rings, tolerance)
+    return [r for r, k in zip(simple, kept, strict=True) if k]
+
+
+def _simplified(rings: Sequence[np.ndarray], tolerance: float) -> tuple[list[np.ndarray], list]:
+    """(every ring simplified, whether it kept 3 or more points), in one GEOS call."""
+    import shapely
+
+    if not len(rings):
+        return [], []
+    counts = [len(r) for r in rings]
+    which = np.repeat(np.arange(len(rings)), counts)
+    loops = shapely.linearrings(np.concatenate(rings)[:, :2], indices=which)
+    simple = shapely.simplify(loops, tolerance, preserve_topology=False)
+    n = shapely.get_num_coordinates(simple)
+    xy = shapely.get_coordinates(simple)
+    return [xy[a : b - 1] for a, b in _spans(n)], (n >= 4).tolist()  # closing point off
+
+
 def _component_paths(cuts: Iterable[tuple[list[np.ndarray], int]]) -> list[tuple[list, int]]:
-    """Each component's rings as Clipper paths, all converted in one pass."""
+    """Each component's rings, simplified, as Clipper paths, all converted in one pass."""
     cuts = [(list(rings), op) for rings, op in cuts]
-    flat = _paths([r for rings, _ in cuts for r in rings])
+    simple, kept = _simplified([r for rings, _ in cuts for r in rings], SIMPLIFY)
+    flat = iter(_paths([r for r, k in zip(simple, kept, strict=True) if k]))
     out, at = [], 0
     for rings, op in cuts:
-        out.append((flat[at : at + len(rings)], op))
+        out.append(([next(flat) for k in kept[at : at + len(rings)] if k], op))
         at += len(rings)
     return out
 

@@ -134,7 +134,7 @@ def test_closing_early_from_a_thread_leaves_no_processes(fff, small_chunks):
     t.join(60)
     assert not t.is_alive()
     assert seen["first"] == list(range(7))
-    assert seen["running"] == 2
+    assert seen["running"] == 1  # workers=2: this process and one spawned
     assert seen["after"] == set()
 
 
@@ -165,3 +165,42 @@ def test_the_gcode_header_does_not_record_workers(fff):
     assert fff.resume_prologue(model, one, 3) == fff.resume_prologue(model, two, 3)
     assert not any("workers" in line for line in fff.prologue(model, two))
     assert ";  perimeters = 3" in fff.prologue(model, two)  # generic-marlin
+
+
+class LazyPool:
+    """A pool whose tasks are never done until their result is asked for (in this process)."""
+
+    def __init__(self, n, model, settings):
+        from lipro_fff.technology import _slicer
+
+        self.slicer, self.settings, self.submitted = _slicer(model, settings), settings, []
+
+    def submit(self, fn, part):
+        self.submitted.append(part)
+        return LazyFuture(lambda: list(planner.layer_works(self.slicer, self.settings, part)))
+
+    def shutdown(self, wait, cancel_futures):
+        pass
+
+
+class LazyFuture:
+    def __init__(self, compute):
+        self.compute = compute
+
+    def done(self):
+        return False
+
+    def result(self):
+        return self.compute()
+
+
+def test_this_process_plans_tasks_while_the_pool_is_busy(fff, small_chunks, monkeypatch):
+    pools = []
+    monkeypatch.setattr(planner, "_start_pool", lambda *a: pools.append(LazyPool(*a)) or pools[-1])
+    base = ["perimeters=2", "top_layers=3", "bottom_layers=2"]
+    serial = list(fff.plan(stepped_wall(), profiles.resolve(fff, overrides=[*base, "workers=1"])))
+    two = profiles.resolve(fff, overrides=[*base, "workers=2"])
+    assert_same(serial, list(fff.plan(stepped_wall(), two)))
+    # 30 layers in tasks of 5: task 0 here; the pool gets 1 and 2 (AHEAD = 2 per worker);
+    # waiting for 1, this process plans 3 and 4 itself; then the pool gets 5
+    assert [(r.start, r.stop) for r in pools[0].submitted] == [(5, 10), (10, 15), (25, 30)]

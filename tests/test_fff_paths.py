@@ -96,3 +96,21 @@ def test_no_infill_at_zero_density_region_and_empty_region():
 def test_region_scale_round_trip():
     r = to_region([square(0.123456, 1, 2)])
     assert to_mm(r[0]).min(axis=0) == pytest.approx([0.123456, 1], abs=1 / SCALE)
+
+
+@pytest.mark.parametrize("n", [300, 4000, 20000])
+def test_a_finely_faceted_circle_keeps_its_shape(n):
+    # Clipper's CleanPolygons (used before) turned a 10,000-gon into a square: it drops
+    # vertices one after another, each within the distance of its current neighbours' line.
+    # Douglas-Peucker bounds every point's move by the resolution.
+    t = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    region = to_region([20 * np.c_[np.cos(t), np.sin(t)]], resolution=0.0125)
+    ring = to_mm(region[0])
+    assert np.hypot(*ring.T) == pytest.approx(20, abs=1e-5)  # vertices stay on the circle
+    mid = (ring + np.roll(ring, -1, axis=0)) / 2
+    assert np.hypot(*mid.T).min() > 20 - 0.0125 - 1e-5  # chords stray at most 12.5 µm
+    assert 100 <= len(ring) <= min(n, 130)  # 2π / acos(1 - 0.0125 / 20) = 126 chords suffice
+    loops, _ = perimeters(region, 2, W, SP)
+    outer = loops[0][0]
+    assert np.hypot(*outer.T).max() < 20 - W / 2 + 1e-5
+    assert np.hypot(*outer.T).min() > 20 - W / 2 - 0.0125 - 1e-4

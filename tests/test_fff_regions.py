@@ -71,7 +71,7 @@ def test_zone_infill_uses_the_zone_density_and_angle(settings):
 def test_zones_are_each_components_own_cut(settings):
     left = Component(box(100, 100, 0, 120, 120, 10), 1, {"infill_density": 0})
     right = Component(box(120, 100, 0, 140, 120, 5), 1, {"infill_density": 100})
-    zs = ZonedSlicer(Slicer(Model((left, right)), 0.2, 0.2), Model((left, right)))
+    zs = ZonedSlicer(Slicer(Model((left, right)), 0.2, 0.2), Model((left, right)), 0.0125)
     assert len(zs) == 50 and zs.top(3) == pytest.approx(0.8)
     low = zs.zones(10)
     assert [(round(area(r), 6), own) for r, own in low] == [

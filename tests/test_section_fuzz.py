@@ -45,6 +45,7 @@ def test_random_boxes_match_shapely_booleans(items, z):
     for (x0, y0, z0, x1, y1, z1), op in items:  # the plane z cuts a box iff z0 < z <= z1
         r = sbox(x0, y0, x1, y1) if z0 < z <= z1 else shapely.Polygon()
         ref = {1: ref.union, -1: ref.difference, 2: ref.intersection}[op](r)
+        ref = ref.buffer(0)  # boxes that only touch meet in a line: keep the polygonal part
     assert abs(sec.area - ref.area) < 1e-9
 
 

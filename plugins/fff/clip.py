@@ -7,13 +7,18 @@ outer rings counter-clockwise, holes clockwise), as pyclipper returns them.
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
+from itertools import chain
 
 import numpy as np
 import pyclipper
 
+from lipro_core.section import simplify_rings
+
 SCALE = 100_000.0  # clipper units per mm (10 nm resolution)
 MITER_LIMIT = 3.0
-CLEAN = 10e-3 * SCALE  # drop vertices within 10 µm of their neighbours' line (slice resolution)
+#: default largest distance (mm) a simplified outline strays from the section's
+#: (Douglas-Peucker; PrusaSlicer's gcode_resolution); the ``resolution`` setting
+RESOLUTION = 0.0125
 
 Region = list  # list of integer rings
 
@@ -24,17 +29,46 @@ _OPS = {
 }
 
 
-def to_region(rings: Iterable[np.ndarray]) -> Region:
-    """Scale float rings (mm) to a normalised integer region (non-zero union, cleaned)."""
-    # lists, not arrays: pyclipper reads Python lists several times faster
-    ints = [np.rint(np.asarray(r, dtype=np.float64) * SCALE).astype(np.int64) for r in rings]
-    ints = [r.tolist() for r in ints if len(r) >= 3]
+def to_ints(rings: Sequence[np.ndarray]) -> Region:
+    """Float rings (mm) as integer rings, one rounding pass; fewer than 3 points dropped.
+
+    Lists, not arrays: pyclipper reads Python lists several times faster.
+    """
+    rings = [r for r in rings if len(r) >= 3]
+    if not rings:
+        return []
+    flat = np.rint(np.concatenate(rings) * SCALE).astype(np.int64).tolist()
+    return [flat[a:b] for a, b in _spans([len(r) for r in rings])]
+
+
+def simplified(rings: Sequence[np.ndarray], resolution: float = RESOLUTION) -> Region:
+    """Rings that already form a normalised region (a Section's: disjoint, oriented),
+    simplified within ``resolution`` mm and scaled; no union."""
+    return to_ints(simplify_rings(rings, resolution))
+
+
+def to_region(rings: Iterable[np.ndarray], resolution: float = RESOLUTION) -> Region:
+    """Any float rings (mm) as a normalised region: simplified, then a non-zero union."""
+    ints = simplified([np.asarray(r, dtype=np.float64) for r in rings], resolution)
     if not ints:
         return []
     pc = pyclipper.Pyclipper()
     pc.AddPaths(ints, pyclipper.PT_SUBJECT, True)
-    out = pc.Execute(pyclipper.CT_UNION, pyclipper.PFT_NONZERO, pyclipper.PFT_NONZERO)
-    return [r for r in pyclipper.CleanPolygons(out, CLEAN) if len(r) >= 3]
+    return pc.Execute(pyclipper.CT_UNION, pyclipper.PFT_NONZERO, pyclipper.PFT_NONZERO)
+
+
+def rings_mm(region: Region) -> list[np.ndarray]:
+    """Every ring of a region as an (n, 2) float array in mm, in one conversion."""
+    lens = [len(r) for r in region]
+    flat = np.fromiter(chain.from_iterable(chain.from_iterable(region)), np.int64, 2 * sum(lens))
+    pts = flat.reshape(-1, 2) / SCALE
+    return [pts[a:b] for a, b in _spans(lens)]
+
+
+def _spans(lengths: list[int]) -> list[tuple[int, int]]:
+    """(start, stop) of consecutive pieces with these lengths."""
+    ends = np.cumsum(lengths, dtype=np.int64).tolist()
+    return list(zip([0, *ends[:-1]], ends, strict=True)) if ends else []
 
 
 def to_mm(ring: Sequence) -> np.ndarray:

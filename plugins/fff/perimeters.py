@@ -30,9 +30,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pyclipper
-from lipro_fff.clip import SCALE, Region, boolean, offset, ring_arrays, to_mm
+from lipro_fff.clip import SCALE, Region, boolean, offset, ring_arrays, rings_mm, simplified
 
-MICRON = 1e-3 * SCALE  # clipper units
+MICRON = 1e-3  # mm
 
 
 def loop_depth(index: int, width: float, spacing: float) -> float:
@@ -79,9 +79,9 @@ def _area(region: Region) -> float:
 
 def _keep(region: Region, min_width: float) -> tuple[Region, list[np.ndarray], bool]:
     """(rings kept, the same in mm, whether any was dropped): drops outer slivers."""
-    rings = [to_mm(r) for r in region]
-    if not rings:
+    if not region:
         return [], [], False
+    rings = rings_mm(region)
     area, length, _ = ring_measures(rings)
     keep = ((area < 0) | (2 * area >= min_width * length)).tolist()  # holes always
     kept = [r for r, k in zip(region, keep, strict=True) if k]
@@ -115,7 +115,7 @@ def shells(
     levels: list[Region] = []  # loop i's rings in clipper units
     flags: set[int] = set()  # i: fill the gap between loops i and i+1 (-1: thin walls)
     x = offset(region, -width / 2)
-    if thin and _event([to_mm(q) for q in region], width / 2, x, tol):
+    if thin and _event(rings_mm(region), width / 2, x, tol):
         flags.add(-1)
     for i in range(count):
         kept, rings, dropped = _keep(x, spacing / 2)
@@ -129,9 +129,9 @@ def shells(
             before = _area(kept)
             # a mitred dilation can push a sharp corner past an edge that vanished in the
             # erosion: clip the opening to the loop it came from (w/2 + i·s inside, exactly)
-            # (cleaned at 1 µm: the mitres of a fine curve cross the loop every few nm)
+            # (simplified at 1 µm: the mitres of a fine curve cross the loop every few nm)
             opened = boolean(offset(offset(kept, -r), r), kept, "intersection")
-            opened = [q for q in pyclipper.CleanPolygons(opened, MICRON) if len(q) >= 3]
+            opened = simplified(rings_mm(opened), MICRON)
             kept, rings, dropped = _keep(opened, spacing / 2)
             flags.add(i)
             if before - _area(kept) > tol:  # the opening cut something off

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import multiprocessing
 import os
-from collections import deque
 from collections.abc import Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
@@ -19,7 +18,7 @@ from typing import Any
 import numpy as np
 import shapely
 from lipro_fff import flow
-from lipro_fff.clip import Region, intersect_all, islands, to_mm, to_region
+from lipro_fff.clip import RESOLUTION, Region, intersect_all, islands, simplified, to_mm
 from lipro_fff.gapfill import centre_lines
 from lipro_fff.gcode import Head, check_inside, write_layer
 from lipro_fff.infill import Zone, region_lines
@@ -39,7 +38,7 @@ MIN_GAP = 0.2
 MIN_THIN = 0.5
 
 #: layers per task sent to a worker process (each task also slices the skins' margin)
-CHUNK = 24
+CHUNK = 40
 #: tasks in flight per worker (bounds the layers held in memory)
 AHEAD = 2
 
@@ -47,9 +46,9 @@ AHEAD = 2
 Line = tuple[str, np.ndarray, float, bool]
 
 
-def section_region(section: Section) -> Region:
-    """A Section's ExPolygons as one normalised clipper region."""
-    return to_region([ring for ex in section.expolygons for ring in (ex.contour, *ex.holes)])
+def section_region(section: Section, resolution: float = RESOLUTION) -> Region:
+    """A Section's ExPolygons as one normalised clipper region, simplified within ``resolution``."""
+    return simplified(section.rings(), resolution)
 
 
 def part_geometry(region: Region) -> list[shapely.Polygon]:
@@ -312,7 +311,7 @@ def layer_works(
             section = slicer.section(k)
             if process:
                 section = _process(section, technology, settings)
-            cache[k] = (section, section_region(section))
+            cache[k] = (section, section_region(section, settings["resolution"]))
         return cache[k][1]
 
     window, last = Window(), None  # the sections of layers k - bottom .. k + top
@@ -410,6 +409,12 @@ def _worker_chunk(todo: range) -> list[tuple[int, Section, LayerWork]]:
     return list(layer_works(_WORKER["slicer"], _WORKER["settings"], todo, process=False))
 
 
+def _start_pool(n: int, model: Any, settings: Settings) -> ProcessPoolExecutor:
+    """``n`` spawned worker processes, each with its own slicer of ``model``."""
+    ctx = multiprocessing.get_context("spawn")
+    return ProcessPoolExecutor(n, ctx, _worker_init, (model, settings))
+
+
 def _stop(pool: ProcessPoolExecutor) -> None:
     """Drop the queued tasks and end the workers now (a running chunk is not waited for)."""
     procs = list((getattr(pool, "_processes", None) or {}).values())  # private; may go
@@ -423,46 +428,59 @@ def _stop(pool: ProcessPoolExecutor) -> None:
 def parallel_works(
     model: Any, slicer: Any, settings: Settings, todo: range, workers: int, chunk: int = 0
 ) -> Iterator[tuple[int, Section, LayerWork]]:
-    """``layer_works`` computed by ``workers`` spawned processes, ``chunk`` layers a task.
+    """``layer_works`` computed by ``workers`` processes: this one and ``workers - 1`` spawned.
 
-    The first chunk is planned in-process and the pool starts after its first
-    layer (so that comes as fast as in-process); at most ``AHEAD`` tasks per
-    worker are in flight. Closing the generator cancels the queued tasks and
-    terminates the workers.
+    The layers go in tasks of ``chunk``. This process plans the first task itself
+    (the first layer comes as fast as in-process) and starts the pool after its
+    first layer; the pool takes the following tasks in order, at most ``AHEAD``
+    per worker in flight. Whenever the task needed next is still running in the
+    pool, this process plans the next unclaimed task itself instead of waiting
+    (it also orders and writes every layer, so it takes fewer). Closing the
+    generator cancels the queued tasks and terminates the workers.
     """
     chunk = chunk or CHUNK
     chunks = [todo[i : i + chunk] for i in range(0, len(todo), chunk)]
-    if len(chunks) < 3:
+    if workers < 2 or len(chunks) < 3:
         yield from layer_works(slicer, settings, todo, process=False)
         return
     pool = None
-    pending: deque = deque()
-    following = iter(chunks[1:])
+    running: dict[int, Any] = {}  # task index -> future
+    done: dict[int, list] = {}  # tasks this process planned ahead
+    claimed = 1  # tasks below this are in the pool, done here, or yielded
+
+    def here(j: int) -> list:
+        return list(layer_works(slicer, settings, chunks[j], process=False))
 
     def submit() -> None:
-        while len(pending) < AHEAD * workers:
-            part = next(following, None)
-            if part is None:
-                return
-            pending.append(pool.submit(_worker_chunk, part))
+        nonlocal claimed
+        while len(running) < AHEAD * (workers - 1) and claimed < len(chunks):
+            running[claimed] = pool.submit(_worker_chunk, chunks[claimed])
+            claimed += 1
 
     try:
         for item in layer_works(slicer, settings, chunks[0], process=False):
             yield item
-            if pool is None:  # after the first layer: the pool starts while chunk 0 goes on
-                ctx = multiprocessing.get_context("spawn")
-                pool = ProcessPoolExecutor(workers, ctx, _worker_init, (model, settings))
+            if pool is None:  # after the first layer: the pool starts while task 0 goes on
+                pool = _start_pool(workers - 1, model, settings)
                 submit()
-        while pending:
-            try:
-                done = pending.popleft().result()
-            except BrokenProcessPool as exc:
-                raise LiproError(
-                    f"fff: a worker process died ({exc}); a script that plans must guard its "
-                    "code with `if __name__ == '__main__':`, or set workers=1"
-                ) from exc
+        for j in range(1, len(chunks)):
+            if j in running:
+                future = running.pop(j)
+                while not future.done() and claimed < len(chunks) and len(done) < AHEAD:
+                    claimed += 1
+                    done[claimed - 1] = here(claimed - 1)
+                try:
+                    result = future.result()
+                except BrokenProcessPool as exc:
+                    raise LiproError(
+                        f"fff: a worker process died ({exc}); a script that plans must guard "
+                        "its code with `if __name__ == '__main__':`, or set workers=1"
+                    ) from exc
+            else:
+                result = done.pop(j) if j in done else here(j)
+                claimed = max(claimed, j + 1)
             submit()
-            yield from done
+            yield from result
     finally:
         if pool is not None:
             _stop(pool)

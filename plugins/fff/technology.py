@@ -38,7 +38,8 @@ def check_components(model: Model) -> None:
 class ComponentCut:
     """One component's own cross-section at any height, as a clipper region."""
 
-    def __init__(self, mesh: Any):
+    def __init__(self, mesh: Any, resolution: float):
+        self.resolution = resolution
         self.vertices = np.asarray(mesh.vertices, dtype=np.float64)
         faces = np.asarray(mesh.faces, dtype=np.int64).reshape(-1, 3)
         tz = self.vertices[:, 2][faces]
@@ -51,7 +52,7 @@ class ComponentCut:
 
         hit = (self.zmin < z - EPS) & (self.zmax >= z - EPS)
         rings, _ = cut(self.vertices, self.faces[hit], z) if hit.any() else ([], 0)
-        return to_region(rings)
+        return to_region(rings, self.resolution)
 
 
 class ZonedSlicer:
@@ -62,10 +63,12 @@ class ZonedSlicer:
     fill regions and lets the later component win where zones overlap.
     """
 
-    def __init__(self, slicer: Any, model: Model):
+    def __init__(self, slicer: Any, model: Model, resolution: float):
         self.slicer = slicer
         self._cuts = [
-            (ComponentCut(c.mesh), dict(c.settings)) for c in model.components if c.settings
+            (ComponentCut(c.mesh, resolution), dict(c.settings))
+            for c in model.components
+            if c.settings
         ]
 
     def __len__(self) -> int:
@@ -85,7 +88,7 @@ def _slicer(model: Model, settings: Settings):
     slicer = Slicer(model, settings["layer_height"], settings["first_layer_height"])
     if any(c.settings for c in model.components):
         check_components(model)
-        return ZonedSlicer(slicer, model)
+        return ZonedSlicer(slicer, model, settings["resolution"])
     return slicer
 
 
