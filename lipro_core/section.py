@@ -476,7 +476,9 @@ def combine(cuts: Iterable[tuple[list[np.ndarray], int]], z: float, index: int =
     NZ(norm A + norm B + ...) = NZ(A) ∪ NZ(B) ∪ ..., which is the union run,
     and (Q - A) - B = Q - (A ∪ B) for a difference run. Components are only
     normalised when two or more share an operand (a lone operand is read
-    non-zero by Clipper itself); Clipper's own output is normalised already.
+    non-zero by Clipper itself); Clipper's own output is normalised already,
+    and so is a component cut to one simple counter-clockwise ring (w is 1
+    inside it, 0 outside), the common case, which one GEOS call finds for all.
     A raw self-overlapping or inside-out component therefore never has its
     winding numbers added to another's (tests/test_section_batching.py).
     """
@@ -490,15 +492,15 @@ def combine(cuts: Iterable[tuple[list[np.ndarray], int]], z: float, index: int =
         j = i + 1
         while j < n and steps[j][1] == op:
             j += 1
-        run = [paths for paths, _ in steps[i:j]]
+        run = [(paths, normal) for paths, _, normal in steps[i:j]]
         last = j == n
         if op == UNION:
-            subject.extend((paths, False) for paths in run)
+            subject.extend(run)
             if last:
                 return _last(_merged(subject), [], UNION, z, index)
         else:
             q = _merged(subject)
-            clips = [_merged([(paths, False) for paths in run])] if op == DIFFERENCE else run
+            clips = [_merged(run)] if op == DIFFERENCE else [paths for paths, _ in run]
             for paths in clips[:-1]:  # intersections one by one: Q ∩ A ∩ B has no one-call form
                 q = _clip(q, paths, op)
             if last:
@@ -517,29 +519,38 @@ def simplify_rings(rings: Sequence[np.ndarray], tolerance: float = SIMPLIFY) -> 
     return [r for r, k in zip(simple, kept, strict=True) if k]
 
 
-def _simplified(rings: Sequence[np.ndarray], tolerance: float) -> tuple[list[np.ndarray], list]:
-    """(every ring simplified, whether it kept 3 or more points), in one GEOS call."""
+def _simplified(rings: Sequence[np.ndarray], tolerance: float, check: bool = False) -> tuple:
+    """(every ring simplified, whether it kept 3 or more points), in one GEOS call;
+    with ``check`` also whether each is simple and counter-clockwise."""
     import shapely
 
     if not len(rings):
-        return [], []
+        return ([], [], []) if check else ([], [])
     counts = [len(r) for r in rings]
     which = np.repeat(np.arange(len(rings)), counts)
     loops = shapely.linearrings(np.concatenate(rings)[:, :2], indices=which)
     simple = shapely.simplify(loops, tolerance, preserve_topology=False)
     n = shapely.get_num_coordinates(simple)
     xy = shapely.get_coordinates(simple)
-    return [xy[a : b - 1] for a, b in _spans(n)], (n >= 4).tolist()  # closing point off
+    out = [xy[a : b - 1] for a, b in _spans(n)], (n >= 4).tolist()  # closing point off
+    if check:
+        plain = shapely.is_simple(simple) & shapely.is_ccw(simple)
+        return (*out, plain.tolist())
+    return out
 
 
-def _component_paths(cuts: Iterable[tuple[list[np.ndarray], int]]) -> list[tuple[list, int]]:
-    """Each component's rings, simplified, as Clipper paths, all converted in one pass."""
+def _component_paths(
+    cuts: Iterable[tuple[list[np.ndarray], int]],
+) -> list[tuple[list, int, bool]]:
+    """(Clipper paths, op, normalised) of each component: its rings simplified and
+    converted in one pass for all; normalised if they are one simple CCW ring."""
     cuts = [(list(rings), op) for rings, op in cuts]
-    simple, kept = _simplified([r for rings, _ in cuts for r in rings], SIMPLIFY)
+    simple, kept, plain = _simplified([r for rings, _ in cuts for r in rings], SIMPLIFY, True)
     flat = iter(_paths([r for r, k in zip(simple, kept, strict=True) if k]))
     out, at = [], 0
     for rings, op in cuts:
-        out.append(([next(flat) for k in kept[at : at + len(rings)] if k], op))
+        mine = [at + i for i in range(len(rings)) if kept[at + i]]
+        out.append(([next(flat) for _ in mine], op, len(mine) == 1 and plain[mine[0]]))
         at += len(rings)
     return out
 

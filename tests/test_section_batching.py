@@ -166,3 +166,21 @@ def test_corner_touching_parts_take_the_strictly_simple_path():
     assert shapely.is_valid(got.to_shapely())
     assert _repeats_vertex(got)  # two valid pieces sharing the corner point
     assert len(got.expolygons) == 2
+
+
+def test_only_components_that_may_wind_otherwise_than_once_are_normalised(monkeypatch):
+    import lipro_core.section as section
+
+    seen = []
+    real = section._normalised
+    monkeypatch.setattr(section, "_normalised", lambda p: seen.append(len(p)) or real(p))
+    plain = [([square(i, 0, i + 2, 2)], UNION) for i in range(5)]  # one simple CCW ring each
+    check(plain)
+    assert seen == []
+    odd = [
+        ([square(0, 0, 2, 2, ccw=False)], UNION),  # inside out
+        ([bowtie(5, 5, 1)], UNION),  # self-crossing
+        ([square(0, 0, 4, 4), square(1, 1, 3, 3, ccw=False)], UNION),  # a ring with a hole
+    ]
+    check(plain + odd)
+    assert seen == [1, 1, 2]

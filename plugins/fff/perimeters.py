@@ -64,11 +64,15 @@ def ring_measures(rings: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.n
     return area, length, np.add.reduceat(np.tan(turn / 2), start)
 
 
-def _event(rings: list[np.ndarray], t: float, shrunk: Region, tol: float) -> bool:
-    """Whether shrinking ``rings`` (mm) by ``t`` (giving ``shrunk``) changed their topology."""
+Measures = tuple[np.ndarray, np.ndarray, np.ndarray]
+
+
+def _event(measures: Measures, t: float, shrunk: Region, tol: float) -> bool:
+    """Whether shrinking rings with these ``ring_measures`` by ``t`` (giving ``shrunk``)
+    changed their topology."""
     if not shrunk:
         return True
-    area, length, tans = ring_measures(rings)
+    area, length, tans = measures
     predicted = float(area.sum() - length.sum() * t + tans.sum() * t * t)
     return abs(_area(shrunk) - predicted) > tol
 
@@ -77,15 +81,18 @@ def _area(region: Region) -> float:
     return sum(pyclipper.Area(q) for q in region) / SCALE**2
 
 
-def _keep(region: Region, min_width: float) -> tuple[Region, list[np.ndarray], bool]:
-    """(rings kept, the same in mm, whether any was dropped): drops outer slivers."""
+def _keep(region: Region, min_width: float) -> tuple[Region, list[np.ndarray], bool, Measures]:
+    """(rings kept, the same in mm, whether any was dropped, their ``ring_measures``):
+    drops outer slivers."""
     if not region:
-        return [], [], False
+        return [], [], False, (np.zeros(0),) * 3
     rings = rings_mm(region)
-    area, length, _ = ring_measures(rings)
-    keep = ((area < 0) | (2 * area >= min_width * length)).tolist()  # holes always
-    kept = [r for r, k in zip(region, keep, strict=True) if k]
-    return kept, [r for r, k in zip(rings, keep, strict=True) if k], not all(keep)
+    area, length, tans = ring_measures(rings)
+    keep = (area < 0) | (2 * area >= min_width * length)  # holes always
+    flags = keep.tolist()
+    kept = [r for r, k in zip(region, flags, strict=True) if k]
+    mm = [r for r, k in zip(rings, flags, strict=True) if k]
+    return kept, mm, not all(flags), (area[keep], length[keep], tans[keep])
 
 
 def shells(
@@ -115,24 +122,24 @@ def shells(
     levels: list[Region] = []  # loop i's rings in clipper units
     flags: set[int] = set()  # i: fill the gap between loops i and i+1 (-1: thin walls)
     x = offset(region, -width / 2)
-    if thin and _event(rings_mm(region), width / 2, x, tol):
+    if thin and _event(ring_measures(rings_mm(region)), width / 2, x, tol):
         flags.add(-1)
     for i in range(count):
-        kept, rings, dropped = _keep(x, spacing / 2)
+        kept, rings, dropped, measures = _keep(x, spacing / 2)
         if not rings:
             flags.add(i - 1)
             break
         last = i + 1 == count
         step = spacing - reach if last else spacing
         nxt = offset(kept, -step)  # the next loop, or the fill region, before opening
-        if _event(rings, step, nxt, tol):  # a part vanished or split: open this loop
+        if _event(measures, step, nxt, tol):  # a part vanished or split: open this loop
             before = _area(kept)
             # a mitred dilation can push a sharp corner past an edge that vanished in the
             # erosion: clip the opening to the loop it came from (w/2 + i·s inside, exactly)
             # (simplified at 1 µm: the mitres of a fine curve cross the loop every few nm)
             opened = boolean(offset(offset(kept, -r), r), kept, "intersection")
             opened = simplified(rings_mm(opened), MICRON)
-            kept, rings, dropped = _keep(opened, spacing / 2)
+            kept, rings, dropped, _ = _keep(opened, spacing / 2)
             flags.add(i)
             if before - _area(kept) > tol:  # the opening cut something off
                 flags.add(i - 1)
