@@ -4,7 +4,8 @@ Each peer gets the same STL at LIPRO's ``ultimaker2go`` settings (paper Table 2:
 0.2 mm first layer, 0.45 mm lines from a 0.4 mm nozzle, 5 perimeters, 30 % rectilinear infill,
 6 top and 4 bottom layers, 2.85 mm filament, a 120 x 120 x 115 mm bed), and PrusaSlicer's SLA
 export the SL1's display at 0.05 mm layers without supports or pad.  ``measure()`` runs any
-command as a child process and reads its wall time and peak RSS (``wait4`` rusage).
+command as a child process and reads its wall time, peak RSS (``wait4`` rusage: the largest
+single process) and the peak sum of PSS and of RSS over its whole process tree (sampled).
 Install the peers with ``bench/install_peers.sh``.
 """
 
@@ -14,6 +15,7 @@ import os
 import re
 import shutil
 import subprocess
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -49,7 +51,8 @@ class Peer:
 
 @dataclass
 class Measured:
-    """One child process: wall and CPU time (s), peak RSS of it and its descendants (MiB)."""
+    """One child process: wall and CPU time (s), peak RSS of it or its largest descendant,
+    and the peak sums of PSS and RSS over it and all its descendants (MiB)."""
 
     wall: float
     cpu: float
@@ -57,6 +60,59 @@ class Measured:
     rc: int
     stdout: str
     stderr: str
+    tree_pss_mb: float = 0.0
+    tree_rss_mb: float = 0.0
+
+
+def _tree(root: int) -> list[int]:
+    """``root`` and its live descendants (from /proc)."""
+    parent = {}
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                stat = Path(f"/proc/{entry}/stat").read_text()
+            except OSError:
+                continue
+            parent[int(entry)] = int(stat.rsplit(")", 1)[1].split()[1])
+    out, todo = [], [root]
+    while todo:
+        pid = todo.pop()
+        out.append(pid)
+        todo += [c for c, p in parent.items() if p == pid]
+    return out
+
+
+def _pss_rss_kb(pid: int) -> tuple[int, int]:
+    pss = rss = 0
+    try:
+        for line in Path(f"/proc/{pid}/smaps_rollup").read_text().splitlines():
+            if line.startswith("Pss:"):
+                pss = int(line.split()[1])
+            elif line.startswith("Rss:"):
+                rss = int(line.split()[1])
+    except OSError:
+        pass
+    return pss, rss
+
+
+class TreeMemory(threading.Thread):
+    """Samples the summed PSS and RSS of a process tree every ``period`` s; keeps the peaks.
+
+    PSS splits each shared page between the processes that map it, so the PSS sum is the
+    tree's physical memory; the RSS sum counts shared libraries once per process.
+    """
+
+    def __init__(self, pid: int, period: float = 0.02):
+        super().__init__(daemon=True)
+        self.pid, self.period = pid, period
+        self.pss_mb = self.rss_mb = 0.0
+        self.done = threading.Event()
+
+    def run(self) -> None:
+        while not self.done.is_set():
+            pss, rss = map(sum, zip(*(_pss_rss_kb(p) for p in _tree(self.pid)), strict=True))
+            self.pss_mb, self.rss_mb = max(self.pss_mb, pss / 1024), max(self.rss_mb, rss / 1024)
+            self.done.wait(self.period)
 
 
 def measure(cmd: list[str], env: dict | None = None, cwd: str | None = None) -> Measured:
@@ -66,14 +122,19 @@ def measure(cmd: list[str], env: dict | None = None, cwd: str | None = None) -> 
     with open(out_path, "wb") as out, open(err_path, "wb") as err:
         t0 = time.perf_counter()
         proc = subprocess.Popen(cmd, stdout=out, stderr=err, env=env, cwd=cwd)
+        tree = TreeMemory(proc.pid)
+        tree.start()
         _, status, usage = os.wait4(proc.pid, 0)
         wall = time.perf_counter() - t0
+        tree.done.set()
+        tree.join()
     proc.returncode = os.waitstatus_to_exitcode(status)
     text = out_path.read_text(errors="replace"), err_path.read_text(errors="replace")
     out_path.unlink()
     err_path.unlink()
     cpu = usage.ru_utime + usage.ru_stime
-    return Measured(wall, cpu, usage.ru_maxrss / 1024.0, proc.returncode, *text)
+    rss = usage.ru_maxrss / 1024.0
+    return Measured(wall, cpu, rss, proc.returncode, *text, tree.pss_mb, max(tree.rss_mb, rss))
 
 
 def _cura_resources() -> Path | None:

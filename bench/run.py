@@ -385,6 +385,7 @@ class Bench:
         run = json.loads(m.stdout.strip().splitlines()[-1])
         run["wall_s"], run["cpu_s"] = m.wall, m.cpu
         run["rss_mb"] = max(m.rss_mb, run.get("vmhwm_mb", 0.0))
+        run["tree_pss_mb"], run["tree_rss_mb"] = m.tree_pss_mb, m.tree_rss_mb
         self._store(key, "lipro", run, None)
 
     def peer(self, key: str, cmd: list[str], out: Path, env: dict | None = None) -> None:
@@ -394,7 +395,8 @@ class Bench:
             text = (m.stderr + m.stdout).strip().splitlines()
             self._store(key, "peer", None, f"exit {m.rc}: {text[-1] if text else ''}")
             return
-        run = {"wall_s": m.wall, "cpu_s": m.cpu, "rss_mb": m.rss_mb, "bytes": out.stat().st_size}
+        run = {"wall_s": m.wall, "cpu_s": m.cpu, "rss_mb": m.rss_mb, "bytes": out.stat().st_size,
+               "tree_pss_mb": m.tree_pss_mb, "tree_rss_mb": m.tree_rss_mb}  # fmt: skip
         if out.suffix == ".gcode":
             run["layers"] = peers.gcode_layers(out)
         elif out.suffix == ".sl1":
