@@ -134,7 +134,7 @@ def test_plan_carries_its_section():
     assert section.area == pytest.approx(400.0)
 
 
-def test_strip_tips_are_the_farthest_hull_vertices_in_any_batch(monkeypatch):
+def test_strip_tips_are_the_farthest_hull_vertices():
     from lipro_fff import gapfill
 
     rng = np.random.default_rng(3)
@@ -149,6 +149,55 @@ def test_strip_tips_are_the_farthest_hull_vertices_in_any_batch(monkeypatch):
         return sorted((ia, ib))
 
     expected = [plain(r, h) for r, h in zip(rings, hulls, strict=True)]
-    assert gapfill._tips(rings, hulls).tolist() == expected
-    monkeypatch.setattr(gapfill, "_BATCH", 100)  # one or two hulls per padded array
-    assert gapfill._tips(rings, hulls).tolist() == expected
+    stacked = [(np.concatenate(q), np.array([len(p) for p in q])) for q in (rings, hulls)]
+    assert gapfill._tips(*stacked[0], *stacked[1]).tolist() == expected
+
+
+def test_points_along_stacked_lines_match_np_interp():
+    from lipro_fff import gapfill
+
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        lines = []
+        for n in rng.integers(2, 30, size=rng.integers(1, 6)):
+            step = rng.random((n, 2)) * rng.choice([0.0, 1.0, 5.0], size=(n, 1))  # repeats
+            step[1] += 0.5  # each line has a length
+            lines.append(100 + np.cumsum(step, axis=0))
+        pts, counts = np.concatenate(lines), np.array([len(q) for q in lines])
+        s = gapfill._arclengths(pts, counts)
+        alone = [np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(q, axis=0).T))]) for q in lines]
+        assert np.array_equal(s, np.concatenate(alone))  # each line summed alone
+        u = rng.random((len(lines), 3)) * [[q[-1]] for q in alone]
+        u[:, 0] = [q[rng.integers(0, len(q) - 1)] for q in alone]  # at vertices, repeated too
+        u = np.minimum(u, [[np.nextafter(q[-1], 0)] for q in alone])
+        got = gapfill._along(s, pts, counts, u)
+        for k, (q, sq) in enumerate(zip(lines, alone, strict=True)):  # bit for bit
+            expected = [np.interp(u[k], sq, q[:, i]) for i in (0, 1)]
+            assert np.array_equal(got[k], np.column_stack(expected))
+
+
+def test_trim_cuts_each_line_and_drops_the_short_ones():
+    from lipro_fff import gapfill
+
+    a = np.array([[0.0, 0.0], [1.0, 0.0], [4.0, 0.0], [4.0, 2.0]])  # 6 mm long
+    b = np.array([[0.0, 5.0], [1.0, 5.0]])  # 1 mm: gone
+    c = np.array([[0.0, 9.0], [0.0, 9.5], [0.0, 12.0]])
+    pts, counts, which = gapfill._trim(
+        np.concatenate([a, b, c]), np.array([4, 2, 3]), np.array([1.5, 0.5, 1.0])
+    )
+    assert which.tolist() == [0, 2] and counts.tolist() == [3, 2]
+    assert pts.tolist() == [[1.5, 0.0], [4.0, 0.0], [4.0, 0.5], [0.0, 10.0], [0.0, 11.0]]
+    pts, counts, which = gapfill._trim(b, np.array([2]), np.array([0.5]))  # all too short
+    assert pts.shape == (0, 2) and counts.tolist() == which.tolist() == []
+
+
+def test_longest_run_of_each_line_first_on_ties():
+    from lipro_fff import gapfill
+
+    def bits(groups):
+        return np.array([c == "1" for c in "".join(groups)])
+
+    groups = ["1101110", "000", "11011", "111"]
+    keep = gapfill._longest_runs(bits(groups), np.array([len(q) for q in groups]))
+    assert keep.tolist() == bits(["0001110", "000", "11000", "111"]).tolist()
+    assert not gapfill._longest_runs(bits(["00", "0"]), np.array([2, 1])).any()

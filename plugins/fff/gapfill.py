@@ -14,20 +14,24 @@ short sides). A strip with a hole (an annulus) gets a closed loop, its outline
 outer ring offset by ``g/2``. A line that bends out of its strip (at a branch) keeps its
 longest run of points inside; one that is not simple is dropped: never a crossing
 path.
+
+All strips of a region are done at once, their polylines stacked into one array
+(``counts`` points each) and handled with numpy and shapely's array functions; rows
+are gathered with ``take``/``compress``, several times faster than fancy indexing of
+small (n, 2) arrays.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from itertools import chain, pairwise
 
 import numpy as np
 import pyclipper
 import shapely
 from lipro_fff.clip import SCALE, Region, islands, offset, to_mm
 from lipro_fff.perimeters import ring_measures
-
-_BATCH = 200_000  # entries of one padded hull-distance array
 
 
 @dataclass(frozen=True)
@@ -39,92 +43,139 @@ class CentreLine:
     closed: bool = False
 
 
-def _arclength(p: np.ndarray) -> np.ndarray:
-    return np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])
+def _owners(counts: np.ndarray) -> np.ndarray:
+    """k, counts[k] times, for each k in turn."""
+    return np.arange(len(counts)).repeat(counts)
 
 
-def _trim(p: np.ndarray, cut: float) -> np.ndarray | None:
-    """The polyline without ``cut`` mm at each end (None when nothing is left)."""
-    s = _arclength(p)
-    if s[-1] <= 2 * cut + 1e-9:
-        return None
-    inner = (s > cut + 1e-6) & (s < s[-1] - cut - 1e-6)
-    u = [cut, s[-1] - cut]
-    x, y = np.interp(u, s, p[:, 0]), np.interp(u, s, p[:, 1])
-    return np.concatenate([[[x[0], y[0]]], p[inner], [[x[1], y[1]]]])
+def _ranks(counts: np.ndarray) -> np.ndarray:
+    """0, 1, …, counts[k] - 1 for each k in turn."""
+    ends = counts.cumsum()
+    return np.arange(ends[-1] if len(ends) else 0) - (ends - counts).repeat(counts)
 
 
-def _far_pairs(hulls: list[np.ndarray]) -> np.ndarray:
-    """(n, 2) points: the farthest-apart vertices of each hull, the hulls padded into batches
-    of (k, h, h) distance arrays of at most ``_BATCH`` entries (the first pair on ties)."""
-    out = np.empty((len(hulls), 2, 2))
-    order = np.argsort([len(q) for q in hulls], kind="stable")
-    i = 0
-    while i < len(order):
-        j = i + 1
-        while j < len(order) and (j + 1 - i) * len(hulls[order[j]]) ** 2 <= _BATCH:
-            j += 1
-        batch = order[i:j]
-        h = len(hulls[batch[-1]])
-        pad = np.zeros((len(batch), h, 2))
-        valid = np.zeros((len(batch), h), bool)
-        for k, m in enumerate(batch):
-            pad[k, : len(hulls[m])] = hulls[m]
-            valid[k, : len(hulls[m])] = True
-        d = ((pad[:, :, None, :] - pad[:, None, :, :]) ** 2).sum(axis=3)
-        d[~(valid[:, :, None] & valid[:, None, :])] = -1.0
-        a, b = np.divmod(d.reshape(len(batch), h * h).argmax(axis=1), h)
-        rows = np.arange(len(batch))
-        out[batch, 0], out[batch, 1] = pad[rows, a], pad[rows, b]
-        i = j
-    return out
+def _first_max(values: np.ndarray, counts: np.ndarray) -> np.ndarray:
+    """Index of the first largest value of each group (``counts`` > 0 values each)."""
+    start = counts.cumsum() - counts
+    hit = np.flatnonzero(values == np.maximum.reduceat(values, start).repeat(counts))
+    return hit[hit.searchsorted(start)]
 
 
-def _tips(rings: list[np.ndarray], hulls: list[np.ndarray]) -> np.ndarray:
+def _far_pairs(pts: np.ndarray, counts: np.ndarray) -> np.ndarray:
+    """(2, n, 2): the farthest-apart points of each group (the first pair on ties)."""
+    owner = _owners(counts)
+    row = counts[owner]  # each point pairs with all of its group, in order
+    a = np.arange(len(pts)).repeat(row)
+    b = _ranks(row) + (counts.cumsum() - counts)[owner].repeat(row)
+    d = pts.take(a, axis=0) - pts.take(b, axis=0)
+    best = _first_max(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1], counts * counts)
+    return pts.take(np.array([a[best], b[best]]), axis=0)
+
+
+def _tips(
+    pts: np.ndarray, counts: np.ndarray, hull_pts: np.ndarray, hull_counts: np.ndarray
+) -> np.ndarray:
     """(n, 2) indices (ascending) of each ring's vertices nearest its farthest-apart hull
-    vertices (the first on ties), all rings at once."""
-    tips = _far_pairs(hulls)
-    pts, owner = _stack(rings)
-    start = np.cumsum([0] + [len(r) for r in rings])[:-1]
-    out = np.empty((len(rings), 2), np.int64)
-    for j in (0, 1):
-        dist = ((pts - tips[owner, j]) ** 2).sum(axis=1)
-        hit = np.flatnonzero(dist == np.minimum.reduceat(dist, start)[owner])
-        out[:, j] = hit[np.unique(owner[hit], return_index=True)[1]] - start
-    return np.sort(out, axis=1)
+    vertices (the first on ties)."""
+    d = pts - _far_pairs(hull_pts, hull_counts).take(_owners(counts), axis=1)  # both tips
+    dist = (d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1]).ravel()  # to tip 0, then to tip 1
+    near = _first_max(-dist, np.concatenate([counts, counts])).reshape(2, -1) % len(pts)
+    return np.sort((near - (counts.cumsum() - counts)).T, axis=1)
 
 
-def _params(chains: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-    """(u, points) of stacked polylines: u = 2·k + the fraction of chain k's length."""
-    pts, owner = _stack(chains)
-    seg = np.hypot(*np.diff(pts, axis=0).T)
+def _params(pts: np.ndarray, counts: np.ndarray) -> np.ndarray:
+    """u of stacked polylines: u = 2·k + the fraction of polyline k's length."""
+    owner = _owners(counts)
+    seg = np.hypot(*(pts[1:] - pts[:-1]).T)
     seg[owner[1:] != owner[:-1]] = 0.0
-    s = np.concatenate([[0.0], np.cumsum(seg)])
-    first = np.concatenate([[0], np.nonzero(owner[1:] != owner[:-1])[0] + 1])
-    last = np.concatenate([first[1:] - 1, [len(pts) - 1]])
-    s -= s[first][owner]
-    return 2.0 * owner + s / np.maximum(s[last], 1e-12)[owner], pts
+    s = np.concatenate([[0.0], seg.cumsum()])
+    ends = counts.cumsum()
+    s -= s[ends - counts][owner]
+    return 2.0 * owner + s / np.maximum(s[ends - 1], 1e-12)[owner]
 
 
-def midlines(rings: list[np.ndarray], hulls: list[np.ndarray]) -> list[np.ndarray]:
-    """For each ring, the average of its two sides between its farthest-apart vertices
-    (``hulls``: their convex-hull vertices); all rings in one pass."""
-    ones, twos = [], []
-    for ring, (ia, ib) in zip(rings, _tips(rings, hulls).tolist(), strict=True):
-        ones.append(ring[ia : ib + 1])
-        twos.append(np.vstack([ring[ib:], ring[: ia + 1]])[::-1])
-    u1, p1 = _params(ones)
-    u2, p2 = _params(twos)
-    u = np.union1d(u1, u2)
+def midlines(
+    pts: np.ndarray, counts: np.ndarray, hull_pts: np.ndarray, hull_counts: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(points, counts) of the average of each ring's two sides between its farthest-apart
+    vertices (``hull_*``: their convex-hull vertices)."""
+    ia, ib = _tips(pts, counts, hull_pts, hull_counts).T
+    start = counts.cumsum() - counts
+    n1, n2 = ib - ia + 1, counts - ib + ia + 1
+    o1, o2 = _owners(n1), _owners(n2)
+    one = pts.take(start[o1] + ia[o1] + _ranks(n1), axis=0)  # ring[ia : ib + 1]
+    back = ia[o2] - _ranks(n2)  # ring[ib:] + ring[: ia + 1], reversed
+    two = pts.take(start[o2] + np.where(back < 0, back + counts[o2], back), axis=0)
+    u1, u2 = _params(one, n1), _params(two, n2)
+    u = np.concatenate([u1, u2])
+    u.sort()
+    u = u[np.concatenate([[True], u[1:] != u[:-1]])]  # np.union1d(u1, u2)
     mid = np.column_stack(
-        [(np.interp(u, u1, p1[:, i]) + np.interp(u, u2, p2[:, i])) / 2 for i in (0, 1)]
+        [(np.interp(u, u1, one[:, i]) + np.interp(u, u2, two[:, i])) / 2 for i in (0, 1)]
     )
-    cuts = np.nonzero(np.diff(np.floor(u / 2)))[0] + 1
-    return np.split(mid, cuts)
+    return mid, np.bincount(np.floor(u / 2).astype(np.int64), minlength=len(counts))
 
 
-def _stack(lines: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-    return np.concatenate(lines), np.repeat(np.arange(len(lines)), [len(q) for q in lines])
+def _arclengths(pts: np.ndarray, counts: np.ndarray) -> np.ndarray:
+    """Arc length at each point of stacked polylines, each line summed alone as np.cumsum
+    does (one running sum over all lines would round differently)."""
+    seg = np.zeros(len(pts))
+    seg[1:] = np.hypot(*(pts[1:] - pts[:-1]).T)
+    ends = counts.cumsum()
+    seg[ends[:-1]] = 0.0  # each line starts at 0
+    bounds = np.concatenate([[0], ends]).tolist()
+    return np.concatenate([seg[a:b].cumsum() for a, b in pairwise(bounds)])
+
+
+def _along(s: np.ndarray, pts: np.ndarray, counts: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """(n, k, 2): the points at arc lengths u (n, k) of each stacked polyline (0 ≤ u < its
+    length; ``s``: the arc lengths), with np.interp's arithmetic."""
+    start = counts.cumsum() - counts
+    passed = s[:, None] <= u.take(_owners(counts), axis=0)  # vertices at or before u
+    j = (start[:, None] + np.add.reduceat(passed, start, axis=0, dtype=np.int64) - 1).ravel()
+    x = u.ravel()  # between vertices j and j + 1
+    p, q = pts.take(j, axis=0), pts.take(j + 1, axis=0)
+    slope = (q - p) / (s[j + 1] - s[j])[:, None]
+    at = np.where((s[j] == x)[:, None], p, slope * (x - s[j])[:, None] + p)
+    return at.reshape(*u.shape, 2)
+
+
+def _trim(
+    pts: np.ndarray, counts: np.ndarray, cut: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(points, counts, which) of the stacked polylines without cut[k] mm at each end
+    (``which``: the indices of those longer than 2·cut; the others are dropped)."""
+    s = _arclengths(pts, counts)
+    total = s[counts.cumsum() - 1]
+    long = total > 2 * cut + 1e-9
+    rows = long.repeat(counts)
+    s, pts = s[rows], pts.compress(rows, axis=0)
+    counts, total, cut = counts[long], total[long], cut[long]
+    owner = _owners(counts)
+    inner = (s > (cut + 1e-6)[owner]) & (s < (total - cut - 1e-6)[owner])
+    ends = _along(s, pts, counts, np.column_stack([cut, total - cut]))
+    lines = np.arange(len(counts))
+    owner = np.concatenate([lines, owner[inner], lines])
+    order = owner.argsort(kind="stable")  # per line: its start, inner points, end
+    pts = np.concatenate([ends[:, 0], pts.compress(inner, axis=0), ends[:, 1]]).take(order, axis=0)
+    return pts, np.bincount(owner, minlength=len(counts)), np.flatnonzero(long)
+
+
+def _longest_runs(ok: np.ndarray, counts: np.ndarray) -> np.ndarray:
+    """Mask of the longest run of True in each group of ``ok`` (the first on ties)."""
+    if ok.all():
+        return ok
+    after = np.zeros_like(ok)
+    after[1:] = ok[:-1]
+    after[counts.cumsum()[:-1]] = False  # a run does not go on into the next group
+    begins = ok & ~after
+    if not begins.any():
+        return begins
+    run = begins.cumsum() - 1
+    per_line = np.bincount(_owners(counts)[begins])
+    chosen = np.zeros(run[-1] + 1, bool)
+    chosen[_first_max(np.bincount(run[ok]), per_line[per_line > 0])] = True
+    return ok & chosen[run]
 
 
 def _loops(isl: Region, g: float) -> list[CentreLine]:
@@ -133,14 +184,41 @@ def _loops(isl: Region, g: float) -> list[CentreLine]:
     return [CentreLine(to_mm(r), g, True) for r in shrunk if pyclipper.Orientation(r)]
 
 
-def _longest_run(ok: np.ndarray) -> slice:
-    """The longest run of True in ``ok``."""
-    edges = np.diff(np.concatenate([[0], ok.astype(np.int8), [0]]))
-    starts, stops = np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0]
-    if not len(starts):
-        return slice(0, 0)
-    k = int(np.argmax(stops - starts))
-    return slice(int(starts[k]), int(stops[k]))
+def _strip_lines(
+    pts: np.ndarray,
+    counts: np.ndarray,
+    g: np.ndarray,
+    min_length: float,
+    slack: float,
+    tolerance: float,
+) -> list[CentreLine]:
+    """The centre lines of strips without holes (stacked outer rings; ``g``: their widths)."""
+    polys = shapely.polygons(shapely.linearrings(pts, indices=_owners(counts)))
+    hulls, hull_of = shapely.get_coordinates(shapely.convex_hull(polys), return_index=True)
+    mid, mid_counts = midlines(pts, counts, hulls, np.bincount(hull_of))
+    line, n, ring = _trim(mid, mid_counts, g / math.sqrt(2))  # ring: each line's strip
+    if not len(ring):
+        return []
+    # within slack of the strip; a bend out of it (at a branch): keep the longest run inside
+    shapely.prepare(polys)
+    owner = _owners(n)
+    near = shapely.intersects_xy(polys[ring[owner]], line)  # at distance 0
+    far = np.flatnonzero(~near)
+    near[far] = (
+        shapely.distance(polys[ring[owner[far]]], shapely.points(line.take(far, axis=0))) <= slack
+    )
+    near = _longest_runs(near, n)
+    kept = np.bincount(owner[near], minlength=len(n))
+    keep = kept >= 2
+    line, n, ring = line.compress(near & keep[owner], axis=0), kept[keep], ring[keep]
+    if not len(ring):
+        return []
+    geoms = shapely.simplify(shapely.linestrings(line, indices=_owners(n)), tolerance)
+    good = shapely.is_simple(geoms) & (shapely.length(geoms) >= max(min_length, 1e-6))
+    coords, of = shapely.get_coordinates(geoms[good], return_index=True)
+    bounds = np.concatenate([[0], np.bincount(of, minlength=good.sum()).cumsum()]).tolist()
+    gaps = g[ring[good]].tolist()
+    return [CentreLine(coords[a:b], w) for (a, b), w in zip(pairwise(bounds), gaps, strict=True)]
 
 
 def centre_lines(
@@ -152,14 +230,19 @@ def centre_lines(
     tolerance: float = 5e-3,
 ) -> list[CentreLine]:
     """Centre lines (at least ``min_length`` long) of the islands of ``region`` whose
-    strip width is in [min_gap, max_gap], each within ``slack`` of its island and
+    strip width is in [min_gap, max_gap], each within ``slack`` (≥ 0) of its island and
     simplified to ``tolerance`` mm."""
     least = (min_gap * SCALE) ** 2
     isls = islands([r for r in region if abs(pyclipper.Area(r)) >= least])
     if not isls:
         return []
-    outer = [to_mm(isl[0]) for isl in isls]
-    area, length, _ = ring_measures(outer)
+    counts = np.array([len(isl[0]) for isl in isls])
+    coords = chain.from_iterable(chain.from_iterable(isl[0] for isl in isls))
+    pts = np.fromiter(coords, np.float64, 2 * counts.sum()).reshape(-1, 2) / SCALE
+    ends = counts.cumsum().tolist()
+    area, length, _ = ring_measures(
+        [pts[b - n : b] for b, n in zip(ends, counts.tolist(), strict=True)]
+    )
     holes = np.array([len(isl) > 1 for isl in isls])
     for k in np.nonzero(holes)[0]:  # holes: their area and length count too
         hr = [to_mm(r) for r in isls[k][1:]]
@@ -174,34 +257,8 @@ def centre_lines(
     out: list[CentreLine] = []
     for k in np.nonzero(ok & holes)[0]:
         out += _loops(isls[k], float(g[k]))
-    todo = np.nonzero(ok & ~holes)[0]
-    if not len(todo):
-        return out
-    pts, owner = _stack([outer[k] for k in todo])
-    polys = shapely.polygons(shapely.linearrings(pts, indices=owner))
-    hull_pts, hull_of = shapely.get_coordinates(shapely.convex_hull(polys), return_index=True)
-    hulls = np.split(hull_pts, np.nonzero(np.diff(hull_of))[0] + 1)
-    lines, keep = [], []
-    for j, mid in enumerate(midlines([outer[k] for k in todo], hulls)):
-        line = _trim(mid, float(g[todo[j]]) / math.sqrt(2))
-        if line is not None and len(line) >= 2:
-            lines.append(line)
-            keep.append(j)
-    if not lines:
-        return out
-    pts, owner = _stack(lines)
-    near = shapely.distance(polys[np.asarray(keep)][owner], shapely.points(pts)) <= slack
-    first = np.cumsum([0] + [len(q) for q in lines])
-    for i in np.nonzero(~np.logical_and.reduceat(near, first[:-1]))[0]:
-        # a bend out of the strip (at a branch): keep the longest run of points inside
-        lines[i] = lines[i][_longest_run(near[first[i] : first[i + 1]])]
-    pairs = [(j, q) for j, q in zip(keep, lines, strict=True) if len(q) >= 2]
-    if not pairs:
-        return out
-    keep, lines = [j for j, _ in pairs], [q for _, q in pairs]
-    pts, owner = _stack(lines)
-    geoms = shapely.simplify(shapely.linestrings(pts, indices=owner), tolerance)
-    good = shapely.is_simple(geoms) & (shapely.length(geoms) >= max(min_length, 1e-6))
-    for i in np.nonzero(good)[0]:
-        out.append(CentreLine(shapely.get_coordinates(geoms[i]), float(g[todo[keep[i]]])))
+    todo = ok & ~holes
+    if todo.any():
+        rings = pts.compress(todo.repeat(counts), axis=0)
+        out += _strip_lines(rings, counts[todo], g[todo], min_length, slack, tolerance)
     return out

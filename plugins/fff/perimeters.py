@@ -53,11 +53,11 @@ class Shells:
 def ring_measures(rings: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per ring (mm): signed area, length, and Σ tan(θ/2) over its turns θ (left > 0)."""
     pts, nxt, start = ring_arrays(rings)
-    q = pts[nxt]
+    q = pts.take(nxt, axis=0)  # take: several times faster than indexing on small arrays
     edge = q - pts
     area = 0.5 * np.add.reduceat(pts[:, 0] * q[:, 1] - pts[:, 1] * q[:, 0], start)
     length = np.add.reduceat(np.hypot(edge[:, 0], edge[:, 1]), start)
-    out = edge[nxt]  # the edge leaving each edge's end point
+    out = edge.take(nxt, axis=0)  # the edge leaving each edge's end point
     turn = np.arctan2(
         edge[:, 0] * out[:, 1] - edge[:, 1] * out[:, 0], np.einsum("ij,ij->i", edge, out)
     )
