@@ -267,8 +267,9 @@ def _cut(vertices, faces, h: float, eps: float):
     # the start point of each segment, on the crossed edge lo_s -> hi_s
     z_lo, z_hi = zv[lo_s], zv[hi_s]
     t = np.clip((h - z_lo) / (z_hi - z_lo), 0.0, 1.0)[:, None]
-    xy_lo = vertices[lo_s, :2]
-    pts = xy_lo + t * (vertices[hi_s, :2] - xy_lo)
+    # take(): numpy's fancy indexing of 2-D arrays is several times slower
+    xy_lo = vertices.take(lo_s, axis=0)[:, :2]
+    pts = xy_lo + t * (vertices.take(hi_s, axis=0)[:, :2] - xy_lo)
     return (*_link(start, end, pts), crossed)
 
 
@@ -314,7 +315,7 @@ def _link(start: np.ndarray, end: np.ndarray, pts: np.ndarray):
     b1 = np.append(b0[1:], n)
     closed = cut_here[last[b0]]
     # drop points repeated by on-plane vertices: equal to their cyclic predecessor
-    ordered = np.ascontiguousarray(pts[order], dtype=np.float64)
+    ordered = np.ascontiguousarray(pts.take(order, axis=0), dtype=np.float64)
     prev = np.arange(-1, n - 1)
     prev[b0] = b1 - 1
     as_complex = ordered.view(np.complex128).ravel()  # x == x' and y == y' in one compare
@@ -322,7 +323,7 @@ def _link(start: np.ndarray, end: np.ndarray, pts: np.ndarray):
     chain_of = np.cumsum(new_chain) - 1
     size = np.bincount(chain_of[keep], minlength=len(b0))
     good = closed & (b1 - b0 >= 3) & (size >= 3)
-    pts_kept = ordered[keep & good[chain_of]]
+    pts_kept = ordered.compress(keep & good[chain_of], axis=0)
     rings = [pts_kept[i:j] for i, j in _spans(size[good])]
     return rings, order[b0[good]], order[b0[~closed]]
 

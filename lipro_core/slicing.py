@@ -88,8 +88,8 @@ class _Merged:
         """(faces, labels) of the triangles that can cross the plane h."""
         c = h - EPS
         n = int(np.searchsorted(self.zmin, c, "left"))
-        hit = self.zmax[:n] >= c
-        return self.faces[:n][hit], self.label[:n][hit]
+        hit = np.flatnonzero(self.zmax[:n] >= c)  # take(): 2-D masks index slowly
+        return self.faces.take(hit, axis=0), self.label.take(hit)
 
 
 class Slicer:
