@@ -491,7 +491,8 @@ def aims(med) -> list[str]:
         ("FFF: load + all G-code (issue 5)", full, 3.0, 1, "s"),
         ("FFF: first layer's G-code from the start (issue 5)",
          fp.get("first_layer_from_start_s"), 0.3, 1, "s"),
-        ("FFF: peak RSS (issue 5)", fp.get("rss_mb"), 120, 1, "MiB"),
+        ("FFF: peak memory, PSS of the process tree (issue 5)",
+         fp.get("tree_pss_mb", fp.get("rss_mb")), 120, 1, "MiB"),
         *((f"DLP raster per layer, {c} (issue 6)", med(f"raster {c}").get("layer_median_s"),
            15e-3, 1e3, "ms") for c in RASTER_CASES),
     ]  # fmt: skip
@@ -596,13 +597,18 @@ def markdown(res: dict) -> str:
         out.append(f"| {label} | {_f(a, k, d)} | {_f(b, k, d)} |")
     out.append(f"| layers / G-code lines | {fp.get('layers', '–')} / {fp.get('gcode_lines', '–')}"
                f" | {fs.get('layers', '–')} / {fs.get('gcode_lines', '–')} |")  # fmt: skip
-    out += ["", "Peak RSS (MiB) of each run (process and its children, `wait4`):", "",
-            "| run | n | peak RSS, MiB |", "|---|---|---|"]  # fmt: skip
+    out += ["", "Peak memory (MiB) of each run: the largest process (`wait4`), and the sums of "
+            "PSS (physical memory, shared pages split) and RSS (shared pages counted in every "
+            "process) over the process tree, sampled every 20 ms:", "",
+            "| run | n | largest process RSS | tree PSS | tree RSS |",
+            "|---|---|---|---|---|"]  # fmt: skip
     for key in r:
-        if r[key]["kind"] == "lipro" and "rss_mb" in med(key):
-            out.append(f"| {key} | {n(key)} | {_f(med(key)['rss_mb'], 1, 0)} |")
+        x = med(key)
+        if r[key]["kind"] == "lipro" and "rss_mb" in x:
+            mem = [_f(x.get(q), 1, 0) for q in ("rss_mb", "tree_pss_mb", "tree_rss_mb")]
+            out.append(f"| {key} | {n(key)} | " + " | ".join(mem) + " |")
     out += ["", "## Against the peers (the same STL at the same settings)", ""]
-    out += ["| run | n | wall, s | CPU, s | peak RSS, MiB | layers | LIPRO/peer wall | "
+    out += ["| run | n | wall, s | CPU, s | peak RSS of the tree, MiB | layers | LIPRO/peer wall | "
             "LIPRO/peer CPU | LIPRO/peer RSS |", "|---" * 9 + "|"]  # fmt: skip
     for lipro_key, peer_keys in (("fff stl", ("fff CuraEngine", "fff PrusaSlicer")),
                                  ("sl1 stl", ("sl1 PrusaSlicer",))):  # fmt: skip
@@ -611,14 +617,16 @@ def markdown(res: dict) -> str:
             x = med(key)
             if not x:
                 continue
-            qs = ("wall_s", "cpu_s", "rss_mb")
+            qs = ("wall_s", "cpu_s", "tree_rss_mb")
             mine = r[key]["kind"] == "lipro"
             ratios = ["", "", ""] if mine else [_ratio(a.get(q), x.get(q)) for q in qs]
             out.append(f"| {key} | {n(key)} | {_f(x.get('wall_s'))} | {_f(x.get('cpu_s'))} | "
-                       f"{_f(x.get('rss_mb'), 1, 0)} | {x.get('layers', '–')} | "
+                       f"{_f(x.get('tree_rss_mb'), 1, 0)} | {x.get('layers', '–')} | "
                        + " | ".join(ratios) + " |")  # fmt: skip
     out += ["", "Wall and CPU are of the whole process (start-up, STL load, slicing, output "
-            "file). The peers use threads, so their CPU time can exceed their wall time. "
+            "file). The peers use threads, so their CPU time can exceed their wall time; LIPRO "
+            "uses processes (the `workers` setting), whose RSS sum counts each shared library "
+            "once per process (an upper bound; its PSS is in the table above). "
             "Ratios below 1 mean LIPRO is faster or smaller.", ""]  # fmt: skip
     out += ["## DLP raster per layer and SL1 export", "",
             "| case | layers (sampled) | per layer median, ms | worst, ms | peak RSS, MiB |",
