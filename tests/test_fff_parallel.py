@@ -140,7 +140,10 @@ def test_closing_early_from_a_thread_leaves_no_processes(fff, small_chunks):
 
 def test_workers_setting(fff):
     assert planner.worker_count(profiles.resolve(fff, overrides=["workers=1"])) == 1
-    assert planner.worker_count(profiles.resolve(fff, overrides=["workers=3"])) == 3
+    cpus = os.cpu_count() or 1
+    assert planner.worker_count(profiles.resolve(fff, overrides=["workers=3"])) == min(3, cpus)
+    assert planner.worker_count(profiles.resolve(fff, overrides=["workers=64"])) == cpus
+    assert planner.worker_count(profiles.resolve(fff)) == min(2, cpus)  # the default
     auto = planner.worker_count(profiles.resolve(fff, overrides=["workers=0"]))
     assert auto == min(os.cpu_count() or 1, 4)
     with pytest.raises(SettingsError, match="workers"):

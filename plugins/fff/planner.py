@@ -384,9 +384,11 @@ def plan_layers(
 
 
 def worker_count(settings: Settings) -> int:
-    """Processes for ``workers``: 0 = min(CPU count, 4), 1 = plan in-process."""
+    """Processes planning for ``workers`` (this one included): 0 = min(CPU count, 4),
+    1 = this process only; never more than the CPU count."""
     n = int(settings["workers"]) if "workers" in settings else 1
-    return min(os.cpu_count() or 1, 4) if n == 0 else n
+    cpus = os.cpu_count() or 1
+    return min(cpus, 4) if n == 0 else min(n, cpus)
 
 
 _WORKER: dict[str, Any] = {}

@@ -145,9 +145,10 @@ SCHEMA = Schema(
         _s(
             "workers",
             "int",
-            1,
+            2,
             "",
-            "processes planning layers ahead (0 = auto, min(CPU count, 4); 1 = in-process)",
+            "processes planning layers, this one included (0 = min(CPU count, 4); "
+            "1 = this one only; at most the CPU count)",
             0,
             64,
         ),
