@@ -57,12 +57,40 @@ def to_region(rings: Iterable[np.ndarray], resolution: float = RESOLUTION) -> Re
     return pc.Execute(pyclipper.CT_UNION, pyclipper.PFT_NONZERO, pyclipper.PFT_NONZERO)
 
 
+def stacked(region: Region) -> tuple[np.ndarray, np.ndarray]:
+    """Every ring of a region stacked into one (n, 2) float array in mm, and their lengths."""
+    counts = np.fromiter(map(len, region), np.int64, len(region))
+    flat = np.fromiter(
+        chain.from_iterable(chain.from_iterable(region)), np.float64, 2 * counts.sum()
+    )
+    return flat.reshape(-1, 2) / SCALE, counts
+
+
 def rings_mm(region: Region) -> list[np.ndarray]:
     """Every ring of a region as an (n, 2) float array in mm, in one conversion."""
-    lens = [len(r) for r in region]
-    flat = np.fromiter(chain.from_iterable(chain.from_iterable(region)), np.int64, 2 * sum(lens))
-    pts = flat.reshape(-1, 2) / SCALE
-    return [pts[a:b] for a, b in _spans(lens)]
+    pts, counts = stacked(region)
+    return [pts[a:b] for a, b in _spans(counts)]
+
+
+def polygons(region: Region) -> np.ndarray:
+    """The islands of ``region`` as an array of shapely polygons.
+
+    With a single outer ring every other ring is one of its holes: no clipper call.
+    """
+    import shapely
+
+    if not region:
+        return np.empty(0, object)
+    outer = [k for k, r in enumerate(region) if pyclipper.Orientation(r)]
+    if len(outer) == 1:
+        k = outer[0]
+        groups = [[region[k], *region[:k], *region[k + 1 :]]]
+    else:
+        groups = islands(region)
+    pts, counts = stacked([r for g in groups for r in g])
+    ring = np.repeat(np.arange(len(counts)), counts)
+    island = np.repeat(np.arange(len(groups)), [len(g) for g in groups])
+    return shapely.polygons(shapely.linearrings(pts, indices=ring), indices=island)
 
 
 def _spans(lengths: list[int]) -> list[tuple[int, int]]:

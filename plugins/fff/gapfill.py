@@ -25,12 +25,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from itertools import chain, pairwise
+from itertools import pairwise
 
 import numpy as np
 import pyclipper
 import shapely
-from lipro_fff.clip import SCALE, Region, islands, offset, to_mm
+from lipro_fff.clip import SCALE, Region, islands, offset, stacked, to_mm
 from lipro_fff.perimeters import ring_measures
 
 
@@ -236,9 +236,7 @@ def centre_lines(
     isls = islands([r for r in region if abs(pyclipper.Area(r)) >= least])
     if not isls:
         return []
-    counts = np.array([len(isl[0]) for isl in isls])
-    coords = chain.from_iterable(chain.from_iterable(isl[0] for isl in isls))
-    pts = np.fromiter(coords, np.float64, 2 * counts.sum()).reshape(-1, 2) / SCALE
+    pts, counts = stacked([isl[0] for isl in isls])
     ends = counts.cumsum().tolist()
     area, length, _ = ring_measures(
         [pts[b - n : b] for b, n in zip(ends, counts.tolist(), strict=True)]

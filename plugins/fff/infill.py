@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 import shapely
-from lipro_fff.clip import Region, boolean, islands, offset, ring_arrays, to_mm
+from lipro_fff.clip import Region, boolean, offset, polygons, ring_arrays, stacked
 
 #: a connector may be at most this many line spacings long
 MAX_JOIN = 5.0
@@ -69,28 +69,25 @@ def scan(
     return j[0::2], seg
 
 
-def _inside(region: Region, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Whether each straight connector a[i]-b[i] (mm, bed frame) lies inside ``region``."""
-    polys = [shapely.Polygon(to_mm(isl[0]), [to_mm(h) for h in isl[1:]]) for isl in islands(region)]
-    room = shapely.buffer(shapely.MultiPolygon(polys), JOIN_TOL, join_style="mitre")
+def _inside(parts: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Whether each straight connector a[i]-b[i] (mm, bed frame) lies inside the polygons."""
+    room = shapely.buffer(shapely.multipolygons(parts), JOIN_TOL, join_style="mitre")
     shapely.prepare(room)
     return shapely.covers(room, shapely.linestrings(np.stack([a, b], axis=1)))
 
 
 def _nearest(keys: np.ndarray, query: np.ndarray, line: np.ndarray, want: np.ndarray) -> np.ndarray:
-    """Index of the segment on line ``want`` whose key is nearest ``query`` (-1 if none)."""
-    idx = np.searchsorted(keys, query)
-    best = np.full(len(query), -1)
-    dist = np.full(len(query), np.inf)
-    for c in (idx - 1, idx):
-        ok = (c >= 0) & (c < len(keys))
-        cc = np.where(ok, c, 0)
-        ok &= line[cc] == want
-        d = np.where(ok, np.abs(keys[cc] - query), np.inf)
-        better = d < dist
-        best = np.where(better, cc, best)
-        dist = np.where(better, d, dist)
-    return best
+    """Index of the segment on line ``want`` whose key is nearest ``query`` (-1 if none).
+
+    ``keys`` are sorted; of two equally near, the lower index wins.
+    """
+    hi = np.searchsorted(keys, query)
+    lo = np.maximum(hi - 1, 0)
+    top = np.minimum(hi, len(keys) - 1)
+    d_lo = np.where((hi > 0) & (line[lo] == want), np.abs(keys[lo] - query), np.inf)
+    d_hi = np.where((hi < len(keys)) & (line[top] == want), np.abs(keys[top] - query), np.inf)
+    best = np.where(d_hi < d_lo, top, lo)
+    return np.where(np.minimum(d_lo, d_hi) < np.inf, best, -1)
 
 
 def _links(j: np.ndarray, seg: np.ndarray, spacing: float) -> np.ndarray:
@@ -99,27 +96,17 @@ def _links(j: np.ndarray, seg: np.ndarray, spacing: float) -> np.ndarray:
     if n < 2:
         return np.full(n, -1)
     span = float(np.ptp(seg[:, :2])) + 4 * spacing * MAX_JOIN + 1.0
-    base = (j - j.min()) * span
-    right = j % 2 == 0  # even lines end on the right and join line j+1 there
-    side = np.where(right, 1, 0)
-    kl, kr = base + seg[:, 0], base + seg[:, 1]
-    x_side = seg[np.arange(n), side]
-    up = np.where(
-        right,
-        _nearest(kr, x_side + base + span, j, j + 1),
-        _nearest(kl, x_side + base + span, j, j + 1),
-    )
+    base = (j - j.min()) * span  # keys of line j lie in [base, base + span): sorted by j, x
+    side = (j % 2 == 0).astype(np.int64)  # even lines end on the right and join line j+1 there
+    rows = np.arange(n)
+    x_side = seg[rows, side]
+    own = base + x_side  # the end where a segment joins line j+1
+    other = base + seg[rows, 1 - side]  # the end where line j-1 joins it
+    up = _nearest(other, own + span, j, j + 1)
     has = up >= 0
     b = np.where(has, up, 0)
-    # b's nearest on line j (same side) must be a
-    back = np.where(
-        right,
-        _nearest(kr, seg[b, 1] + base[b] - span, j, j[b] - 1),
-        _nearest(kl, seg[b, 0] + base[b] - span, j, j[b] - 1),
-    )
-    has &= back == np.arange(n)
-    dx = np.abs(seg[b, side] - x_side)
-    has &= dx <= MAX_JOIN * spacing
+    has &= _nearest(own, other[b] - span, j, j[b] - 1) == rows  # b's nearest on line j is a
+    has &= np.abs(seg[b, side] - x_side) <= MAX_JOIN * spacing
     return np.where(has, b, -1)
 
 
@@ -143,8 +130,10 @@ def fill(
     region: Region, spacing: float, angle: float, zigzag: bool = True, min_length: float = 0.0
 ) -> list[np.ndarray]:
     """Infill polylines (each (n, 2) in mm) covering ``region`` with lines ``spacing`` apart."""
-    rings = [to_mm(r) for r in region]
-    j, seg = scan(rings, spacing, angle)
+    if not region:
+        return []
+    mm, counts = stacked(region)
+    j, seg = scan(np.split(mm, np.cumsum(counts)[:-1]), spacing, angle)
     if not len(j):
         return []
     n = len(j)
@@ -158,16 +147,20 @@ def fill(
         a = np.nonzero(cand >= 0)[0]
         if len(a):
             rot = _rotation(angle).T
-            ok = _inside(region, ends[a, 1] @ rot, ends[cand[a], 0] @ rot)
+            ok = _inside(polygons(region), ends[a, 1] @ rot, ends[cand[a], 0] @ rot)
             nxt[a[ok]] = cand[a[ok]]
     root, depth = _chains(nxt)
     order = np.lexsort((depth, root))
     pts = ends[order].reshape(-1, 2) @ _rotation(angle).T
-    cuts = np.nonzero(np.diff(root[order]))[0] + 1
-    out = np.split(pts, cuts * 2)
+    bounds = np.flatnonzero(np.diff(root[order], prepend=-1, append=-1)) * 2  # polyline starts
     if min_length > 0:
-        out = [p for p in out if np.linalg.norm(np.diff(p, axis=0), axis=1).sum() >= min_length]
-    return out
+        step = np.sqrt((np.diff(pts, axis=0) ** 2).sum(axis=1))
+        step[bounds[1:-1] - 1] = 0.0  # no step from one polyline to the next; summed in order
+        keep = np.add.reduceat(step, bounds[:-1]) >= min_length
+    else:
+        keep = np.ones(len(bounds) - 1, bool)
+    lo, hi = bounds[:-1].tolist(), bounds[1:].tolist()
+    return [pts[s:e] for s, e, k in zip(lo, hi, keep.tolist(), strict=True) if k]
 
 
 def zoned(

@@ -6,6 +6,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
+#: tours of up to this many items are walked in plain Python (numpy's per-call cost dominates)
+SMALL = 4
+
 
 def seam_first(ring: np.ndarray, seam: np.ndarray) -> np.ndarray:
     """The closed ring rolled to start at its vertex nearest the seam point.
@@ -26,10 +29,33 @@ def seams_first(rings: Sequence[np.ndarray], seam: np.ndarray) -> list[np.ndarra
     owner = np.repeat(np.arange(len(rings)), counts)
     d = ((pts - seam) ** 2).sum(axis=1)
     hit = np.flatnonzero(d == np.minimum.reduceat(d, start)[owner])
-    k = hit[np.unique(owner[hit], return_index=True)[1]] - start  # first nearest per ring
-    rolled = pts[start[owner] + (np.arange(len(pts)) - start[owner] + k[owner]) % counts[owner]]
-    parts = np.split(rolled, start[1:])
-    return [r if not s else q for r, s, q in zip(rings, k, parts, strict=True)]
+    first = np.ones(len(hit), bool)
+    first[1:] = owner[hit[1:]] != owner[hit[:-1]]
+    k = (hit[first] - start).tolist()  # first nearest vertex of each ring
+    return [np.concatenate([r[s:], r[:s]]) if s else r for r, s in zip(rings, k, strict=True)]
+
+
+def _square(a: list[float], b: list[float]) -> float:
+    """Squared distance, rounded as numpy's ``((a - b) ** 2).sum()``."""
+    dx, dy = a[0] - b[0], a[1] - b[1]
+    return dx * dx + dy * dy
+
+
+def _tour(
+    cand: list[list[float]], exits: list[list[float]], n: int, p: list[float]
+) -> list[tuple[int, bool]]:
+    """``nearest_order`` on Python lists (``cand``: starts, then ends if reversible)."""
+    left = list(range(len(cand)))  # ascending: the first of equal distances wins
+    out: list[tuple[int, bool]] = []
+    for _ in range(n):
+        j = min(left, key=lambda c, p=p: _square(cand[c], p))
+        i, rev = (j - n, True) if j >= n else (j, False)
+        left.remove(i)
+        if len(cand) > n:
+            left.remove(i + n)
+        out.append((i, rev))
+        p = cand[i] if rev else exits[i]
+    return out
 
 
 def nearest_order(
@@ -50,9 +76,11 @@ def nearest_order(
     if ends is not None:
         exits = np.asarray(ends, dtype=np.float64)
         cand = np.concatenate([cand, exits])
+    p = np.asarray(pos, dtype=np.float64)
+    if n <= SMALL:
+        return _tour(cand.tolist(), exits.tolist(), n, p.tolist())
     taken = np.zeros(len(cand), bool)
     out: list[tuple[int, bool]] = []
-    p = np.asarray(pos, dtype=np.float64)
     for _ in range(n):
         d = ((cand - p) ** 2).sum(axis=1)
         d[taken] = np.inf

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import shapely
 from lipro_fff import flow
-from lipro_fff.clip import RESOLUTION, Region, intersect_all, islands, simplified, to_mm
+from lipro_fff.clip import RESOLUTION, Region, intersect_all, polygons, simplified
 from lipro_fff.gapfill import centre_lines
 from lipro_fff.gcode import Head, check_inside, write_layer
 from lipro_fff.infill import Zone, region_lines
@@ -53,7 +53,7 @@ def section_region(section: Section, resolution: float = RESOLUTION) -> Region:
 
 def part_geometry(region: Region) -> list[shapely.Polygon]:
     """The region's islands as shapely polygons (for grouping and the travel check)."""
-    return [shapely.Polygon(to_mm(isl[0]), [to_mm(h) for h in isl[1:]]) for isl in islands(region)]
+    return list(polygons(region))
 
 
 def _island_of(points: np.ndarray, parts: Sequence[shapely.Polygon]) -> np.ndarray:
@@ -88,7 +88,7 @@ def _gap_lines(sh: Shells, w: float, sp: float, height: float, s: Settings) -> l
 
 def _infill(
     fill: Region,
-    covered: Region | None,
+    covered: Region | Window | None,
     above: Sequence[Region],
     below: Sequence[Region],
     index: int,
@@ -131,7 +131,7 @@ def layer_work(
     height: float,
     settings: Settings,
     parts: Sequence[shapely.Polygon] | None = None,
-    covered: Region | None = None,
+    covered: Region | Window | None = None,
     zones: Sequence[Zone] = (),
 ) -> LayerWork:
     """Shells, gap fill and infill of one layer, before ordering (see ``layer_paths``)."""
@@ -328,10 +328,12 @@ def layer_works(
         last = k
         above = [region(k + i) for i in range(1, top + 1)]
         below = [region(k - i) for i in range(1, bottom + 1)]
-        covered = window.value() if top or bottom else None
+        # the window itself: classify intersects its sections only where it must
+        covered = window if top or bottom else None
+        parts = window.parts(region(k)) if top or bottom else None  # shared with the skins
         zones = slicer.zones(k) if hasattr(slicer, "zones") else ()
         work = layer_work(
-            region(k), above, below, k, slicer.height(k), settings, None, covered, zones
+            region(k), above, below, k, slicer.height(k), settings, parts, covered, zones
         )
         yield k, cache[k][0], work
 

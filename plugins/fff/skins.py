@@ -9,12 +9,17 @@ dropped (sloped walls would otherwise get a sliver on every layer), and so are
 sparse ones (they become solid).
 
 ``Window`` keeps the intersection of the sections in that sliding range with
-a two-stack queue, so each layer costs a few Booleans whatever the range.
+a two-stack queue, so each layer costs a few Booleans whatever the range. It
+computes them only when the intersection is asked for: ``classify`` given the
+window first checks (with shapely, no Boolean) whether every section in reach
+covers the fill region, which is so on most layers of a part.
 """
 
 from __future__ import annotations
 
-from lipro_fff.clip import Region, boolean, opening
+import numpy as np
+import shapely
+from lipro_fff.clip import Region, boolean, opening, polygons
 
 
 def _meet(a: Region | None, b: Region) -> Region:
@@ -22,41 +27,78 @@ def _meet(a: Region | None, b: Region) -> Region:
 
 
 class Window:
-    """The intersection of a sliding run of regions (push the newest, pop the oldest)."""
+    """The intersection of a sliding run of regions (push the newest, pop the oldest).
+
+    The Booleans of the two stacks are done when ``value`` needs them, in the
+    same order whenever it is called, so the result does not depend on which
+    layers asked.
+    """
 
     def __init__(self) -> None:
-        self._front: list[Region] = []  # suffix intersections, oldest last
-        self._back: list[Region] = []
-        self._back_meet: Region | None = None
+        self._front: list[Region] = []  # the older regions, oldest last
+        self._suffix: list[Region] = []  # _suffix[i]: intersection of _front[: i + 1]
+        self._back: list[Region] = []  # the newer regions, newest last
+        self._back_meet: Region | None = None  # intersection of _back[:_folded]
+        self._folded = 0
+        self._shapes: dict[int, tuple[np.ndarray, shapely.Geometry]] = {}  # by id(region)
 
     def __len__(self) -> int:
         return len(self._front) + len(self._back)
 
     def push(self, region: Region) -> None:
         self._back.append(region)
-        self._back_meet = _meet(self._back_meet, region)
 
     def pop(self) -> None:
         if not self._front:
-            acc: Region | None = None
-            for region in reversed(self._back):
-                acc = _meet(acc, region)
-                self._front.append(acc)
-            self._back, self._back_meet = [], None
-        self._front.pop()
+            if not self._back:
+                raise IndexError("pop from an empty Window")
+            self._front, self._back = self._back[::-1], []
+            self._suffix, self._back_meet, self._folded = [], None, 0
+        gone = self._front.pop()
+        del self._suffix[len(self._front) :]
+        if all(r is not gone for r in (*self._front, *self._back)):
+            self._shapes.pop(id(gone), None)
 
     def value(self) -> Region:
         """The intersection of everything in the window."""
+        for region in self._front[len(self._suffix) :]:
+            self._suffix.append(_meet(self._suffix[-1] if self._suffix else None, region))
+        for region in self._back[self._folded :]:
+            self._back_meet = _meet(self._back_meet, region)
+        self._folded = len(self._back)
         if self._front and self._back_meet is not None:
-            return boolean(self._front[-1], self._back_meet, "intersection")
+            return boolean(self._suffix[-1], self._back_meet, "intersection")
         if self._front:
-            return self._front[-1]
+            return self._suffix[-1]
         return self._back_meet if self._back_meet is not None else []
+
+    def covers(self, region: Region) -> bool:
+        """Whether every region in the window covers ``region`` (shapely predicates)."""
+        items = [*self._front, *self._back]
+        if not region or not items or not all(items):
+            return False
+        shapes = np.array([self._shape(r)[1] for r in items])
+        return bool(shapely.covers(shapes, shapely.multipolygons(polygons(region))).all())
+
+    def parts(self, region: Region) -> list[shapely.Polygon]:
+        """The islands of ``region`` as shapely polygons (built once while it is in the window)."""
+        return list(self._shape(region)[0])
+
+    def _shape(self, region: Region) -> tuple[np.ndarray, shapely.Geometry]:
+        """(polygons, prepared multipolygon) of ``region``, kept while it is in the window."""
+        if id(region) in self._shapes:
+            return self._shapes[id(region)]
+        polys = polygons(region)
+        shape = shapely.multipolygons(polys)
+        shapely.prepare(shape)
+        if any(r is region for r in (*self._front, *self._back)):
+            self._shapes[id(region)] = polys, shape
+        return polys, shape
 
 
 def classify(
     fill: Region,
-    covered: Region | None,
+    covered: Region | Window | None,
     above: Region | None,
     below: Region | None,
     radius: float,
@@ -64,12 +106,17 @@ def classify(
     """Split ``fill`` into {"infill", "solid_infill", "top_skin", "bottom_skin"} regions.
 
     ``covered`` is the intersection of the sections of the layers within
-    reach (None: no top or bottom layers asked for); ``above`` / ``below`` the
-    sections of the next layer up / down (None when top_layers / bottom_layers is 0).
+    reach, or the ``Window`` of them (None: no top or bottom layers asked for);
+    ``above`` / ``below`` the sections of the next layer up / down (None when
+    top_layers / bottom_layers is 0).
     """
     out: dict[str, Region] = {"infill": fill, "solid_infill": [], "top_skin": [], "bottom_skin": []}
     if not fill or covered is None:
         return out
+    if isinstance(covered, Window):
+        if covered.covers(fill):  # fill - covered has no area (opening drops rounding slivers)
+            return out
+        covered = covered.value()
     solid = opening(boolean(fill, covered, "difference"), radius)
     if not solid:
         return out
