@@ -9,6 +9,8 @@ between layers and calls ``sink.abort(reason)``.
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import logging
 import queue
 import sys
@@ -426,8 +428,30 @@ def _restated(exc: LiproError, message: str) -> LiproError:
     return new
 
 
+#: gc thresholds while a job runs: planning makes millions of short-lived lists (pyclipper
+#: paths) and few cycles, and Python's default (700, 10, 10) runs the collector thousands of
+#: times a job (6 % of the impeller's planning)
+GC_THRESHOLDS = (20_000, 20, 20)
+
+
+@contextlib.contextmanager
+def fewer_collections() -> Iterator[None]:
+    """Raise the cyclic garbage collector's thresholds for the block, then restore them."""
+    before = gc.get_threshold()
+    gc.set_threshold(*GC_THRESHOLDS)
+    try:
+        yield
+    finally:
+        gc.set_threshold(*before)
+
+
 def execute(job: Job, progress: Progress | None = None) -> dict:
     """Plan -> queue -> sink; return the summary. On any fault abort the sink and raise."""
+    with fewer_collections():
+        return _execute(job, progress)
+
+
+def _execute(job: Job, progress: Progress | None) -> dict:
     progress = progress or Progress()
     planner = Planner(job)
     totals, last = Totals(), None

@@ -56,13 +56,14 @@ class GcodeFileSink(Sink):
         self._emit(prologue)
 
     def _emit(self, lines: Any) -> None:
-        """Check a block of lines against the limits, then write it."""
+        """Check a block of lines against the limits, then write the text that was checked."""
         assert self._file is not None
         lines = list(lines)
         if self.limits is not None:
-            self.limits.check_all(lines)
-        if lines:
-            self._file.write("\n".join(lines) + "\n")
+            text = self.limits.check_all(lines)
+        else:
+            text = "\n".join(lines) + "\n" if lines else ""
+        self._file.write(text)
         self.lines += len(lines)
 
     def write(self, layer: LayerPlan) -> None:

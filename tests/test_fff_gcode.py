@@ -4,8 +4,10 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from lipro_fff import estimate
-from lipro_fff.gcode import Head, write_layer
+from lipro_fff.gcode import Head, extrusion_lines, write_layer
 from lipro_fff.ordering import nearest_order, seam_first, seams_first
 from meshes import box
 
@@ -219,3 +221,31 @@ def test_loops_start_at_the_vertex_nearest_the_seam():
     assert out[1].tolist() == [[55, 60], [50, 50], [60, 50]]
     assert out[2] is not square and out[2].tolist() == [[0, 10], [10, 10], [10, 0], [0, 0]]
     assert seam_first(tri, seam).tolist() == out[1].tolist()
+
+
+def _printf(xy, e):
+    rows = zip(xy.tolist(), e.tolist(), strict=True)
+    return [f"G1 X{x:.3f} Y{y:.3f} E{v:.5f}" for (x, y), v in rows]
+
+
+#: values that "%f" rounds at a tie, or whose product by 10**places lands near one
+_VALUE = st.one_of(
+    st.floats(-1200, 1200),
+    st.sampled_from([0.0625, 12.3455, 2.0005, 0.0005, 99.9995, 998.9996, 0.000005, 1.234565]),
+    st.sampled_from([-0.0, -0.0004, -12.3455, 998.99, 999.0, float("nan"), float("inf")]),
+    st.integers(-999999, 999999).map(lambda i: i / 1000 + 0.0005),
+)
+
+
+@given(st.lists(st.tuples(_VALUE, _VALUE, _VALUE), max_size=40))
+@settings(max_examples=300, deadline=None)
+def test_extrusion_lines_are_printf_formatting(rows):
+    values = np.array(rows, dtype=float).reshape(-1, 3)
+    assert extrusion_lines(values[:, :2], values[:, 2]) == _printf(values[:, :2], values[:, 2])
+
+
+def test_extrusion_lines_of_many_rounded_coordinates():
+    rng = np.random.default_rng(3)
+    values = np.round(rng.uniform(0, 300, (20000, 3)), 4) + rng.choice([0, 5e-6, -5e-4], (20000, 3))
+    assert extrusion_lines(values[:, :2], values[:, 2]) == _printf(values[:, :2], values[:, 2])
+    assert extrusion_lines(np.zeros((0, 2)), np.zeros(0)) == []

@@ -5,7 +5,7 @@ import math
 import pytest
 
 from lipro_core.errors import MachineError
-from lipro_core.printer.gcode import checksum, frame, parse, strip_comment, unframe
+from lipro_core.printer.gcode import GcodeError, checksum, frame, parse, strip_comment, unframe
 
 
 def test_parse_words_and_comment():
@@ -70,3 +70,11 @@ def test_inf_is_letters_not_a_number():
     code, p = parse("G1 Xinf")
     assert code == "G1" and list(p) == ["X", "I", "N", "F"]
     assert all(math.isnan(v) for v in p.values())
+
+
+@pytest.mark.parametrize("line", ["G1 X999\rG1 X5", "G1 X5 ; note\nG1 X999", "M117 a\rG28"])
+def test_a_line_break_inside_a_line_is_refused(line):
+    # Marlin would run each piece as a command of its own; the guard sees only one
+    with pytest.raises(GcodeError, match="line break inside"):
+        parse(line)
+    assert parse("G1 X5\r\n") == ("G1", {"X": 5.0})  # a line's own ending is fine

@@ -129,7 +129,11 @@ _LINE = st.one_of(
         st.lists(
             st.tuples(
                 st.sampled_from("XYZEF"),
-                st.sampled_from(["0", "5", "199.5", "250", "-1", "1.", ".5", "nan", "3e2", "0.0"]),
+                st.sampled_from(
+                    # 400 digits overflow to inf; "٣" is a digit to float() but not to Marlin
+                    ["0", "5", "199.5", "250", "-1", "1.", ".5", "nan", "3e2", "0.0", "007"]
+                    + ["-0", "1" * 400, "1.2.3", "-", "٣", "5E2", "12.34567"]
+                ),
             ),
             max_size=4,
         ),
@@ -146,6 +150,12 @@ _LINE = st.one_of(
             "G1 X5*3",
             "M104 S300",
             "",
+            "G1  X5",
+            "G1 X5 ",
+            "G01 X5",
+            "G1 x5",
+            "G1 X5\nG1 X999",
+            "G1 X5\rG1 X999",
         ]
     ),
 )
@@ -173,3 +183,23 @@ def test_block_check_is_the_same_as_line_by_line(lines):
         slow.offset,
         slow.absolute,
     )
+
+
+def test_check_all_returns_the_text_it_checked():
+    lines = ["G28", "G1 X1 Y2 F1800", "G1 X3 E0.5", ";LAYER:1", "G0 X4"]
+    assert limits().check_all(lines) == "G28\nG1 X1 Y2 F1800\nG1 X3 E0.5\n;LAYER:1\nG0 X4\n"
+    assert limits().check_all([]) == ""
+
+
+def test_a_run_of_moves_names_the_refused_line():
+    lines = ["G28", ";LAYER:0", *(f"G1 X{i} Y1 E0.1" for i in range(50)), f"G1 X1 Y1 E{'1' * 400}"]
+    with pytest.raises(MachineError, match=r"^layer 2 line 53: refused .*E is not a finite"):
+        limits().check_all(lines, "layer 2")
+    with pytest.raises(MachineError, match=r"^layer 2 line 4: refused 'G1 X2 F0'"):
+        limits().check_all(["G28", "G1 X1", "G1 X1.5", "G1 X2 F0", "G1 X3"], "layer 2")
+
+
+def test_a_zero_max_speed_refuses_every_feed_rate_in_a_run():
+    g = limits({"max_speed": 0.0})
+    with pytest.raises(MachineError, match=r"line 2: .*F100 mm/min is above max_speed 0 mm/s"):
+        g.check_all(["G28", "G1 X1 F100", "G1 X2"], "job")

@@ -83,8 +83,14 @@ def _parse_simple(text: str) -> tuple[str, dict[str, float]] | None:
 def parse(line: str) -> tuple[str, dict[str, float]]:
     """``(code, {letter: value})`` of one G-code line; ``("", {})`` for blank/comment lines.
 
-    Raises GcodeError for text that is not G-code words (naming the line).
+    Raises GcodeError for text that is not G-code words (naming the line), and for a
+    line break inside the line: the printer would run each piece as its own command.
     """
+    body = line.rstrip("\r\n")
+    if "\n" in body or "\r" in body:
+        raise GcodeError(
+            f"G-code line {line.strip()!r} has a line break inside it; send one command a line"
+        )
     text = unframe(strip_comment(line))
     if not text:
         return "", {}

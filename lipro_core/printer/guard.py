@@ -10,6 +10,7 @@ Arcs (G2/G3) are checked at their end point.
 
 from __future__ import annotations
 
+import io
 import math
 import re
 from collections.abc import Iterable, Mapping
@@ -28,11 +29,11 @@ BED = frozenset({"M140", "M190"})
 #: Tolerance on the build volume, mm (rounding in printed coordinates).
 EPS = 1e-4
 
-_NUMBER = r"-?(?:\d+\.?\d*|\.\d+)"
-#: A block of plain moves once comments are gone: "G1 X1.5 Y2 E0.03 F1800" lines only.
-_PLAIN = re.compile(rf"(?:G[01](?: +[XYZEF]{_NUMBER})* *(?:\n|$))*")
-_COMMENT = re.compile(r";[^\n]*")
-_WORDS = {a: re.compile(rf"{a}({_NUMBER})") for a in (*AXES, "F")}
+#: A run of plain moves as the planner writes them ("G1 X1.5 Y2 E0.03 F1800"), each line
+#: ending in a newline: nothing that ``parse`` could read differently (no comment, no '*').
+_RUN = re.compile(r"^(?:G[01](?: [XYZEF]-?[0-9]++(?:\.[0-9]++)?+)*+\n)++", re.MULTILINE)
+#: The letters and newlines of such a run as spaces: what is left is one number per word.
+_LETTERS = bytes.maketrans(b"GXYZEF\n", b"       ")
 
 
 @dataclass
@@ -66,37 +67,51 @@ class Limits:
             max_feed=None if speed is None else float(speed) * 60.0,
         )
 
-    def check_all(self, lines: Iterable[str], where: str = "") -> None:
-        """Check every line in order (the state advances as it goes).
+    def check_all(self, lines: Iterable[str], where: str = "") -> str:
+        """Check every line in order (the state advances as it goes); return them as text.
 
+        The text (each line followed by a newline) is what was checked, to be written as is.
         Runs of plain absolute G0/G1 moves (what a layer mostly is) are checked at once
         with numpy; anything else, and any run where something is out of bounds, goes
         line by line through ``check``, so the result and the message are the same.
         """
         lines = list(lines)
-        i = 0
-        while i < len(lines):
-            j = i
-            while j < len(lines) and lines[j].startswith(("G1 ", "G0 ")):
-                j += 1
-            if j - i > 1 and self.absolute and self._plain_moves(lines[i:j]):
-                i = j
-                continue
-            for k in range(i, max(j, i + 1)):
-                self.check(lines[k], f"{where} line {k + 1}" if where else "")
-            i = max(j, i + 1)
+        text = "\n".join(lines) + "\n" if lines else ""
+        if text.count("\n") != len(lines):  # a line holds a newline: no runs to find
+            self._check_lines(lines, 0, where)
+            return text
+        done, pos = 0, 0  # lines checked, and where they end in the text
+        for run in _RUN.finditer(text):
+            start = done + text.count("\n", pos, run.start())
+            self._check_lines(lines[done:start], done, where)
+            done, pos = start + run.group().count("\n"), run.end()
+            if not (self.absolute and self._plain_moves(run.group())):
+                self._check_lines(lines[start:done], start, where)
+        self._check_lines(lines[done:], done, where)
+        return text
 
-    def _plain_moves(self, block: list[str]) -> bool:
-        """Check a run of absolute moves with numpy; False to have it checked line by line."""
-        body = _COMMENT.sub("", "\n".join(block))
-        if "*" in body or not _PLAIN.fullmatch(body):
+    def _check_lines(self, lines: list[str], first: int, where: str) -> None:
+        """``check`` each of ``lines``, numbered from ``first`` (0-based) in the messages."""
+        for k, line in enumerate(lines, first + 1):
+            self.check(line, f"{where} line {k}" if where else "")
+
+    def _plain_moves(self, run: str) -> bool:
+        """Check a ``_RUN`` of absolute moves with numpy; False to have it checked line by line."""
+        raw = run.encode("ascii")
+        codes = np.frombuffer(raw, np.uint8)
+        letters = codes[codes >= ord("A")]  # one letter per word, G included
+        # read as one row: np.loadtxt rounds like float() and is fast
+        values = np.loadtxt(io.BytesIO(raw.translate(_LETTERS)), ndmin=1)
+        if len(values) != len(letters) or not np.isfinite(values).all():
             return False
-        feed = np.array(_WORDS["F"].findall(body), dtype=float)
-        if len(feed) and (feed.min() <= 0 or (self.max_feed and feed.max() > self.max_feed + EPS)):
+        feed = values[letters == ord("F")]
+        if len(feed) and (
+            feed.min() <= 0 or (self.max_feed is not None and feed.max() > self.max_feed + EPS)
+        ):
             return False
         last: dict[str, float] = {}
         for i, axis in enumerate(AXES):
-            v = np.array(_WORDS[axis].findall(body), dtype=float) + self.offset[axis]
+            v = values[letters == ord(axis)] + self.offset[axis]
             if not len(v):
                 continue
             if v.min() < self.volume[0, i] - EPS or v.max() > self.volume[1, i] + EPS:

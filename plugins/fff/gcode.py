@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import difflib
 import string
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -107,6 +107,55 @@ class LayerMoves:
     material: float
 
 
+def _ascii4(texts: Iterable[bytes]) -> np.ndarray:
+    """Texts of up to four ASCII characters as uint32 pieces of a line (NUL bytes pad them)."""
+    return np.frombuffer(b"".join(t.rjust(4, b"\0") for t in texts), np.uint32)
+
+
+#: "%.Nf" text (N = 3 to 6) in three pieces: the whole part with its sign (index: the whole
+#: part, + 1000 if negative), the point and the decimals before the last three (index: those
+#: decimals + (10**(N - 3) - 1) // 9), and the last three decimals.
+_WHOLE = _ascii4([b"%d" % i for i in range(1000)] + [b"-%d" % i for i in range(1000)])
+_POINT = _ascii4([b"."] + [b".%0*d" % (n, i) for n in (1, 2, 3) for i in range(10**n)])
+_DECIMALS = _ascii4([b"%03d" % i for i in range(1000)])
+
+
+def _fixed(values: np.ndarray, places: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``"%.{places}f" % v`` (places broadcast to ``values``) for ``|v| < 999``, in pieces."""
+    x = np.abs(values) * 10.0**places
+    n = np.rint(x)
+    # rint(x) rounds like "%f" (half to even, on the exact value) except where the product's
+    # rounding error may cross a tie: those few are rounded by Python
+    tie = np.abs(x - np.floor(x) - 0.5) < 1e-6
+    if tie.any():
+        at = zip(np.abs(values)[tie], np.broadcast_to(places, values.shape)[tie], strict=True)
+        n[tie] = [int(f"{a:.{p}f}".replace(".", "")) for a, p in at]
+    whole, frac = np.divmod(n.astype(np.int64), 10**places)
+    return (
+        _WHOLE[whole + 1000 * np.signbit(values)],
+        _POINT[(10 ** (places - 3) - 1) // 9 + frac // 1000],
+        _DECIMALS[frac % 1000],
+    )
+
+
+#: The words of an extrusion line and its end, and their decimals.
+_EXTRUSION = _ascii4([b"G1 X", b" Y", b" E", b"\n"])
+_PLACES = np.array([3, 3, 5])
+
+
+def extrusion_lines(xy: np.ndarray, e: np.ndarray) -> list[str]:
+    """``"G1 X%.3f Y%.3f E%.5f" % (x, y, e)`` for each row, formatted at once with numpy."""
+    values = np.column_stack([xy, e])
+    if not np.isfinite(values).all() or np.abs(values).max(initial=0) >= 999:
+        words = tuple(values.ravel().tolist())
+        return (("G1 X%.3f Y%.3f E%.5f\n" * len(values)) % words).split("\n")[:-1]
+    rows = np.empty((len(values), 13), np.uint32)  # per word: letter, whole, point, decimals
+    rows[:, 0:12:4] = _EXTRUSION[:3]
+    rows[:, 1:12:4], rows[:, 2:12:4], rows[:, 3:12:4] = _fixed(values, _PLACES)
+    rows[:, 12] = _EXTRUSION[3]
+    return rows.tobytes().translate(None, b"\0").decode("ascii").split("\n")[:-1]
+
+
 def write_layer(
     index: int,
     z: float,
@@ -120,7 +169,7 @@ def write_layer(
 
     A travel retracts when it is longer than ``retract_before_travel`` or
     leaves ``part`` (the layer's section); the layer change always retracts.
-    ``head`` is updated to where the layer ends.
+    ``head`` is updated to where the layer ends; ``part`` is prepared (``shapely.prepare``).
     """
     s = settings
     fa = flow.filament_area(s["filament_diameter"])
@@ -133,82 +182,91 @@ def write_layer(
     if index == s["fan_from_layer"] and s["fan_speed"] > 0:
         lines.append(f"M106 S{fan_pwm(s)}")
 
+    if not paths:
+        return LayerMoves(lines, [], 0.0, 0.0)
+
+    # every path's points, a loop's first point repeated at its end
+    attrs = np.array([(len(p.points), p.closed, p.width, p.height, p.speed) for p in paths])
+    sizes, closed = attrs[:, 0].astype(np.int64), attrs[:, 1].astype(bool)
+    counts = sizes + closed
+    first = np.cumsum(counts) - counts
+    raw = np.cumsum(sizes) - sizes  # each path's first point among the raw points
+    take = np.arange(counts.sum()) - np.repeat(first - raw, counts)
+    take[(first + sizes)[closed]] = raw[closed]
+    allp = np.concatenate([p.points for p in paths])[take]
+    starts, ends = allp[first], allp[first + counts - 1]
+
     # travels: from the previous end to each path's start
-    starts = np.array([p.points[0] for p in paths]) if paths else np.zeros((0, 2))
-    ends = np.array([p.points[0] if p.closed else p.points[-1] for p in paths]) if paths else starts
     prev = np.vstack([[head.x if head.x is not None else 0.0, head.y or 0.0], ends[:-1]])
+    travels = np.stack([prev, starts], axis=1)  # (n, 2, 2)
     tlen = np.linalg.norm(starts - prev, axis=1)
     retract = tlen > s["retract_before_travel"]
-    if part is not None and len(starts) > 1:
-        out = ~shapely.covers(part, shapely.linestrings(np.stack([prev[1:], starts[1:]], 1)))
-        retract[1:] |= out & (tlen[1:] > 1e-6)
-    retract[:1] = True
+    retract[0] = True  # the layer change
+    short = np.nonzero(~retract & (tlen > 1e-6))[0]
+    if part is not None and len(short):
+        shapely.prepare(part)  # one section, many travels to test against it
+        retract[short] = ~shapely.covers(part, shapely.linestrings(travels[short]))
     retract &= rlen > 0
 
-    # every extrusion of the layer at once: points, segment lengths, E, junction speeds
+    # every extrusion of the layer at once: segment lengths, E, junction speeds
+    owner = np.repeat(np.arange(len(paths)), counts)[1:]  # path of each segment's end
+    vec = np.diff(allp, axis=0)
+    seg = np.hypot(vec[:, 0], vec[:, 1])
+    real = np.ones(len(seg), bool)
+    real[first[1:] - 1] = False  # the jump from one path's end to the next path's start
+    per_mm = flow.e_per_mm(attrs[:, 2], attrs[:, 3], s["filament_diameter"])  # arrays work too
+    speed = attrs[owner, 4]
+    e = np.where(real, seg * per_mm[owner], 0.0)
+    v_in, v_out = estimate.junction_speeds(vec, speed, real)
+    body = extrusion_lines(allp[1:], e)
+    feeds = np.rint(attrs[:, 4] * 60).astype(np.int64).tolist()  # as _feed rounds
+    xys = (("G0 X%.3f Y%.3f\n" * len(starts)) % tuple(starts.ravel().tolist())).split("\n")[:-1]
     seq: list[Path] = []
-    first = counts = np.zeros(0, np.int64)
-    if paths:
-        # every path's points, a loop's first point repeated at its end
-        sizes = np.array([len(p.points) for p in paths])
-        closed = np.array([p.closed for p in paths])
-        counts = sizes + closed
-        first = np.cumsum(counts) - counts
-        raw = np.cumsum(sizes) - sizes  # each path's first point among the raw points
-        take = np.arange(counts.sum()) - np.repeat(first - raw, counts)
-        take[(first + sizes)[closed]] = raw[closed]
-        allp = np.concatenate([p.points for p in paths])[take]
-        owner = np.repeat(np.arange(len(paths)), counts)[1:]  # path of each segment's end
-        vec = np.diff(allp, axis=0)
-        seg = np.hypot(vec[:, 0], vec[:, 1])
-        real = np.ones(len(seg), bool)
-        real[first[1:] - 1] = False  # the jump from one path's end to the next path's start
-        per_mm = np.array([flow.e_per_mm(p.width, p.height, s["filament_diameter"]) for p in paths])
-        speed = np.array([p.speed for p in paths])[owner]
-        e = np.where(real, seg * per_mm[owner], 0.0)
-        v_in, v_out = estimate.junction_speeds(vec, speed, real)
-        words = np.column_stack([allp[1:], e]).ravel().tolist()
-        body = (("G1 X%.3f Y%.3f E%.5f\n" * len(e)) % tuple(words)).split("\n")[:-1]
-    n_retract = 0
     feed = 0
-    travels = np.stack([prev[: len(starts)], starts], axis=1)  # each path's travel, (n, 2, 2)
+    v_travel = s["travel_speed"]
+    retract_line, unretract_line = f"G1 E{-rlen:.5f} F{f_retract}", f"G1 E{rlen:.5f} F{f_retract}"
+    down = f"G0 Z{z:.3f}"
+    lift, hopping = f"G0 Z{z + hop:.3f} F{f_travel}", hop > 0 and z + hop != z
     moved, back_at = (tlen > 1e-6).tolist(), retract.tolist()
-    todo = zip(paths, starts.tolist(), back_at, moved, first.tolist(), counts.tolist(), strict=True)
-    for k, (path, (x, y), back, move, a, count) in enumerate(todo):
+    todo = zip(paths, xys, back_at, moved, first.tolist(), counts.tolist(), feeds, strict=True)
+    for k, (path, xy, back, move, a, count, f) in enumerate(todo):
         if back:
-            lines.append(f"G1 E{-rlen:.5f} F{f_retract}")
-            n_retract += 1
+            lines.append(retract_line)
             feed = f_retract
         if k == 0 or move:
-            zt = z + hop if (hop > 0 and back) else z
-            xy = f"G0 X{x:.3f} Y{y:.3f}"
+            lifted = back and hopping
             if k == 0 and head.x is None:  # first move of the job: over the part first, then down
-                lines += [f"{xy} F{f_travel}", f"G0 Z{z:.3f}"]
+                lines += [f"{xy} F{f_travel}", down]
             else:
-                if k == 0 or zt != z:
-                    lines.append(f"G0 Z{zt:.3f} F{f_travel}")
+                if lifted or k == 0:
+                    lines.append(lift if lifted else f"{down} F{f_travel}")
                     feed = f_travel
-                lines.append(xy + (f" F{f_travel}" if feed != f_travel else ""))
-                if zt != z:
-                    lines.append(f"G0 Z{z:.3f}")
+                lines.append(xy if feed == f_travel else f"{xy} F{f_travel}")
+                if lifted:
+                    lines.append(down)
             feed = f_travel
-            seq.append(Path("travel", travels[k], speed=s["travel_speed"]))
+            seq.append(Path("travel", travels[k], speed=v_travel))
         if back:
-            lines.append(f"G1 E{rlen:.5f} F{f_retract}")
+            lines.append(unretract_line)
             feed = f_retract
         seq.append(path)
         chunk = body[a : a + count - 1]
-        f = _feed(path.speed)
         if chunk and f != feed:
             chunk[0] += f" F{f}"
             feed = f
         lines.extend(chunk)
-    time = n_retract * 2 * rlen / s["retract_speed"]
-    if not paths:
-        return LayerMoves(lines, seq, time, 0.0)
+    time = sum(back_at) * 2 * rlen / s["retract_speed"]
     head.x, head.y = float(ends[-1][0]), float(ends[-1][1])
+    # the travels (from rest to rest) and the extrusions, timed at once and summed apart
     hops = tlen[(tlen > 1e-6) | (np.arange(len(tlen)) == 0)]
-    zeros = np.zeros(len(hops))
-    time += estimate.trapezoid_time(hops, s["travel_speed"], zeros, zeros, accel)
-    time += estimate.trapezoid_time(seg[real], speed[real], v_in[real], v_out[real], accel)
+    rest = np.zeros(len(hops))
+    times = estimate.move_times(
+        np.concatenate([hops, seg[real]]),
+        np.concatenate([np.full(len(hops), v_travel), speed[real]]),
+        np.concatenate([rest, v_in[real]]),
+        np.concatenate([rest, v_out[real]]),
+        accel,
+    )
+    time += float(times[: len(hops)].sum())
+    time += float(times[len(hops) :].sum())
     return LayerMoves(lines, seq, time, float(e.sum()) * fa)

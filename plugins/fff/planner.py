@@ -401,11 +401,15 @@ def _worker_init(model: Any, settings: Settings) -> None:
 
     Ctrl-C is the caller's to handle (it closes the generator, which ends the workers).
     """
+    import gc
     import signal
 
     from lipro_fff.technology import _slicer
 
+    from lipro_core.runner import GC_THRESHOLDS
+
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    gc.set_threshold(*GC_THRESHOLDS)  # this process only plans, as a job in the runner
     _WORKER.update(slicer=_slicer(model, settings), settings=settings)
 
 
