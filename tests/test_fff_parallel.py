@@ -1,7 +1,10 @@
 """fff planning in worker processes (setting ``workers``): same output, bounded, cancellable."""
 
 import os
+import subprocess
+import sys
 import threading
+import time
 from multiprocessing import resource_tracker
 from pathlib import Path
 
@@ -12,7 +15,7 @@ from meshes import box
 
 from lipro_core import model as model_mod
 from lipro_core import plugins, profiles
-from lipro_core.errors import SettingsError
+from lipro_core.errors import LiproError, SettingsError
 from lipro_core.model import Component, Model
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -170,40 +173,85 @@ def test_the_gcode_header_does_not_record_workers(fff):
     assert ";  perimeters = 3" in fff.prologue(model, two)  # generic-marlin
 
 
-class LazyPool:
-    """A pool whose tasks are never done until their result is asked for (in this process)."""
+def test_this_process_plans_tasks_while_the_workers_are_busy(fff, small_chunks, monkeypatch):
+    from lipro_fff import workers
 
-    def __init__(self, n, model, settings):
-        from lipro_fff.technology import _slicer
+    taken = []  # the tasks the (only) worker took, in order
 
-        self.slicer, self.settings, self.submitted = _slicer(model, settings), settings, []
+    class SlowWorker:  # plans in this process, but only once this process has moved on
+        def __init__(self, model, settings):
+            from lipro_fff.technology import _slicer
 
-    def submit(self, fn, part):
-        self.submitted.append(part)
-        return LazyFuture(lambda: list(planner.layer_works(self.slicer, self.settings, part)))
+            self.slicer, self.settings = _slicer(model, settings), settings
 
-    def shutdown(self, wait, cancel_futures):
-        pass
+        def plan(self, layers):
+            taken.append((layers.start, layers.stop))
+            works = list(planner.layer_works(self.slicer, self.settings, layers))
+            time.sleep(0.5)
+            return works
 
+        def close(self):
+            pass
 
-class LazyFuture:
-    def __init__(self, compute):
-        self.compute = compute
-
-    def done(self):
-        return False
-
-    def result(self):
-        return self.compute()
-
-
-def test_this_process_plans_tasks_while_the_pool_is_busy(fff, small_chunks, monkeypatch):
-    pools = []
-    monkeypatch.setattr(planner, "_start_pool", lambda *a: pools.append(LazyPool(*a)) or pools[-1])
+    monkeypatch.setattr(workers, "Worker", SlowWorker)
     base = ["perimeters=2", "top_layers=3", "bottom_layers=2"]
     serial = list(fff.plan(stepped_wall(), profiles.resolve(fff, overrides=[*base, "workers=1"])))
     two = profiles.resolve(fff, overrides=[*base, "workers=2"])
     assert_same(serial, list(fff.plan(stepped_wall(), two)))
-    # 30 layers in tasks of 5: task 0 here; the pool gets 1 and 2 (AHEAD = 2 per worker);
-    # waiting for 1, this process plans 3 and 4 itself; then the pool gets 5
-    assert [(r.start, r.stop) for r in pools[0].submitted] == [(5, 10), (10, 15), (25, 30)]
+    # 30 layers in tasks of 5: task 0 here; the worker takes 1 and sleeps; meanwhile this
+    # process plans 2, 3, ... itself, so the worker gets only a few of the six
+    assert taken[0] == (5, 10)
+    assert 1 <= len(taken) <= 3
+
+
+def test_tasks_get_smaller_towards_the_end_and_cover_every_layer():
+    sizes = [len(t) for t in planner.tasks(range(399), 40, 2)]
+    assert sizes == [40] * 6 + [39, 30, 22, 17, 12, 10, 10, 10, 9]
+    odd = planner.tasks(range(3, 50, 2), 5, 2)
+    assert [k for t in odd for k in t] == list(range(3, 50, 2))
+
+
+def test_a_plain_script_needs_no_main_guard(tmp_path):
+    # workers are `python -m lipro_fff.workers`, not multiprocessing children: they never
+    # import the caller's script, so one without `if __name__ == "__main__":` plans fine
+    script = tmp_path / "plan.py"
+    script.write_text(
+        "from lipro_core import model, plugins, profiles\n"
+        "fff = plugins.technology('fff')\n"
+        f"m = model.load({str(ROOT / 'examples' / 'cube.p3d')!r})\n"
+        "m = m.translated(100, 100, 0)\n"
+        "for w in (1, 2):\n"
+        "    s = profiles.resolve(fff, overrides=['layer_height=0.05', f'workers={w}'])\n"
+        "    print(w, sum(len(p.gcode) for p in fff.plan(m, s)))\n"
+    )
+    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    one, two = out.stdout.split("\n")[:2]
+    assert one.split()[1] == two.split()[1] and int(one.split()[1]) > 10_000
+
+
+def test_a_worker_that_dies_stops_the_job_with_one_clear_error(fff, small_chunks, monkeypatch):
+    from lipro_fff import workers
+
+    class Doomed(workers.Worker):
+        def plan(self, layers):
+            self.proc.kill()
+            self.proc.wait()
+            return super().plan(layers)
+
+    monkeypatch.setattr(workers, "Worker", Doomed)
+    s = profiles.resolve(fff, overrides=["perimeters=2", "workers=2"])
+    with pytest.raises(LiproError, match="worker process stopped unexpectedly .*workers=1"):
+        list(fff.plan(stepped_wall(), s))
+
+
+def test_an_error_in_a_worker_is_raised_here_as_it_was(fff):
+    from lipro_fff import workers
+
+    w = workers.Worker(stepped_wall(), {"layer_height": 0.2})  # settings missing for planning
+    try:
+        with pytest.raises(KeyError):
+            w.plan(range(0, 3))
+    finally:
+        w.close()
+    assert w.proc.returncode is not None

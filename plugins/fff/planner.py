@@ -7,11 +7,8 @@ keeps the few neighbouring sections the skins need, and writes G-code.
 
 from __future__ import annotations
 
-import multiprocessing
 import os
 from collections.abc import Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor
-from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from typing import Any
 
@@ -27,7 +24,6 @@ from lipro_fff.perimeters import Shells, shells
 from lipro_fff.settings import check, line_width
 from lipro_fff.skins import Window, classify
 
-from lipro_core.errors import LiproError
 from lipro_core.section import Section
 from lipro_core.settings import Settings
 from lipro_core.toolpath import LayerPlan, Path
@@ -393,102 +389,53 @@ def worker_count(settings: Settings) -> int:
     return min(cpus, 4) if n == 0 else min(n, cpus)
 
 
-_WORKER: dict[str, Any] = {}
+def tasks(todo: range, chunk: int, workers: int) -> list[range]:
+    """``todo`` in tasks of ``chunk`` layers, smaller towards the end: at most what is left
+    over twice the number of processes, at least ``chunk // 4``, so that no process is left
+    with a long task when the others run out (each task also slices its skins' margin)."""
+    out, i, least = [], 0, max(1, chunk // 4)
+    while i < len(todo):
+        size = max(least, min(chunk, (len(todo) - i) // (2 * workers)))
+        out.append(todo[i : i + size])
+        i += size
+    return out
 
 
-def _worker_init(model: Any, settings: Settings) -> None:
-    """Build a worker process's slicer once from the model's meshes.
+def _start_pool(tasks: list[range], n: int, model: Any, settings: Settings, ahead: int) -> Any:
+    """``n`` worker processes sharing ``tasks`` with this one (``lipro_fff.workers.Shared``)."""
+    from lipro_fff.workers import Shared
 
-    Ctrl-C is the caller's to handle (it closes the generator, which ends the workers).
-    """
-    import gc
-    import signal
-
-    from lipro_fff.technology import _slicer
-
-    from lipro_core.runner import GC_THRESHOLDS
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    gc.set_threshold(*GC_THRESHOLDS)  # this process only plans, as a job in the runner
-    _WORKER.update(slicer=_slicer(model, settings), settings=settings)
-
-
-def _worker_chunk(todo: range) -> list[tuple[int, Section, LayerWork]]:
-    return list(layer_works(_WORKER["slicer"], _WORKER["settings"], todo, process=False))
-
-
-def _start_pool(n: int, model: Any, settings: Settings) -> ProcessPoolExecutor:
-    """``n`` spawned worker processes, each with its own slicer of ``model``."""
-    ctx = multiprocessing.get_context("spawn")
-    return ProcessPoolExecutor(n, ctx, _worker_init, (model, settings))
-
-
-def _stop(pool: ProcessPoolExecutor) -> None:
-    """Drop the queued tasks and end the workers now (a running chunk is not waited for)."""
-    procs = list((getattr(pool, "_processes", None) or {}).values())  # private; may go
-    pool.shutdown(wait=False, cancel_futures=True)
-    for proc in procs:
-        proc.terminate()
-    for proc in procs:
-        proc.join()
+    return Shared(tasks, n, model, settings, ahead)
 
 
 def parallel_works(
     model: Any, slicer: Any, settings: Settings, todo: range, workers: int, chunk: int = 0
 ) -> Iterator[tuple[int, Section, LayerWork]]:
-    """``layer_works`` computed by ``workers`` processes: this one and ``workers - 1`` spawned.
+    """``layer_works`` computed by ``workers`` processes: this one and ``workers - 1`` started.
 
-    The layers go in tasks of ``chunk``. This process plans the first task itself
-    (the first layer comes as fast as in-process) and starts the pool after its
-    first layer; the pool takes the following tasks in order, at most ``AHEAD``
-    per worker in flight. Whenever the task needed next is still running in the
-    pool, this process plans the next unclaimed task itself instead of waiting
-    (it also orders and writes every layer, so it takes fewer). Closing the
-    generator cancels the queued tasks and terminates the workers.
+    The layers go in tasks of ``chunk``. This process plans the first task itself (the
+    first layer comes as fast as in-process) and starts the workers after its first layer;
+    each worker takes the next task as soon as it is free, at most ``AHEAD`` per process
+    beyond the one needed next. Whenever the task needed next is still with a worker,
+    this process plans the next free task itself instead of waiting (it also orders and
+    writes every layer, so it takes fewer). Closing the generator ends the workers.
     """
-    chunk = chunk or CHUNK
-    chunks = [todo[i : i + chunk] for i in range(0, len(todo), chunk)]
+    chunks = tasks(todo, chunk or CHUNK, workers)
     if workers < 2 or len(chunks) < 3:
         yield from layer_works(slicer, settings, todo, process=False)
         return
     pool = None
-    running: dict[int, Any] = {}  # task index -> future
-    done: dict[int, list] = {}  # tasks this process planned ahead
-    claimed = 1  # tasks below this are in the pool, done here, or yielded
 
-    def here(j: int) -> list:
-        return list(layer_works(slicer, settings, chunks[j], process=False))
-
-    def submit() -> None:
-        nonlocal claimed
-        while len(running) < AHEAD * (workers - 1) and claimed < len(chunks):
-            running[claimed] = pool.submit(_worker_chunk, chunks[claimed])
-            claimed += 1
+    def here(layers: range) -> list:
+        return list(layer_works(slicer, settings, layers, process=False))
 
     try:
         for item in layer_works(slicer, settings, chunks[0], process=False):
             yield item
-            if pool is None:  # after the first layer: the pool starts while task 0 goes on
-                pool = _start_pool(workers - 1, model, settings)
-                submit()
+            if pool is None:  # after the first layer: the workers start while task 0 goes on
+                pool = _start_pool(chunks, workers - 1, model, settings, AHEAD * workers)
         for j in range(1, len(chunks)):
-            if j in running:
-                future = running.pop(j)
-                while not future.done() and claimed < len(chunks) and len(done) < AHEAD:
-                    claimed += 1
-                    done[claimed - 1] = here(claimed - 1)
-                try:
-                    result = future.result()
-                except BrokenProcessPool as exc:
-                    raise LiproError(
-                        f"fff: a worker process died ({exc}); a script that plans must guard "
-                        "its code with `if __name__ == '__main__':`, or set workers=1"
-                    ) from exc
-            else:
-                result = done.pop(j) if j in done else here(j)
-                claimed = max(claimed, j + 1)
-            submit()
-            yield from result
+            yield from pool.result(j, here)
     finally:
         if pool is not None:
-            _stop(pool)
+            pool.close()
