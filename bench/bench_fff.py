@@ -7,12 +7,14 @@ G-code, the median per layer, and the job's estimates.
 
     python bench/bench_fff.py [--runs 3] [--profile ultimaker2go] [--workers 2]
 
-CPU and peak RSS count the whole process tree (worker processes included).
+CPU counts the whole process tree (worker processes included); memory is the peak sum
+of PSS (physical memory) and of RSS over the tree, sampled every 20 ms.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import resource
 import statistics
 import sys
@@ -25,6 +27,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 import meshes  # noqa: E402
+
+sys.path.insert(0, str(ROOT / "bench"))
+from peers import TreeMemory  # noqa: E402
 
 from lipro_core import plugins, profiles  # noqa: E402
 from lipro_core.geometry.mesh import Mesh  # noqa: E402
@@ -77,7 +82,7 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--profile", default="ultimaker2go")
     ap.add_argument("--model", default=None, help="a .p3d or .stl instead of the stand-in")
-    ap.add_argument("--workers", type=int, default=1, help="the workers setting (0 = auto)")
+    ap.add_argument("--workers", type=int, default=2, help="the workers setting (0 = auto)")
     args = ap.parse_args()
     fff = plugins.technology("fff")
     s = profiles.resolve(
@@ -88,6 +93,8 @@ def main() -> None:
     model = load_model(args.model, s)
     n_tri = sum(len(c.mesh.faces) for c in model.components)
     first, total, per_layer, cpu = [], [], [], []
+    tree = TreeMemory(os.getpid())
+    tree.start()
     for _ in range(args.runs):
         c0 = _tree_cpu()
         t0 = time.perf_counter()
@@ -130,12 +137,12 @@ def main() -> None:
         f"CPU {statistics.median(cpu) - statistics.median(slicing):.2f} s"
     )
     print(f"per layer (median): {statistics.median(per_layer) * 1e3:.1f} ms")
+    tree.done.set()
+    tree.join()
     me = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    child = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
-    tree = me + (child * args.workers if args.workers != 1 else 0)
     print(
         f"python heap peak (60 layers, tracemalloc): {peak:.0f} MB; process peak RSS "
-        f"{me:.0f} MB; largest child {child:.0f} MB; tree (self + workers x child) {tree:.0f} MB"
+        f"{me:.0f} MB; process tree peak: PSS {tree.pss_mb:.0f} MB, RSS {tree.rss_mb:.0f} MB"
     )
     print(
         f"estimate: {est / 60:.0f} min, {mat / fa / 1000:.2f} m of filament, "

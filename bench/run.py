@@ -11,8 +11,8 @@ triangles (every triangle split in 4 at its edge midpoints, which keeps the shap
 and 2x, 4x layers, against the triangle-layer crossings.  Results: bench/results.md and
 bench/results.json.
 
-    python bench/run.py            # full run, ~10-15 min on 2 cores
-    python bench/run.py --quick    # one run of each, ~3 min
+    python bench/run.py            # full run, ~3 min on 2 cores (peers included)
+    python bench/run.py --quick    # one run of each, under 1 min
     python bench/run.py --no-peers --only fff,slice
 """
 
@@ -223,13 +223,18 @@ def stage_fff(spec: dict) -> dict:
 
 
 def stage_fffwindow(spec: dict) -> dict:
-    """FFF planning + G-code for the layers of one z window (scaling: per-layer cost)."""
+    """FFF planning + G-code for the layers of one z window (scaling: per-layer cost).
+
+    ``workers=1``: with workers a layer planned by one arrives ready, and the time between
+    layers is no longer the cost of a layer.
+    """
     from lipro_core import plugins, profiles, runner
 
     tech = plugins.technology("fff")
     lh = spec["layer_height"]
     s = profiles.resolve(tech, FFF_PROFILE, [*FFF_SET[1:], f"layer_height={lh}",
-                                              f"first_layer_height={2 * lh}"])  # fmt: skip
+                                              f"first_layer_height={2 * lh}",
+                                              "workers=1"])  # fmt: skip
     m = load_model(spec["model"], spec.get("params"), spec.get("subdiv", 0))
     m = runner.place(m, tech.build_volume(s), True)
     z0, z1 = spec["window"]
@@ -589,14 +594,31 @@ def markdown(res: dict) -> str:
             1e3,
             0,
         ),
-        ("FFF per layer, median, ms", fp.get("layer_median_s"), fs.get("layer_median_s"), 1e3, 1),
-        ("FFF per layer, worst, ms", fp.get("layer_worst_s"), fs.get("layer_worst_s"), 1e3, 0),
+        (
+            "FFF wait per layer in the caller, median, ms",
+            fp.get("layer_median_s"),
+            fs.get("layer_median_s"),
+            1e3,
+            1,
+        ),
+        (
+            "FFF wait per layer in the caller, worst, ms",
+            fp.get("layer_worst_s"),
+            fs.get("layer_worst_s"),
+            1e3,
+            0,
+        ),
         ("FFF whole process (load + plan + write), s", fp.get("wall_s"), fs.get("wall_s"), 1, 2),
     ]
     for label, a, b, k, d in rows:
         out.append(f"| {label} | {_f(a, k, d)} | {_f(b, k, d)} |")
     out.append(f"| layers / G-code lines | {fp.get('layers', '–')} / {fp.get('gcode_lines', '–')}"
                f" | {fs.get('layers', '–')} / {fs.get('gcode_lines', '–')} |")  # fmt: skip
+    out += ["", "FFF runs with the profile's `workers` (default 2: this process and one worker "
+            "process). A wait per layer is the time the caller spends getting one layer and "
+            "writing it: a layer a worker planned arrives ready, while a wait in which the "
+            "caller plans a task itself covers several layers. The cost of one layer is the "
+            "scaling table's FFF column (workers=1)."]  # fmt: skip
     out += ["", "Peak memory (MiB) of each run: the largest process (`wait4`), and the sums of "
             "PSS (physical memory, shared pages split) and RSS (shared pages counted in every "
             "process) over the process tree, sampled every 20 ms:", "",
@@ -675,13 +697,13 @@ def markdown(res: dict) -> str:
         out.append(f"From the run with the median headroom of {len(fff_runs)}:")
         out.append("")
         out += [
-            f"The worst layer to compute is layer {fp['worst_layer']}: "
+            f"The longest wait for a layer is for layer {fp['worst_layer']}: "
             f"{_f(fp['layer_worst_s'], 1e3, 0)} ms here, while the printer needs "
             f"{_f(fp['worst_layer_print_s'], 1, 1)} s to print it (LayerPlan.time, the G-code "
             f"time estimate): headroom {_f(fp['headroom_worst_layer'], 1, 0)}×. The tightest "
-            f"layer (least print time per compute time) is layer {fp['headroom_min_layer']} "
+            f"layer (least print time per wait) is layer {fp['headroom_min_layer']} "
             f"with headroom {_f(fp['headroom_min'], 1, 0)}×. Whole job: "
-            f"{_f(fp['plan_gcode_s'], 1, 1)} s of computing for "
+            f"{_f(fp['plan_gcode_s'], 1, 1)} s (wall) of planning for "
             f"{_f(fp['print_time_s'] / 3600, 1, 1)} h of printing. A Raspberry Pi keeps up "
             "while it is less than the headroom times slower than this machine (not measured "
             "here).",
