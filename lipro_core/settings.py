@@ -108,9 +108,10 @@ class Setting:
             if (self.minimum is not None and x < self.minimum) or (
                 self.maximum is not None and x > self.maximum
             ):
+                unit = f" {self.unit}" if self.unit else ""
                 raise SettingsError(
-                    f"setting {self.name!r}{where}: {x!r} {self.unit} is out of range; "
-                    f"valid: {self.range_text()} {self.unit}".rstrip()
+                    f"setting {self.name!r}{where}: {x!r}{unit} is out of range; "
+                    f"valid: {self.range_text()}{unit}"
                 )
         if self.choices is not None and value not in self.choices:
             raise SettingsError(
