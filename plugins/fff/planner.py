@@ -9,12 +9,12 @@ from __future__ import annotations
 
 import os
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 import shapely
-from lipro_fff import flow
+from lipro_fff import flow, skirt
 from lipro_fff.clip import RESOLUTION, Region, intersect_all, polygons, simplified
 from lipro_fff.gapfill import centre_lines
 from lipro_fff.gcode import Head, check_inside, write_layer
@@ -117,6 +117,7 @@ class LayerWork:
     lines: list[Line]
     ring_owner: np.ndarray
     line_owner: np.ndarray
+    skirt: list[np.ndarray] = field(default_factory=list)  # layer 0's skirt loops
 
 
 def layer_work(
@@ -147,7 +148,8 @@ def layer_work(
     )
     ring_owner = _island_of(np.array([r[0] for _, r in rings]).reshape(-1, 2), parts)
     line_owner = _island_of(np.array([q[1][0] for q in lines]).reshape(-1, 2), parts)
-    return LayerWork(parts, rings, lines, ring_owner, line_owner)
+    around = skirt.loops(parts, s["skirts"], s["skirt_distance"], w, sp) if index == 0 else []
+    return LayerWork(parts, rings, lines, ring_owner, line_owner, seams_first(around, seam))
 
 
 def ordered_paths(
@@ -162,6 +164,9 @@ def ordered_paths(
     p = np.asarray(pos, dtype=np.float64)
     centres = np.array([np.asarray(poly.exterior.coords).mean(axis=0) for poly in work.parts])
     out: list[Path] = []
+    for ring in work.skirt:  # first, outermost first: it primes the nozzle
+        out.append(Path("skirt", ring, w, height, speed, closed=True))
+        p = ring[0]
     for isl, _ in nearest_order(centres, None, p):
         mine = [rings[k] for k in np.nonzero(work.ring_owner == isl)[0]]
         for depth in sorted({d for d, _ in mine}, reverse=True):  # inner shells first

@@ -147,6 +147,7 @@ class FFFTechnology(Technology):
         from lipro_fff import gcode
 
         check(settings)
+        self._check_skirt(model, settings)
         values = gcode.template_values(settings, park_z=self._park_z(model, settings))
         lines = gcode.header(_recorded(settings))
         lines += gcode.render("start_gcode", settings["start_gcode"], values)
@@ -180,6 +181,21 @@ class FFFTechnology(Technology):
         fan_on = settings["fan_speed"] > 0 and layer >= settings["fan_from_layer"]
         lines.append(f"M106 S{gcode.fan_pwm(settings)}" if fan_on else "M107")
         return lines
+
+    def _check_skirt(self, model: Model, settings: Settings) -> None:
+        """Refuse, before anything is sent, a skirt that would leave the bed."""
+        from lipro_fff import flow, skirt
+        from lipro_fff.settings import line_width
+
+        if settings["skirts"] <= 0:
+            return
+        first = _slicer(model, settings).section(0)
+        if first.is_empty:
+            return
+        w = line_width(settings)
+        sp = flow.spacing(w, settings["first_layer_height"])
+        margin = skirt.reach(settings["skirts"], settings["skirt_distance"], w, sp)
+        skirt.check_fits(first.bounds, margin, settings["bed_size"])
 
     def _park_z(self, model: Model, settings: Settings) -> float:
         return round(min(_model_top(model) + 10.0, settings["max_height"]), 3)

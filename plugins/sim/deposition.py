@@ -176,6 +176,10 @@ def band_width(path: Path, mode: str = "spacing") -> float:
     return w - h * (1.0 - math.pi / 4.0)
 
 
+#: extrusions outside the part on purpose: left out of coverage, overlap and outside
+PRIMING = frozenset({"skirt"})
+
+
 def is_extrusion(path: Path) -> bool:
     return path.kind != "travel" and path.width > 0 and len(path.points) > 0
 
@@ -301,6 +305,7 @@ class LayerRaster:
 
     @classmethod
     def of(cls, section: Section, paths: Sequence[Path], raster: float = 0.025) -> LayerRaster:
+        paths = [p for p in paths if p.kind not in PRIMING]  # outside the part on purpose
         grid = layer_grid(section, paths, raster)
         return cls(
             grid,
