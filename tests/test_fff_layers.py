@@ -5,6 +5,7 @@ import pytest
 import shapely
 from lipro_fff.clip import area, intersect_all, to_region
 from lipro_fff.planner import layer_paths
+from lipro_fff.settings import check
 from lipro_fff.skins import Window
 from meshes import box
 
@@ -147,3 +148,17 @@ def test_build_volume_refuses_a_bed_size_that_is_not_two_numbers(bed):
     s = profiles.resolve(fff, overrides=[bed])
     with pytest.raises(SettingsError, match=r"'bed_size': \[100\.0.*\] must be two numbers"):
         fff.build_volume(s)
+
+
+def test_external_perimeter_and_infill_speeds_apply_above_layer_0(settings):
+    s = settings.replace(external_perimeter_speed=15.0, infill_speed=60.0)
+    region = to_region([square(100, 100, 20)])
+    speeds = {(p.kind, p.speed) for p in layer_paths(region, [region], [region], 5, 0.2, s)}
+    base = s["print_speed"]
+    assert speeds == {("external_perimeter", 15.0), ("perimeter", base), ("infill", 60.0)}
+    first = {p.speed for p in layer_paths(region, [region], [], 0, 0.2, s)}
+    assert first == {s["first_layer_speed"]}
+    plain = {(p.kind, p.speed) for p in layer_paths(region, [region], [region], 5, 0.2, settings)}
+    assert {v for _, v in plain} == {settings["print_speed"]}  # 0 = print_speed
+    with pytest.raises(SettingsError, match="infill_speed.*above max_speed"):
+        check(settings.replace(infill_speed=400.0))

@@ -152,6 +152,22 @@ def layer_work(
     return LayerWork(parts, rings, lines, ring_owner, line_owner, seams_first(around, seam))
 
 
+def feature_speeds(settings: Settings, index: int) -> dict[str, float]:
+    """Extrusion speeds (mm/s) of layer ``index``: "print" for every kind not named.
+
+    Layer 0 is all ``first_layer_speed``; above it ``external_perimeter_speed`` and
+    ``infill_speed`` (sparse infill) apply where set (0 = ``print_speed``).
+    """
+    if index == 0:
+        return {"print": settings["first_layer_speed"]}
+    base = settings["print_speed"]
+    return {
+        "print": base,
+        "external_perimeter": settings["external_perimeter_speed"] or base,
+        "infill": settings["infill_speed"] or base,
+    }
+
+
 def ordered_paths(
     work: LayerWork, index: int, height: float, settings: Settings, pos: Sequence[float]
 ) -> list[Path]:
@@ -159,7 +175,8 @@ def ordered_paths(
     if not work.parts:
         return []
     s, w = settings, line_width(settings)
-    speed = s["first_layer_speed"] if index == 0 else s["print_speed"]
+    speeds = feature_speeds(s, index)
+    speed = speeds["print"]
     rings, lines = work.rings, work.lines
     p = np.asarray(pos, dtype=np.float64)
     centres = np.array([np.asarray(poly.exterior.coords).mean(axis=0) for poly in work.parts])
@@ -172,7 +189,7 @@ def ordered_paths(
         for depth in sorted({d for d, _ in mine}, reverse=True):  # inner shells first
             kind = "external_perimeter" if depth == 0 else "perimeter"
             for ring in order_loops([r for d, r in mine if d == depth], p):
-                out.append(Path(kind, ring, w, height, speed, closed=True))
+                out.append(Path(kind, ring, w, height, speeds.get(kind, speed), closed=True))
                 p = ring[0]
         own = [lines[k] for k in np.nonzero(work.line_owner == isl)[0]]
         if own:
@@ -181,7 +198,7 @@ def ordered_paths(
             for k, rev in nearest_order(starts, ends, p):
                 kind, pts, width, closed = own[k]
                 pts = pts[::-1] if rev and not closed else pts
-                out.append(Path(kind, pts, width, height, speed, closed))
+                out.append(Path(kind, pts, width, height, speeds.get(kind, speed), closed))
                 p = pts[0] if closed else pts[-1]
     return out
 

@@ -101,6 +101,16 @@ SCHEMA = Schema(
         _s("bottom_layers", "int", 4, "", "solid layers over every bottom surface", 0, 100),
         _s("print_speed", "float", 30.0, "mm/s", "extrusion speed (paper: 1800 mm/min)", 1, 500),
         _s("first_layer_speed", "float", 15.0, "mm/s", "extrusion speed on layer 0", 1, 500),
+        _s(
+            "external_perimeter_speed",
+            "float",
+            0.0,
+            "mm/s",
+            "outermost shell above layer 0 (0 = print_speed; slower looks better)",
+            0,
+            500,
+        ),
+        _s("infill_speed", "float", 0.0, "mm/s", "sparse infill (0 = print_speed)", 0, 500),
         _s("travel_speed", "float", 120.0, "mm/s", "speed of non-printing moves", 1, 1000),
         _s("retract_length", "float", 1.0, "mm", "filament pulled back on a retraction", 0, 20),
         _s("retract_speed", "float", 40.0, "mm/s", "filament speed while retracting", 1, 200),
@@ -194,7 +204,8 @@ def check(settings: Settings) -> None:
         raise SettingsError(
             f"setting 'bed_size': {settings['bed_size']!r} must be two numbers [x, y] in mm"
         )
-    for key in ("print_speed", "first_layer_speed", "travel_speed", "retract_speed"):
+    speeds = ("print_speed", "first_layer_speed", "external_perimeter_speed", "infill_speed")
+    for key in (*speeds, "travel_speed", "retract_speed"):
         if settings[key] > settings["max_speed"]:
             raise SettingsError(
                 f"setting {key!r}: {settings[key]} mm/s is above max_speed "
