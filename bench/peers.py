@@ -274,3 +274,28 @@ def sl1_layers(path: Path) -> int:
 
     with zipfile.ZipFile(path) as z:
         return sum(n.endswith(".png") and "/" not in n for n in z.namelist())
+
+
+def main(argv: list[str]) -> int:
+    """``python bench/peers.py CMD ...``: run CMD (output discarded) ``RUNS`` times (env,
+    default 5); print wall, CPU and the tree's peak PSS and RSS of each run and the medians."""
+    import statistics
+
+    if not argv:
+        print(main.__doc__)
+        return 2
+    runs = [measure(argv) for _ in range(int(os.environ.get("RUNS", "5")))]
+    for m in runs:
+        print(
+            f"wall {m.wall:.2f} s  CPU {m.cpu:.2f} s  tree PSS {m.tree_pss_mb:.0f} MiB  "
+            f"tree RSS {m.tree_rss_mb:.0f} MiB  exit {m.rc}"
+        )
+    med = {k: statistics.median(getattr(m, k) for m in runs) for k in ("wall", "cpu")}
+    print(f"median of {len(runs)}: wall {med['wall']:.2f} s, CPU {med['cpu']:.2f} s")
+    return max(m.rc for m in runs)
+
+
+if __name__ == "__main__":
+    import sys
+
+    raise SystemExit(main(sys.argv[1:]))
