@@ -188,7 +188,7 @@ def test_this_process_plans_tasks_while_the_workers_are_busy(fff, small_chunks, 
             taken.append((layers.start, layers.stop))
             works = list(planner.layer_works(self.slicer, self.settings, layers))
             time.sleep(0.5)
-            return works
+            return works, []
 
         def close(self):
             pass
@@ -245,6 +245,28 @@ def test_a_worker_that_dies_stops_the_job_with_one_clear_error(fff, small_chunks
         list(fff.plan(stepped_wall(), s))
 
 
+def test_a_module_in_the_current_folder_does_not_shadow_the_workers_imports(
+    fff, small_chunks, tmp_path, monkeypatch
+):
+    (tmp_path / "pyclipper.py").write_text("raise ImportError('not the real pyclipper')\n")
+    monkeypatch.chdir(tmp_path)  # `python -m` would put it first on the worker's path
+    s = profiles.resolve(fff, overrides=["perimeters=2", "workers=2"])
+    assert len(list(fff.plan(stepped_wall(), s))) == 30  # the worker always has task 1
+
+
+def test_a_ctrl_c_at_the_terminal_does_not_reach_a_starting_worker():
+    # the terminal sends SIGINT to its foreground process group; a worker still importing
+    # (before it ignores SIGINT) would print a KeyboardInterrupt traceback under lipro's
+    # one-sentence "stopped by Ctrl-C"
+    from lipro_fff import workers
+
+    w = workers.Worker(stepped_wall(), {})
+    try:
+        assert os.getpgid(w.proc.pid) == w.proc.pid != os.getpgid(0)
+    finally:
+        w.close()
+
+
 def test_an_error_in_a_worker_is_raised_here_as_it_was(fff):
     from lipro_fff import workers
 
@@ -255,3 +277,116 @@ def test_an_error_in_a_worker_is_raised_here_as_it_was(fff):
     finally:
         w.close()
     assert w.proc.returncode is not None
+
+
+def open_box() -> Model:
+    """A plate and a box without its x = 115 wall: every cut of the box has an open chain."""
+    from lipro_core.geometry.mesh import Mesh
+
+    b = box(105, 105, 0, 115, 115, 6)
+    side = np.all(np.isclose(b.vertices[b.faces][:, :, 0], 115), axis=1)
+    return Model(
+        (Component(box(100, 100, 0, 120, 120, 6)), Component(Mesh(b.vertices, b.faces[~side])))
+    )
+
+
+def test_closing_the_plan_closes_the_workers_pipes(fff, small_chunks, monkeypatch):
+    from lipro_fff import workers
+
+    started = []
+
+    class Spied(workers.Worker):
+        def __init__(self, model, settings):
+            super().__init__(model, settings)
+            started.append(self)
+
+    monkeypatch.setattr(workers, "Worker", Spied)
+    s = profiles.resolve(fff, overrides=["perimeters=2", "workers=2"])
+    assert len(list(fff.plan(stepped_wall(), s))) == 30
+    gen = fff.plan(stepped_wall(), s)
+    assert [next(gen).index for _ in range(7)] == list(range(7))
+    gen.close()
+    assert len(started) == 2
+    assert all(w.proc.stdin.closed and w.proc.stdout.closed for w in started)
+
+
+def test_a_workers_warning_is_issued_in_the_consumers_thread_with_its_layers(
+    fff, small_chunks, monkeypatch
+):
+    import warnings
+
+    from lipro_core.section import OpenMeshWarning
+
+    s = profiles.resolve(fff, overrides=["perimeters=2", "workers=2"])
+    first = [len(t) for t in planner.tasks(range(30), 5, 2)][0]  # task 0's layers, here
+    got, seen = [], []
+
+    def show(message, category, *args, **kwargs):
+        got.append((threading.current_thread(), category, len(seen)))
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        monkeypatch.setattr(warnings, "showwarning", show)
+        for plan in fff.plan(open_box(), s):
+            seen.append(plan.index)
+    assert len(seen) == 30
+    # one from this process's slicer (layer 0), one from the worker's, which always has
+    # task 1: issued here, in this thread, when task 1's layers are handed on
+    me = threading.current_thread()
+    assert got == [(me, OpenMeshWarning, 0), (me, OpenMeshWarning, first)]
+
+
+def test_an_error_in_a_later_task_comes_after_the_layers_before_it(fff, small_chunks, monkeypatch):
+    from lipro_fff import workers
+
+    real = planner.layer_works
+
+    def failing(slicer, settings, todo, *args, **kwargs):
+        if 17 in todo:
+            raise ValueError("layer 17")
+        return real(slicer, settings, todo, *args, **kwargs)
+
+    class SlowWorker:  # in this process, slowly: this process plans the later tasks
+        def __init__(self, model, settings):
+            from lipro_fff.technology import _slicer
+
+            self.slicer, self.settings = _slicer(model, settings), settings
+
+        def plan(self, layers):
+            works = list(failing(self.slicer, self.settings, layers))
+            time.sleep(0.5)
+            return works, []
+
+        def close(self):
+            pass
+
+    monkeypatch.setattr(workers, "Worker", SlowWorker)
+    monkeypatch.setattr(planner, "layer_works", failing)
+    s = profiles.resolve(fff, overrides=["perimeters=2", "workers=2"])
+    failed = next(t for t in planner.tasks(range(30), 5, 2) if 17 in t)
+    seen = []
+    with pytest.raises(ValueError, match="layer 17"):
+        for plan in fff.plan(stepped_wall(), s):
+            seen.append(plan.index)
+    assert seen == list(range(failed.start))
+
+
+class TwoArgs(Exception):  # pickles, but unpickling calls TwoArgs("1 and 2"): TypeError
+    def __init__(self, a, b):
+        super().__init__(f"{a} and {b}")
+
+
+def test_an_exception_that_does_not_unpickle_comes_back_as_a_lipro_error(monkeypatch):
+    import pickle
+
+    from lipro_fff import workers
+
+    def raising(*args, **kwargs):
+        raise TwoArgs(1, 2)
+
+    monkeypatch.setattr(planner, "layer_works", raising)
+    answer = pickle.loads(pickle.dumps(workers._answer({"slicer": None, "settings": {}}, range(3))))
+    kind, exc, caught = answer
+    assert kind == "error" and caught == []
+    assert isinstance(exc, LiproError)
+    assert str(exc) == "fff: planning failed in a worker: TwoArgs: 1 and 2"

@@ -5,12 +5,16 @@ never imports the caller's main module, so a plain script or a notebook that pla
 no ``if __name__ == "__main__":`` guard, and no resource tracker runs beside it. The parent
 sends ``(model, settings)`` once, then tasks (ranges of layer indices); the worker answers
 each task, in order, with its ``planner.layer_works`` list or the exception it raised.
-Warnings a worker raises (an open mesh) come back with the result and are issued again here.
-A worker ignores Ctrl-C (the parent decides) and exits when its input closes.
+Warnings a worker raises (an open mesh) come back with the result and are issued again here,
+in the thread that takes the result.
+It runs with ``-P``: a module file in the current folder (a ``pyclipper.py``) is not imported.
+A worker runs in a process group of its own and ignores SIGINT, so a Ctrl-C reaches only the
+parent, which decides; a worker exits when its input closes.
 """
 
 from __future__ import annotations
 
+import contextlib
 import gc
 import os
 import pickle
@@ -59,14 +63,16 @@ class Worker:
 
     def __init__(self, model: Any, settings: Any):
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "lipro_fff.workers"],
+            [sys.executable, "-P", "-m", "lipro_fff.workers"],  # -P: not the current folder
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
+            process_group=0,  # a Ctrl-C at the terminal is not sent to it, even while it starts
         )
         self.job: tuple | None = (model, settings)  # sent with the first task
 
-    def plan(self, layers: range) -> list:
-        """The layer works of ``layers``; the worker's exception re-raised, its warnings issued."""
+    def plan(self, layers: range) -> tuple[list, list]:
+        """The layer works of ``layers`` and the worker's warnings as (message, category)
+        pairs, for the caller to issue; the worker's exception re-raised."""
         try:
             if self.job is not None:
                 send(self.proc.stdin, self.job)
@@ -78,14 +84,12 @@ class Worker:
                 f"fff: a planning worker process stopped unexpectedly (exit code "
                 f"{self.proc.poll()}); set workers=1 to plan in this process only"
             ) from None
-        for message, category in caught:
-            warnings.warn(message, category, stacklevel=2)
         if kind == "error":
             raise value
-        return value
+        return value, caught
 
     def close(self) -> None:
-        """End the worker now (a task it is running is not waited for)."""
+        """End the worker now (a task it is running is not waited for) and close its pipes."""
         if self.proc.poll() is None:
             self.proc.terminate()
         try:
@@ -93,6 +97,9 @@ class Worker:
         except subprocess.TimeoutExpired:
             self.proc.kill()
             self.proc.wait()
+        for pipe in (self.proc.stdin, self.proc.stdout):  # a feeder reading gets EOF first
+            with contextlib.suppress(OSError):
+                pipe.close()
 
 
 class Shared:
@@ -102,14 +109,16 @@ class Shared:
     worker is free, while fewer than ``ahead`` tasks are taken beyond the one this process
     needs next (that bounds the answers held in memory). ``result(j, here)`` gives task
     j's layer works: this process plans tasks itself with ``here`` whenever the one it
-    needs is still with a worker and one is left to take, so no core waits.
+    needs is still with a worker and one is left to take, so no core waits. A task's
+    exception is raised, and a worker's warnings are issued, by ``result`` for that task,
+    in the caller's thread, as planning in this process would.
     """
 
     def __init__(self, tasks: list[range], n: int, model: Any, settings: Any, ahead: int):
         self.tasks, self.ahead = tasks, ahead
         self.taken = 1  # tasks below this are taken; task 0 is this process's
         self.wanted = 1  # the task this process needs next
-        self.answers: dict[int, tuple[bool, Any]] = {}  # j -> (ok, layer works or exception)
+        self.answers: dict[int, tuple[bool, Any, list]] = {}  # j -> (ok, works or error, warnings)
         self.stopped = False
         self.cond = threading.Condition()
         self.workers = [Worker(model, settings) for _ in range(n)]
@@ -133,9 +142,9 @@ class Shared:
             if j is None:
                 return
             try:
-                answer = (True, worker.plan(self.tasks[j]))
+                answer = (True, *worker.plan(self.tasks[j]))
             except BaseException as exc:  # raised in the caller's thread by result()
-                answer = (False, exc)
+                answer = (False, exc, [])
             with self.cond:
                 self.answers[j] = answer
                 self.cond.notify_all()
@@ -158,13 +167,17 @@ class Shared:
                     continue
                 self.cond.release()
                 try:
-                    works = here(self.tasks[k])
+                    answer = (True, here(self.tasks[k]), [])
+                except Exception as exc:  # raised when task k is wanted, after those before it
+                    answer = (False, exc, [])
                 finally:
                     self.cond.acquire()
-                self.answers[k] = (True, works)
-            ok, value = self.answers.pop(j)
+                self.answers[k] = answer
+            ok, value, caught = self.answers.pop(j)
             self.wanted = j + 1
             self.cond.notify_all()
+        for message, category in caught:
+            warnings.warn(message, category, stacklevel=3)
         if not ok:
             raise value
         return value
@@ -197,7 +210,7 @@ def _answer(job: dict, layers: range) -> tuple:
             result: tuple = ("ok", works)
         except Exception as exc:  # sent to the parent, which raises it
             try:
-                pickle.dumps(exc)
+                pickle.loads(pickle.dumps(exc))  # some exceptions pickle but do not unpickle
             except Exception:
                 exc = LiproError(f"fff: planning failed in a worker: {type(exc).__name__}: {exc}")
             result = ("error", exc)
