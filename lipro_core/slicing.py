@@ -174,7 +174,7 @@ class Slicer:
         per: list[list[np.ndarray]] = [[] for _ in self._index]
         for r, i in zip(rings, ring_label.tolist(), strict=True):
             per[i].append(r)
-        for i in np.unique(open_label).tolist():
+        for i in sorted(set(open_label.tolist())):  # (np.unique would import numpy.ma)
             self._warn_open(i, h)
         return combine(((per[i], ix.op) for i, ix in enumerate(self._index)), h, k)
 
