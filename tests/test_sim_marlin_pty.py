@@ -67,8 +67,8 @@ def test_pty_disconnect_is_a_machine_error(server):
 def test_sim_printer_command_prints_the_path_and_stops_on_ctrl_c(tmp_path):
     log = tmp_path / "executed.txt"
     code = (
-        "import argparse, sys; from lipro_sim import marlin; p = argparse.ArgumentParser(); "
-        "marlin.add_command(p.add_subparsers()); a = p.parse_args(sys.argv[1:]); "
+        "import argparse, sys; from lipro_sim import commands; p = argparse.ArgumentParser(); "
+        "commands.add_sim_printer(p.add_subparsers()); a = p.parse_args(sys.argv[1:]); "
         "sys.exit(a.func(a))"
     )
     proc = subprocess.Popen(

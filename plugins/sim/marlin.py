@@ -636,29 +636,12 @@ class PtyServer:
             self._slave = -1
 
 
-def add_command(subparsers: Any) -> None:
-    """``lipro sim-printer [--faults QUERY] [--log FILE]``."""
-    p = subparsers.add_parser(
-        "sim-printer",
-        help="run a virtual Marlin printer on a pseudo-terminal",
-        description="Serve a virtual Marlin printer on a pseudo-terminal; prints its path "
-        "(use it as --port) and runs until Ctrl-C.",
-    )
-    p.add_argument(
-        "--faults",
-        default="",
-        metavar="QUERY",
-        help="faults to inject, e.g. 'checksum_error=120&lost_ok=500'",
-    )
-    p.add_argument("--log", metavar="FILE", help="write the executed commands here on exit")
-    p.set_defaults(func=_run_command)
-
-
 def _stop_on_sigterm(signum: int, frame: Any) -> None:
     raise KeyboardInterrupt
 
 
-def _run_command(args: Any) -> int:
+def run_command(args: Any) -> int:
+    """``lipro sim-printer``: serve a virtual printer until Ctrl-C or SIGTERM."""
     import signal
 
     printer = VirtualMarlin(Faults.from_query(args.faults.lstrip("?")))
