@@ -516,28 +516,24 @@ def simplify_rings(rings: Sequence[np.ndarray], tolerance: float = SIMPLIFY) -> 
 
     Each point moves at most ``tolerance``; a ring's orientation and first point stay.
     """
-    simple, kept = _simplified(rings, tolerance)
+    simple, kept, _ = _simplified(rings, tolerance)
     return [r for r, k in zip(simple, kept, strict=True) if k]
 
 
-def _simplified(rings: Sequence[np.ndarray], tolerance: float, check: bool = False) -> tuple:
-    """(every ring simplified, whether it kept 3 or more points), in one GEOS call;
-    with ``check`` also whether each is simple and counter-clockwise."""
+def _simplified(rings: Sequence[np.ndarray], tolerance: float) -> tuple[list, list, np.ndarray]:
+    """(every ring simplified, whether it kept 3 or more points, the simplified rings as
+    shapely LinearRings), in one GEOS call."""
     import shapely
 
     if not len(rings):
-        return ([], [], []) if check else ([], [])
+        return [], [], np.empty(0, object)
     counts = [len(r) for r in rings]
     which = np.repeat(np.arange(len(rings)), counts)
     loops = shapely.linearrings(np.concatenate(rings)[:, :2], indices=which)
     simple = shapely.simplify(loops, tolerance, preserve_topology=False)
     n = shapely.get_num_coordinates(simple)
     xy = shapely.get_coordinates(simple)
-    out = [xy[a : b - 1] for a, b in _spans(n)], (n >= 4).tolist()  # closing point off
-    if check:
-        plain = shapely.is_simple(simple) & shapely.is_ccw(simple)
-        return (*out, plain.tolist())
-    return out
+    return [xy[a : b - 1] for a, b in _spans(n)], (n >= 4).tolist(), simple  # closing point off
 
 
 def _component_paths(
@@ -545,8 +541,11 @@ def _component_paths(
 ) -> list[tuple[list, int, bool]]:
     """(Clipper paths, op, normalised) of each component: its rings simplified and
     converted in one pass for all; normalised if they are one simple CCW ring."""
+    import shapely
+
     cuts = [(list(rings), op) for rings, op in cuts]
-    simple, kept, plain = _simplified([r for rings, _ in cuts for r in rings], SIMPLIFY, True)
+    simple, kept, loops = _simplified([r for rings, _ in cuts for r in rings], SIMPLIFY)
+    plain = (shapely.is_simple(loops) & shapely.is_ccw(loops)).tolist()
     flat = iter(_paths([r for r, k in zip(simple, kept, strict=True) if k]))
     out, at = [], 0
     for rings, op in cuts:

@@ -291,13 +291,8 @@ def test_on_the_virtual_projector_the_cycle_takes_simulated_time(monkeypatch):
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def test_no_display_for_the_projector_is_lipros_one_line_on_stderr(tmp_path):
-    env = {
-        k: v
-        for k, v in os.environ.items()
-        if k not in ("SDL_VIDEODRIVER", "DISPLAY", "WAYLAND_DISPLAY", "XDG_RUNTIME_DIR")
-        and not k.startswith("LIPRO_")
-    }
+def test_no_display_for_the_projector_is_lipros_one_line_on_stderr(tmp_path, no_display_env):
+    env = no_display_env
     code = "import sys; from lipro_core.cli import main; sys.exit(main())"
     cube = str(ROOT / "examples" / "cube.p3d")
     done = subprocess.run(

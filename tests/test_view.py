@@ -263,13 +263,8 @@ def test_headless_sdl_drivers_are_refused_outside_tests(source, monkeypatch, dri
     assert not pygame.display.get_init()
 
 
-def test_lipro_view_with_no_display_exits_at_once_with_one_line():
-    env = {
-        k: v
-        for k, v in os.environ.items()
-        if k not in ("SDL_VIDEODRIVER", "DISPLAY", "WAYLAND_DISPLAY", "XDG_RUNTIME_DIR")
-        and not k.startswith("LIPRO_")
-    }
+def test_lipro_view_with_no_display_exits_at_once_with_one_line(no_display_env):
+    env = no_display_env
     code = "import sys; from lipro_core.cli import main; sys.exit(main())"
     done = subprocess.run(
         [sys.executable, "-c", code, "view", str(ROOT / "examples" / "cube.p3d")],
