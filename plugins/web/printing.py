@@ -1,0 +1,310 @@
+"""The server's one door to the core pipeline: validate a job, plan its layers from any layer,
+continue it with changed settings or parameters.
+
+``Plan.validate(request)`` does everything ``lipro run`` does before it opens a port (model in
+the sandbox, settings resolved, placement, fit, start/end templates through the guard) and
+raises the same one-sentence LiproErrors. ``plan.layers_from(k)`` plans layers k.. on a worker
+thread a few layers ahead; ``plan.changed(settings, params, at)`` is the plan that continues
+the print at layer ``at`` with new values, or a LiproError saying why it cannot. A ``.gcode``
+file is a ``GcodePlan``: its layers are the file's own (``;LAYER`` comments), every line
+checked by the guard at validation.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from lipro_core import plugins, profiles, runner
+from lipro_core.errors import LiproError, ModelError, SettingsError
+from lipro_core.printer.guard import Limits, check_templates
+from lipro_core.settings import Settings
+from lipro_core.technology import Technology
+from lipro_core.toolpath import LayerPlan
+
+#: Settings that a print cannot change half-way: the layers made fix them (or the machine's
+#: geometry, or where the part is).
+FIXED = {
+    "layer_height": "the layers already made fix the layer height",
+    "first_layer_height": "the layers already made fix the first layer height",
+    "filament_diameter": "the extrusion of the layers already made depends on it",
+    "nozzle_diameter": "the nozzle cannot change in the middle of a print",
+    "bed_size": "it is the machine's size, not a print setting",
+    "max_height": "it is the machine's size, not a print setting",
+    "center": "it would move the part away from the layers already made",
+    "pixel_size": "it would change the size of the layers already exposed",
+    "resolution_x": "it is the projector's size, not a print setting",
+    "resolution_y": "it is the projector's size, not a print setting",
+    "rotate": "it would turn the part away from the layers already exposed",
+}
+#: Job fields that name what the job is, not how it is made.
+IDENTITY = {
+    "technology": "a print cannot change technology half-way",
+    "printer": "a print cannot move to another printer half-way",
+}
+
+
+@dataclass(frozen=True)
+class Request:
+    """What a job asks for: the file, the printer's technology/profile/settings, its own values."""
+
+    path: Path
+    technology: str
+    profile: str | None = None
+    machine: Mapping[str, Any] = field(default_factory=dict)  # the printer's [settings]
+    settings: Mapping[str, Any] = field(default_factory=dict)  # the job's own, changes applied
+    params: Mapping[str, Any] = field(default_factory=dict)
+    layers: str | None = None
+
+
+def resolve_settings(request: Request) -> tuple[Technology, Settings]:
+    """The technology and the settings: profile, then the printer's table, then the job's."""
+    technology = plugins.technology(request.technology)
+    base = profiles.resolve(technology, request.profile)
+    settings = base.schema.resolve(
+        ("the profile", dict(base)),
+        ("the printer's settings", dict(request.machine)),
+        ("the job's settings", dict(request.settings)),
+    )
+    return technology, settings
+
+
+class Plan:
+    """A validated model job: placed model, resolved settings, the layers to make."""
+
+    kind = "model"
+
+    def __init__(
+        self,
+        request: Request,
+        technology: Technology,
+        settings: Settings,
+        model: Any,
+        shift: np.ndarray,
+        layer_count: int,
+        layers: range,
+    ):
+        self.request = request
+        self.technology = technology
+        self.settings = settings
+        self.model = model
+        self.shift = shift  # how the placement moved the model
+        self.layer_count = layer_count
+        self.layers = layers
+
+    @classmethod
+    def validate(cls, request: Request, shift: np.ndarray | None = None) -> Plan:
+        """Everything checked before anything is sent; ``shift`` keeps an earlier placement."""
+        if request.path.suffix.lower() == ".gcode":
+            return GcodePlan.validate(request)
+        technology, settings = resolve_settings(request)
+        if technology.port_sink is None:
+            raise SettingsError(f"technology {technology.name!r} cannot drive a machine")
+        from lipro_core.model import load
+
+        if not request.path.is_file():
+            raise ModelError(f"{request.path.name}: no such file in the server's files")
+        raw = load(request.path, params=dict(request.params))
+        runner.check_components(raw, settings)
+        volume = np.asarray(technology.build_volume(settings), dtype=float)
+        if shift is None:
+            placed = runner.place(raw, volume, bool(settings.get("center", True)))
+            shift = np.asarray(placed.bounds, float)[0] - np.asarray(raw.bounds, float)[0]
+        else:
+            placed = _placed_at(raw, shift, volume)
+        count = int(technology.layer_count(placed, settings))
+        if count <= 0:
+            raise ModelError(f"{request.path.name}: the model has no layers at these settings")
+        layers = runner.layer_range(request.layers, count)
+        plan = cls(request, technology, settings, placed, shift, count, layers)
+        plan.limits()  # the start and end templates through the guard
+        return plan
+
+    # -- what the machine is sent ----------------------------------------------------------
+
+    def limits(self) -> Limits:
+        """The guard, advanced through the start template."""
+        return check_templates(self.technology, self.settings, self.model, self.prologue())
+
+    def prologue(self) -> list[str]:
+        return list(self.technology.prologue(self.model, self.settings))
+
+    def resume_prologue(self, layer: int, z: float | None) -> list[str]:
+        """The technology's restart at ``layer``; ``z`` (where the server left the head, when
+        known) replaces its assumed height, and the head is lifted before X/Y are homed."""
+        lines = list(self.technology.resume_prologue(self.model, self.settings, layer))
+        if z is None:
+            return lines
+        out = []
+        for line in lines:
+            if line.startswith("G92 Z"):
+                rest = line.split(None, 2)[2:]  # "E0" and whatever follows Z
+                top = float(self.technology.build_volume(self.settings)[1][2])
+                out.append(" ".join([f"G92 Z{z:.3f}", *rest]))
+                out.append(f"G0 Z{min(z + 5.0, top):.3f} F600")
+            else:
+                out.append(line)
+        return out
+
+    def epilogue(self) -> list[str]:
+        return list(self.technology.epilogue(self.model, self.settings))
+
+    def abort(self) -> list[str]:
+        return list(self.technology.abort(self.settings))
+
+    def sink_class(self) -> type:
+        return runner.choose_sink(self.technology, port="machine")
+
+    def layer_top(self, k: int) -> float:
+        s = self.settings
+        return float(s["first_layer_height"]) + k * float(s["layer_height"])
+
+    # -- planning --------------------------------------------------------------------------
+
+    def layers_from(self, start: int) -> Iterator[LayerPlan]:
+        """Layers ``start`` to the end, planned on a worker thread a few layers ahead."""
+        todo = range(start, self.layers.stop)
+        if not todo:
+            return
+        job = runner.Job(self.technology, self.settings, self.model, None, todo, self.layer_count)
+        planner = runner.Planner(job)
+        planner.start()
+        try:
+            yield from planner.layers()
+        finally:
+            planner.stop()
+
+    # -- change and continue ---------------------------------------------------------------
+
+    def changed(
+        self, settings: Mapping[str, Any], params: Mapping[str, Any], at: int
+    ) -> tuple[Plan, list[str]]:
+        """The plan that continues at layer ``at`` with these changes, and its warnings."""
+        refuse(settings)
+        for key, value in settings.items():
+            if key in FIXED and self.settings.get(key) != value:
+                raise SettingsError(f"setting {key!r} cannot change during a print: {FIXED[key]}")
+        request = replace(
+            self.request,
+            settings={**self.request.settings, **settings},
+            params={**self.request.params, **params},
+        )
+        new = Plan.validate(request, shift=self.shift)
+        if new.layer_count != self.layer_count:
+            raise ModelError(
+                f"params {dict(params)}: the model would have {new.layer_count} layers instead "
+                f"of {self.layer_count}; a print cannot continue with another height"
+            )
+        warnings = []
+        if params and at > self.layers.start:
+            first = _first_difference(self, new, range(self.layers.start, at))
+            if first is not None:
+                warnings.append(
+                    f"params {dict(params)} change layer {first}, which is already made; "
+                    f"the layers before {at} stay as printed"
+                )
+        return new, warnings
+
+
+def refuse(changes: Mapping[str, Any]) -> None:
+    """Refuse the job fields that can never change during a print."""
+    for key in changes:
+        if key in IDENTITY:
+            raise SettingsError(f"{key!r} cannot change during a print: {IDENTITY[key]}")
+
+
+def _placed_at(model: Any, shift: np.ndarray, volume: np.ndarray) -> Any:
+    """``model`` moved by ``shift`` (the first placement's), refused when it leaves the volume."""
+    moved = model.translated(*shift) if np.any(shift) else model
+    b = np.asarray(moved.bounds, float)
+    low = b[0] - np.asarray(volume, float)[0]
+    high = np.asarray(volume, float)[1] - b[1]
+    if np.any(low < -1e-9) or np.any(high < -1e-9):
+        raise ModelError(
+            f"{model.source or 'the part'}: with these params the part leaves the build volume "
+            "where the print stands"
+        )
+    return moved
+
+
+def _first_difference(old: Plan, new: Plan, layers: range) -> int | None:
+    """The first of ``layers`` whose section differs between the two plans' models."""
+    from lipro_core.slicing import Slicer
+
+    s = old.settings
+    a = Slicer(old.model, s["layer_height"], s["first_layer_height"])
+    b = Slicer(new.model, s["layer_height"], s["first_layer_height"])
+    for sa, sb in zip(a.sections(layers), b.sections(layers), strict=True):
+        if abs(sa.area - sb.area) > 1e-6 * max(1.0, sa.area) or (
+            not sa.is_empty and not np.allclose(sa.bounds, sb.bounds, atol=1e-6)
+        ):
+            return sa.index
+    return None
+
+
+#: Comments that start a layer in slicers' G-code (LIPRO and Cura ``;LAYER:``, PrusaSlicer).
+_LAYER_MARK = re.compile(r"^;(LAYER:|LAYER_CHANGE)")
+
+
+class GcodePlan(Plan):
+    """A G-code file as a job: its layers are the file's, every line checked at validation."""
+
+    kind = "gcode"
+
+    @classmethod
+    def validate(cls, request: Request, shift: np.ndarray | None = None) -> GcodePlan:
+        if request.params or request.settings or request.layers:
+            raise SettingsError(
+                f"{request.path.name}: a G-code file is printed as it is; it takes no params, "
+                "settings or layers"
+            )
+        technology, settings = resolve_settings(request)
+        try:
+            text = request.path.read_text(encoding="utf-8", errors="replace")
+        except OSError as e:
+            raise LiproError(f"{request.path.name}: cannot be read ({e})") from None
+        chunks: list[list[str]] = [[]]
+        for line in text.splitlines():
+            if _LAYER_MARK.match(line) and any(not x.startswith(";") for x in chunks[-1]):
+                chunks.append([])
+            chunks[-1].append(line)
+        guard = Limits.from_settings(technology, settings)
+        for k, chunk in enumerate(chunks):
+            guard.check_all(chunk, f"{request.path.name} part {k}")
+        plan = cls(request, technology, settings, None, np.zeros(3), len(chunks), range(0))
+        plan.layers = range(len(chunks))
+        plan.chunks = chunks
+        return plan
+
+    def limits(self) -> Limits:
+        return Limits.from_settings(self.technology, self.settings)
+
+    def prologue(self) -> list[str]:
+        return []
+
+    def resume_prologue(self, layer: int, z: float | None) -> list[str]:
+        raise LiproError(
+            f"{self.request.path.name}: a G-code file cannot be resumed after an interruption; "
+            "slice it again from the layer where it stopped"
+        )
+
+    def epilogue(self) -> list[str]:
+        return []
+
+    def layer_top(self, k: int) -> float:
+        return 0.0
+
+    def layers_from(self, start: int) -> Iterator[LayerPlan]:
+        for k in range(start, len(self.chunks)):
+            yield LayerPlan(index=k, z=0.0, height=0.0, gcode=tuple(self.chunks[k]))
+
+    def changed(self, settings, params, at):
+        raise SettingsError(
+            f"{self.request.path.name}: a G-code file is printed as it is; its settings "
+            "cannot change (slice it again)"
+        )
