@@ -468,7 +468,9 @@ class JobManager:
                 if machine is not None:
                     machine.safe_end(run.plan.abort())
                 self._stopped(run, printer, "cancelled")
-        except LiproError as e:
+        except Exception as e:  # a LiproError, or the port closed under a send by M112
+            if not (run.halted or isinstance(e, LiproError)):
+                raise
             if machine is not None and not run.halted:
                 machine.safe_end(run.plan.abort() if run.plan else [])
             message = "stopped by an emergency stop (M112)" if run.halted else str(e)
