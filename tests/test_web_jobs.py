@@ -52,7 +52,7 @@ def job_lines(layers: str, pause: int | None = None) -> tuple[list[str], list[st
         return [x for p in tech.plan(work.model, work.settings, which) for x in wire(p.gcode)]
 
     before = wire(tech.prologue(work.model, work.settings)) + lines(range(todo.start, cut))
-    after = (lines(range(cut, todo.stop)) if cut < todo.stop else [])
+    after = lines(range(cut, todo.stop)) if cut < todo.stop else []
     after += wire(tech.epilogue(work.model, work.settings))
     return before, after
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import signal
 import socket
 import sys
 from pathlib import Path
@@ -85,6 +86,7 @@ def serve(server: Server, host: str = "127.0.0.1", port: int = 5000) -> int:
     except OSError as e:
         sock.close()
         raise SettingsError(f"cannot listen on {host}:{port} ({e.strerror})") from None
+    sock.listen(128)  # connections wait from now on, before the app has started
     actual = sock.getsockname()[1]
     shown = f"[{host}]" if ":" in host else host
     if host not in ("127.0.0.1", "localhost", "::1"):
@@ -97,6 +99,10 @@ def serve(server: Server, host: str = "127.0.0.1", port: int = 5000) -> int:
     config = uvicorn.Config(
         create_app(server), log_level="warning", lifespan="on", ws="websockets-sansio"
     )
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        # uvicorn stops gracefully on these, then raises the signal again for the handler it
+        # found: this one, so a stop that was asked for exits with status 0
+        signal.signal(sig, lambda signum, frame: None)
     uvicorn.Server(config).run(sockets=[sock])
     server.store.close()
     return 0
