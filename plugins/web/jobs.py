@@ -227,10 +227,10 @@ class JobManager:
             created=now,
         )
         self.store.note(job_id, printer, "queued", None)
-        with self.cv:
+        with self.cv:  # published before the worker can take it
             self.plans[job_id] = plan
+            self._job_event(job_id)
             self.cv.notify_all()
-        self._job_event(job_id)
         return self.get(job_id)
 
     # -- control -------------------------------------------------------------------------------
@@ -271,12 +271,12 @@ class JobManager:
             elif row["state"] == "interrupted":
                 self.store.update_job(job_id, state="queued", queue_order=0.0, error=None)
                 self.store.note(job_id, row["printer"], "queued", row["layer"], "resume")
+                self._job_event(job_id)
                 self.cv.notify_all()
             else:
                 raise Conflict(
                     f"job {job_id} is {row['state']}; only a paused or interrupted job can resume"
                 )
-        self._job_event(job_id)
         return self.get(job_id)
 
     def cancel(self, job_id: int) -> dict:
