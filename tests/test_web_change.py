@@ -127,3 +127,33 @@ def test_pause_patch_infill_resume_continues_at_60_percent(fff):
     heights = z_heights(got[start:])
     park = heights[-1]
     assert heights == [*tops[:PAUSE], round(z + 5, 3), round(z, 3), *tops[PAUSE:], park]
+
+
+def test_params_change_continues_with_the_new_model_and_warns_about_made_layers(fff):
+    live, pty = fff
+    r = live.post(
+        "/api/v1/jobs",
+        {"file": "cube.p3d", "printer": "fff1", "params": {"size": 4}, "pause_at": 2},
+    )
+    assert r.status == 201, r.body
+    assert (r.json["layers"], r.json["layer_count"]) == ([0, 20], 20)
+    live.wait(r.json["id"], ("paused",))
+    too_low = live.patch(f"/api/v1/jobs/{r.json['id']}", {"params": {"size": 0.3}})
+    assert too_low.status == 422  # out of the parameter's range: the CLI's sentence
+    assert "parameter 'size' must be a number from 1 to 200" in too_low.json["error"]
+    changed = live.patch(f"/api/v1/jobs/{r.json['id']}", {"params": {"size": 3}})
+    assert changed.status == 200, changed.body
+    job = changed.json
+    warning = (
+        "params {'size': 3} change layer 0, which is already made; the layers before 2 stay "
+        "as printed"
+    )
+    assert job["warnings"] == [warning]
+    assert job["changes"] == [{"layer": 2, "params": {"size": 3}, "settings": {},
+                              "warnings": [warning]}]  # fmt: skip
+    assert (job["params"], job["layers"], job["layer_count"]) == ({"size": 3}, [0, 15], 15)
+    live.post(f"/api/v1/jobs/{job['id']}/resume")
+    done = live.wait(job["id"], ("done",))
+    assert (done["layer"], done["progress"]) == (15, 100.0)
+    heights = z_heights(executed(pty.printer))
+    assert round(0.2 * 15, 3) in heights and round(0.2 * 16, 3) not in heights  # the new top

@@ -350,6 +350,9 @@ class JobManager:
                 settings={**row["settings"], **settings},
                 params={**row["params"], **params},
                 warnings=(row["warnings"] or []) + warnings,
+                layers=new.request.layers,
+                stop=new.layers.stop,
+                layer_count=new.layer_count,
             )
             self.store.note(job_id, row["printer"], row["state"], row["layer"], "changed")
             if run is not None:

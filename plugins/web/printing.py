@@ -193,13 +193,19 @@ class Plan:
             self.request,
             settings={**self.request.settings, **settings},
             params={**self.request.params, **params},
+            layers=None,
         )
         new = Plan.validate(request, shift=self.shift)
-        if new.layer_count != self.layer_count:
+        # a job to the top goes to the new top; one that stops below it stops there still
+        whole = self.layers.stop == self.layer_count
+        stop = new.layer_count if whole else min(self.layers.stop, new.layer_count)
+        if stop <= at:
             raise ModelError(
-                f"params {dict(params)}: the model would have {new.layer_count} layers instead "
-                f"of {self.layer_count}; a print cannot continue with another height"
+                f"params {dict(params)}: the model would end at layer {new.layer_count - 1}, "
+                f"below layer {at} where the print continues"
             )
+        new.layers = range(self.layers.start, stop)
+        new.request = replace(request, layers=None if whole else f"{self.layers.start}:{stop}")
         warnings = []
         if params and at > self.layers.start:
             first = _first_difference(self, new, range(self.layers.start, at))
