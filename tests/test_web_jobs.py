@@ -72,21 +72,29 @@ def test_second_job_waits_in_the_queue_then_runs_after_a_cancel(printers):
     p1 = live.get("/api/v1/printers/p1").json
     assert (p1["state"], p1["job"], p1["queue"]) == ("paused", first["id"], [second.json["id"]])
     assert live.get(f"/api/v1/jobs/{second.json['id']}").json["state"] == "queued"
+    third = live.post("/api/v1/jobs", {"file": "cube.p3d", "printer": "p1", "layers": "0:1"}).json
+    moved = live.post(f"/api/v1/jobs/{third['id']}/move", {"before": second.json["id"]})
+    assert moved.status == 200
+    assert live.get("/api/v1/printers/p1").json["queue"] == [third["id"], second.json["id"]]
+    assert live.post(f"/api/v1/jobs/{first['id']}/move", {"before": None}).status == 409
     n_paused = len(pty.printer.log)
 
     r = live.post(f"/api/v1/jobs/{first['id']}/cancel")
     assert r.status == 200 and r.json["state"] == "cancelled"
     done = live.wait(second.json["id"], ("done",))
     assert done["layer"] == 2
+    third = live.get(f"/api/v1/jobs/{third['id']}").json
+    assert third["state"] == "done" and third["finished"] < done["started"]  # moved ahead
     # the safe end reached the printer right after the pause, before the second job
     log = [cmd for _, cmd in pty.printer.log[n_paused:]]
     assert log[: len(SAFE_END)] == SAFE_END
     assert unnumbered(pty.printer) == SAFE_END
-    # then the second job, whole: the printer's log ends with exactly its lines
-    second_lines = sum(job_lines("0:2"), [])
-    assert executed(pty.printer)[-len(second_lines) :] == second_lines
+    # then the third job and the second, whole: the printer's log ends with their lines
+    tail = sum(job_lines("0:1"), []) + sum(job_lines("0:2"), [])
+    assert executed(pty.printer)[-len(tail) :] == tail
     history = live.get("/api/v1/jobs?printer=p1").json
     assert [(j["id"], j["state"]) for j in history] == [
+        (third["id"], "done"),
         (second.json["id"], "done"),
         (first["id"], "cancelled"),
     ]

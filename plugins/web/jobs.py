@@ -269,6 +269,12 @@ class JobManager:
                 run.resume = True
                 self.cv.notify_all()
             elif row["state"] == "interrupted":
+                if row["file"].lower().endswith(".gcode"):
+                    raise Conflict(
+                        f"job {job_id} prints the G-code file {row['file']} as it is, which "
+                        "cannot restart in the middle; slice it again from layer "
+                        f"{row['layer']} (or start a new job)"
+                    )
                 self.store.update_job(job_id, state="queued", queue_order=0.0, error=None)
                 self.store.note(job_id, row["printer"], "queued", row["layer"], "resume")
                 self._job_event(job_id)

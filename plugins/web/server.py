@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import signal
 import socket
 import sys
@@ -13,6 +14,7 @@ from lipro_web.jobs import JobManager
 from lipro_web.store import Store
 
 from lipro_core.errors import SettingsError
+from lipro_core.runner import GC_THRESHOLDS
 
 #: Default upload limit: 200 MB.
 MAX_UPLOAD = 200_000_000
@@ -99,6 +101,10 @@ def serve(server: Server, host: str = "127.0.0.1", port: int = 5000) -> int:
     config = uvicorn.Config(
         create_app(server), log_level="warning", lifespan="on", ws="websockets-sansio"
     )
+    # as `lipro run` does while a job runs (lipro_core.runner.fewer_collections): planning and
+    # streaming make many short-lived objects and few cycles; for the server's whole life,
+    # since jobs on several printers overlap
+    gc.set_threshold(*GC_THRESHOLDS)
     for sig in (signal.SIGINT, signal.SIGTERM):
         # uvicorn stops gracefully on these, then raises the signal again for the handler it
         # found: this one, so a stop that was asked for exits with status 0
