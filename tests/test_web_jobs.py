@@ -171,3 +171,23 @@ def test_dlp_pause_blanks_and_lifts_then_exposes_every_layer(tmp_path):
         assert len(projector.frames) == 6
     finally:
         live.close()
+
+
+def test_dlp_emergency_stop_darkens_the_projector_and_halts_the_stage(tmp_path):
+    from lipro_sim.marlin import last_printer
+    from lipro_sim.projector import last_projector
+
+    live = Live(tmp_path, {"d": Printer("d", "dlp", "generic-dlp", "sim", {})})
+    try:
+        job = live.post(
+            "/api/v1/jobs", {"file": "cube.p3d", "printer": "d", "layers": "0:4", "pause_at": 2}
+        ).json
+        live.wait(job["id"], ("paused",))
+        assert live.post("/api/v1/printers/d/emergency-stop").status == 200
+        failed = live.wait(job["id"], ("failed",))
+        assert failed["error"] == "stopped by an emergency stop (M112)"
+        stage = last_printer()
+        assert stage.state.halted and "M112" in [cmd for _, cmd in stage.log]
+        assert last_projector()._lit is None and len(last_projector().frames) == 2
+    finally:
+        live.close()

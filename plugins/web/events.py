@@ -14,8 +14,9 @@ import threading
 import time
 from typing import Any
 
-#: The least time between two coalesced events of one kind for one job or printer (s).
-INTERVAL = 0.1
+#: The least time between two coalesced events of one kind for one job or printer (s): at
+#: most 12 a second, and a coalesced event leaves within 80 ms of what it reports.
+INTERVAL = 0.08
 #: Event kinds that are coalesced, and the key that tells their sources apart.
 COALESCED = {"layer": "job", "temperatures": "printer"}
 
