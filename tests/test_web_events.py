@@ -3,7 +3,6 @@ change's warning-free record, temperatures."""
 
 import json
 import os
-import threading
 
 import pytest
 from lipro_web.config import Printer
@@ -62,7 +61,7 @@ def test_events_follow_a_job_through_pause_change_and_resume(tmp_path, monkeypat
     assert temps[0] == {"T": [210.0, 210.0], "B": [60.0, 60.0]}
 
 
-def test_coalesced_events_keep_the_latest_and_state_events_all():
+def test_coalesced_events_keep_the_latest_and_the_order():
     import asyncio
 
     bus = EventBus()
@@ -75,13 +74,20 @@ def test_coalesced_events_keep_the_latest_and_state_events_all():
         def burst():
             for k in range(50):
                 bus.publish({"event": "layer", "job": 1, "layer": k})
-                bus.publish({"event": "job", "job": {"id": 1, "layer": k}})
+            bus.publish({"event": "job", "job": {"id": 1, "state": "done"}})
+            for k in range(3):
+                bus.publish({"event": "temperatures", "printer": "p", "temperatures": {"T": k}})
 
-        threading.Thread(target=burst).start()
-        while len(got) < 52 or got[-1].get("layer") != 49:
+        burst()  # queued at once, handled in one turn of the loop
+        while len(got) < 4:
             got.append(await asyncio.wait_for(q.get(), 2))
 
     asyncio.run(main())
-    assert [m["job"]["layer"] for m in got if m["event"] == "job"] == list(range(50))
-    layers = [m["layer"] for m in got if m["event"] == "layer"]
-    assert layers[0] == 0 and layers[-1] == 49 and len(layers) == 2  # first at once, then last
+    # the first layer at once; the latest, still pending, just before the job event; the
+    # first temperatures at once, the latest when the interval ends
+    assert [(m["event"], m.get("layer", m.get("temperatures"))) for m in got] == [
+        ("layer", 0),
+        ("layer", 49),
+        ("job", None),
+        ("temperatures", {"T": 0}),
+    ]

@@ -3,7 +3,8 @@
 ``publish(message)`` may be called from any thread; each subscriber (an asyncio queue on the
 server's event loop) gets it at once. Frequent kinds (``layer``, ``temperatures``) are
 coalesced per job or printer to at most one per ``INTERVAL``: the latest is sent when the
-interval ends, so none is older than ``INTERVAL`` when it leaves.
+interval ends (or before any other event, so the order holds), so none is older than
+``INTERVAL`` when it leaves.
 """
 
 from __future__ import annotations
@@ -55,6 +56,8 @@ class EventBus:
     def _on_loop(self, message: dict) -> None:
         kind = message.get("event")
         if kind not in COALESCED:
+            for key in list(self._pending):  # older: they go first, so the order holds
+                self._flush(key)
             self._deliver(message)
             return
         key = (kind, message.get(COALESCED[kind]))
