@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.lipro-installed
 MODEL ?= examples/impeller.p3d
 
-.PHONY: venv demo test lint bench pictures clean
+.PHONY: venv demo test lint bench pictures serve clean
 
 ## venv: create the virtual environment and install LIPRO with its dev tools
 venv: $(STAMP)
@@ -36,6 +36,10 @@ lint: venv
 ## CuraEngine/PrusaSlicer when installed: bench/install_peers.sh); `make bench ARGS=--quick`
 bench: venv
 	$(BIN)/python bench/run.py $(ARGS)
+
+## serve: the print server on http://127.0.0.1:5000/ with two virtual printers (docs/server.md)
+serve: venv
+	$(BIN)/lipro serve $(ARGS)
 
 ## pictures: regenerate docs/img/*.png and docs/slicing_section.png
 pictures: venv
