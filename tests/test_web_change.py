@@ -68,6 +68,15 @@ def test_pause_patch_infill_resume_continues_at_60_percent(fff):
     done = live.wait(job["id"], ("done",))
     assert (done["layer"], done["progress"], done["error"]) == (10, 100.0, None)
     assert done["changes"][0]["layer"] == PAUSE
+    history = live.get(f"/api/v1/jobs/{job['id']}/history").json
+    assert [(h["state"], h["layer"], h["message"]) for h in history] == [
+        ("queued", None, ""),
+        ("running", 0, ""),
+        ("paused", PAUSE, ""),
+        ("paused", PAUSE, "changed"),
+        ("running", PAUSE, ""),
+        ("done", 10, ""),
+    ]
 
     work20, at20 = separate(20)
     work60, at60 = separate(60)

@@ -300,6 +300,14 @@ async def get_job(request: Request) -> JSONResponse:
     return JSONResponse(await call(server_of(request).jobs.get, _job_id(request)))
 
 
+async def job_history(request: Request) -> JSONResponse:
+    """Every state a job went through: at, state, layer, message."""
+    jobs = server_of(request).jobs
+    job = await call(jobs.get, _job_id(request))
+    rows = await call(jobs.store.history, job["id"])
+    return JSONResponse([{k: r[k] for k in ("at", "state", "layer", "message")} for r in rows])
+
+
 async def patch_job(request: Request) -> JSONResponse:
     """Change settings/params while paused; the job continues with them from its layer."""
     data = await body_json(request)
@@ -413,6 +421,7 @@ def api_routes() -> list:
         Route("/api/v1/jobs", create_job, methods=["POST"]),
         Route("/api/v1/jobs/{id:int}", get_job, methods=["GET"]),
         Route("/api/v1/jobs/{id:int}", patch_job, methods=["PATCH"]),
+        Route("/api/v1/jobs/{id:int}/history", job_history, methods=["GET"]),
         Route("/api/v1/jobs/{id:int}/{action}", job_action, methods=["POST"]),
         WebSocketRoute("/api/v1/events", events),
         *octoprint.routes(),

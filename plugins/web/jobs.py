@@ -519,15 +519,15 @@ class JobManager:
 
     def _layer_done(self, run: Run, printer: Printer, k: int) -> None:
         self.store.update_job(run.job_id, layer=k)
-        row = self.store.job(run.job_id)
-        total = max(1, row["stop"] - row["first"])
+        first, stop = run.plan.layers.start, run.plan.layers.stop
+        total = max(1, stop - first)
         self.events.publish(
             {
                 "event": "layer",
                 "job": run.job_id,
                 "printer": printer.name,
                 "layer": k,
-                "progress": round(100.0 * (k - row["first"]) / total, 1),
+                "progress": round(100.0 * (k - first) / total, 1),
             }
         )
         temps = run.machine.temperatures
