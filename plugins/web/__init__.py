@@ -5,7 +5,7 @@ The hook imports the command module only; the server and its web stack load when
 
 from __future__ import annotations
 
-from lipro_core import hookimpl
+from lipro_core.hookspecs import hookimpl
 
 
 @hookimpl
