@@ -169,3 +169,37 @@ def test_bad_jobs_get_the_right_status_and_one_sentence(live):
     assert live.get("/api/v1/jobs/99").status == 404
     assert live.get("/api/v1/nothing").status == 404
     assert pty.printer.log == []
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ('[printers.a]\ntechnology = "fff"\nport = "sim"\ncolour = 1\n',
+         "printer 'a': unknown key 'colour'; valid: port, profile, settings, technology"),
+        ('[printers.a]\ntechnology = "fff"\n', "printer 'a': missing port = \"...\""),
+        ('[printers.a]\ntechnology = "fff"\nport = "sim"\n[printers.a.settings]\n'
+         "infill_density = 300\n", "300.0 % is out of range; valid: 0 to 100 %"),
+        ("title = 1\n", "no [printers.NAME] table"),
+    ],
+)  # fmt: skip
+def test_printers_file_errors_name_the_printer_and_key(tmp_path, text, message):
+    from lipro_web.config import load_printers
+
+    from lipro_core.errors import SettingsError
+
+    path = tmp_path / "printers.toml"
+    path.write_text(text)
+    with pytest.raises(SettingsError) as e:
+        load_printers(path)
+    assert message in str(e.value) and f"--printers {path}" in str(e.value)
+    assert "\n" not in str(e.value)
+
+
+def test_default_printers_are_the_two_virtual_ones():
+    from lipro_web.config import load_printers
+
+    printers = load_printers(None)
+    assert {n: (p.technology, p.profile, p.port) for n, p in printers.items()} == {
+        "sim-fff": ("fff", "generic-marlin", "sim"),
+        "sim-dlp": ("dlp", "generic-dlp", "sim"),
+    }
