@@ -138,3 +138,18 @@ def test_sigterm_pauses_the_running_job_and_a_restart_finds_it_interrupted(setup
     again = start()
     job = again.get(f"/api/v1/jobs/{job_id}").json
     assert job["state"] == "interrupted" and 2 <= job["layer"] < 8
+    # an interrupted job takes changes too, and resumes with them
+    k, n_log = job["layer"], len(pty.printer.log)
+    changed = again.patch(f"/api/v1/jobs/{job_id}", {"settings": {"fan_speed": 50}})
+    assert changed.status == 200 and changed.json["changes"] == [
+        {"layer": k, "params": {}, "settings": {"fan_speed": 50}, "warnings": []}
+    ]
+    assert again.post(f"/api/v1/jobs/{job_id}/resume").json["state"] == "queued"
+    assert again.wait(job_id, ("done",), timeout=60)["layer"] == 8
+    after = [cmd for n, cmd in pty.printer.log[n_log:] if n is not None]
+    lifted = 0.2 * k + 5  # where the pause left the nozzle: layer k-1's top + 5 mm
+    assert after[:11] == [
+        "M110 N0", "M140 S60", "M104 S205", "M190 S60", "M109 S205", "G90", "M83",
+        f"G92 Z{lifted:.3f} E0", f"G0 Z{lifted + 5:.3f} F600", "G28 X0 Y0",
+        "M106 S127",  # the changed fan: 50 %
+    ]  # fmt: skip

@@ -455,7 +455,7 @@ class JobManager:
         resumed = row["started"] is not None  # an interrupted job restarting
         try:
             run.plan = self._plan(printer, row)
-            machine = run.machine = machine_for(printer.port, run.plan)
+            machine = run.machine = machine_for(printer.port, run.plan, resumed)
             self.halted.discard(printer.name)
             start = row["layer"] if resumed else run.plan.layers.start
             run.running_since = time.monotonic()

@@ -50,10 +50,10 @@ class GcodeMachine(Machine):
     #: Keyword arguments for LineSender (tests use short timeouts).
     sender_options: dict[str, Any] = {}
 
-    def __init__(self, port: str, plan: Any):
+    def __init__(self, port: str, plan: Any, resumed: bool = False):
         super().__init__(port, plan)
         self.sender: LineSender | None = None
-        self.limits = plan.limits()
+        self.limits = plan.limits(resumed)
         self._asked = 0.0
         self._lock = threading.Lock()
 
@@ -189,7 +189,7 @@ class GcodeMachine(Machine):
 class SinkMachine(Machine):
     """Another technology's machine sink (DLP's projector), driven a layer at a time."""
 
-    def __init__(self, port: str, plan: Any):
+    def __init__(self, port: str, plan: Any, resumed: bool = False):
         super().__init__(port, plan)
         sink_cls = plan.sink_class()
         self.sink = sink_cls(port, plan.technology, plan.settings, plan.model)
@@ -249,8 +249,9 @@ class SinkMachine(Machine):
                     part.close()
 
 
-def machine_for(port: str, plan: Any) -> Machine:
-    """The machine a plan's technology drives: G-code streaming, or its own sink."""
+def machine_for(port: str, plan: Any, resumed: bool = False) -> Machine:
+    """The machine a plan's technology drives: G-code streaming, or its own sink.
+    ``resumed``: the job restarts after an interruption (the guard starts unhomed)."""
     if plan.kind == "gcode" or plan.technology.port_sink == "printer":
-        return GcodeMachine(port, plan)
-    return SinkMachine(port, plan)
+        return GcodeMachine(port, plan, resumed)
+    return SinkMachine(port, plan, resumed)

@@ -127,8 +127,11 @@ class Plan:
 
     # -- what the machine is sent ----------------------------------------------------------
 
-    def limits(self) -> Limits:
-        """The guard, advanced through the start template."""
+    def limits(self, resumed: bool = False) -> Limits:
+        """The guard, advanced through the start template (``resumed``: a fresh one, for the
+        resume sequence to declare where the machine is)."""
+        if resumed:
+            return Limits.from_settings(self.technology, self.settings)
         return check_templates(self.technology, self.settings, self.model, self.prologue())
 
     def prologue(self) -> list[str]:
@@ -287,7 +290,7 @@ class GcodePlan(Plan):
         plan.chunks = chunks
         return plan
 
-    def limits(self) -> Limits:
+    def limits(self, resumed: bool = False) -> Limits:
         return Limits.from_settings(self.technology, self.settings)
 
     def prologue(self) -> list[str]:
