@@ -103,7 +103,8 @@ def test_prusaslicer_upload_with_print_true_starts_the_print(live):
         ("prints/cube.gcode", "done", [0, 7])  # the start, then one part per ;LAYER
     ]
     temps = live.get("/api/printer").json["temperature"]
-    assert temps["tool0"]["target"] == 205.0 and temps["bed"]["target"] == 60.0
+    # the last report (every 2 s): during the first layer (210) or after it (205)
+    assert temps["tool0"]["target"] in (210.0, 205.0) and temps["bed"]["target"] == 60.0
 
 
 def test_uploaded_gcode_goes_through_the_guard_before_any_line_is_sent(live):
