@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 import shapely
-from lipro_fff.clip import area, intersect_all, to_region
-from lipro_fff.infill import fill, polygons
+from lipro_fff.clip import Region, intersect_all, to_region
+from lipro_fff.infill import fill
 from lipro_fff.ordering import SMALL, nearest_order
 from lipro_fff.planner import part_geometry
 from lipro_fff.skins import Window, classify
@@ -23,7 +23,7 @@ def test_window_value_does_not_depend_on_which_steps_asked():
         sometimes.push(r)
     for k in range(7, 30):
         want = every.value()
-        assert area(want) == pytest.approx(area(intersect_all(regions[k - 7 : k])))
+        assert want.area == pytest.approx(intersect_all(regions[k - 7 : k]).area)
         if k % 5 == 0:
             assert sometimes.value() == want  # the same Booleans in the same order
         for w in (every, sometimes):
@@ -76,10 +76,10 @@ def test_polygons_of_islands_and_holes():
     outer, hole, island = square(0, 0, 30), square(5, 5, 20)[::-1], square(10, 10, 5)
     for rings in ([outer], [outer, hole], [outer, hole, island], [square(50, 0, 5), outer]):
         region = to_region(rings)
-        polys = polygons(region)
+        polys = region.polygons()
         assert all(shapely.is_valid(polys))
-        assert shapely.area(polys).sum() == pytest.approx(area(region))
-    assert len(polygons([])) == 0
+        assert shapely.area(polys).sum() == pytest.approx(region.area)
+    assert len(Region().polygons()) == 0
 
 
 def test_short_infill_lines_are_dropped_by_their_length():

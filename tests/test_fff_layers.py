@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 import shapely
-from lipro_fff.clip import area, intersect_all, to_region
+from lipro_fff.clip import intersect_all, to_region
 from lipro_fff.planner import layer_paths
 from lipro_fff.settings import check
 from lipro_fff.skins import Window
@@ -32,7 +32,7 @@ def test_window_equals_the_plain_intersection():
     for r in regions[:5]:
         win.push(r)
     for k in range(5, 12):
-        assert area(win.value()) == pytest.approx(area(intersect_all(regions[k - 5 : k])))
+        assert win.value().area == pytest.approx(intersect_all(regions[k - 5 : k]).area)
         win.pop()
         win.push(regions[k])
     win.push([])

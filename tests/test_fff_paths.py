@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import shapely
 from lipro_fff import flow
-from lipro_fff.clip import SCALE, area, to_mm, to_region
+from lipro_fff.clip import Region, to_region
 from lipro_fff.infill import fill, scan
 from lipro_fff.perimeters import perimeters
 
@@ -35,7 +35,7 @@ def test_cube_shells_sit_half_a_width_inside_then_one_spacing_apart():
         for c in (ring[:, 0], ring[:, 1]):
             assert np.minimum(abs(c - (100 + d)), abs(c - (120 - d))).max() < 1e-3  # 1 µm
         assert len(ring) == 4
-    assert area(inner) == pytest.approx((20 - 2 * (W / 2 + 5 * SP)) ** 2, abs=1e-3)
+    assert inner.area == pytest.approx((20 - 2 * (W / 2 + 5 * SP)) ** 2, abs=1e-3)
 
 
 def test_holes_get_their_own_shells():
@@ -95,7 +95,7 @@ def test_no_infill_at_zero_density_region_and_empty_region():
 
 def test_region_scale_round_trip():
     r = to_region([square(0.123456, 1, 2)])
-    assert to_mm(r[0]).min(axis=0) == pytest.approx([0.123456, 1], abs=1 / SCALE)
+    assert r.rings()[0].min(axis=0) == pytest.approx([0.123456, 1], abs=1 / Region.scale)
 
 
 @pytest.mark.parametrize("n", [300, 4000, 20000])
@@ -105,7 +105,7 @@ def test_a_finely_faceted_circle_keeps_its_shape(n):
     # Douglas-Peucker bounds every point's move by the resolution.
     t = np.linspace(0, 2 * np.pi, n, endpoint=False)
     region = to_region([20 * np.c_[np.cos(t), np.sin(t)]], resolution=0.0125)
-    ring = to_mm(region[0])
+    ring = region.rings()[0]
     assert np.hypot(*ring.T) == pytest.approx(20, abs=1e-5)  # vertices stay on the circle
     mid = (ring + np.roll(ring, -1, axis=0)) / 2
     assert np.hypot(*mid.T).min() > 20 - 0.0125 - 1e-5  # chords stray at most 12.5 µm

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 from lipro_fff import flow
-from lipro_fff.clip import area, to_region
+from lipro_fff.clip import to_region
 from lipro_fff.infill import region_lines, zoned
 from lipro_fff.settings import line_width
 from lipro_fff.technology import ZonedSlicer
@@ -39,7 +39,7 @@ def test_later_zones_win_and_the_rest_keeps_the_job_settings(settings):
         (to_region([rect(10, 0, 30, 10)]), {"infill_density": 100, "infill_angle": 0}),
     ]
     pieces = zoned(region, zones, settings)
-    got = sorted((round(area(p), 6), s["infill_density"], s["infill_angle"]) for p, s in pieces)
+    got = sorted((round(p.area, 6), s["infill_density"], s["infill_angle"]) for p, s in pieces)
     # [0, 10] keeps zone 0, [10, 30] is zone 1's (it comes later), [30, 40] the job's
     assert got == [(100.0, 0, 45.0), (100.0, 20.0, 45.0), (200.0, 100, 0)]
     assert zoned(region, [], settings) == [(region, settings)]
@@ -74,7 +74,7 @@ def test_zones_are_each_components_own_cut(settings):
     zs = ZonedSlicer(Slicer(Model((left, right)), 0.2, 0.2), Model((left, right)), 0.0125)
     assert len(zs) == 50 and zs.top(3) == pytest.approx(0.8)
     low = zs.zones(10)
-    assert [(round(area(r), 6), own) for r, own in low] == [
+    assert [(round(r.area, 6), own) for r, own in low] == [
         (400.0, {"infill_density": 0}),
         (400.0, {"infill_density": 100}),
     ]

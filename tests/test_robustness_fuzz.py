@@ -27,7 +27,7 @@ import pytest
 import shapely
 from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st
-from lipro_fff.clip import to_mm, to_region
+from lipro_fff.clip import to_region
 from lipro_fff.infill import fill
 from lipro_fff.perimeters import perimeters
 from lipro_sim.marlin import Faults, VirtualMarlin
@@ -258,7 +258,7 @@ def sections(draw):
 def shape_of(region) -> shapely.Geometry:
     """A clipper region (outer rings CCW, holes CW, nested, disjoint) as one shapely shape."""
     return functools.reduce(
-        shapely.symmetric_difference, [Polygon(to_mm(r)) for r in region], Polygon()
+        shapely.symmetric_difference, [Polygon(r) for r in region.rings()], Polygon()
     )
 
 

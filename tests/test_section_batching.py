@@ -8,16 +8,15 @@ import numpy as np
 import pytest
 import shapely
 
+from lipro_core.geometry.polygons import clip, to_paths
 from lipro_core.section import (
     DIFFERENCE,
     INTERSECTION,
     UNION,
     Section,
-    _last,
-    _repeats_vertex,
-    _tree_section,
     combine,
 )
+from lipro_core.section.repair import fast_section, repeats_vertex, tree_section
 
 
 def square(x0, y0, x1, y1, ccw=True):
@@ -137,20 +136,12 @@ def test_empty_components_and_empty_results():
     assert got.area == pytest.approx(1.0)
 
 
-def _paths(rings):
-    from lipro_core.section import _paths
-
-    return _paths(rings)
-
-
 def test_fast_last_step_equals_the_strictly_simple_one_without_touching_vertices():
-    subject = _paths([square(0, 0, 4, 4), square(3, 1, 6, 2), square(10, 0, 11, 1)])
-    clip = _paths([square(1, 1, 2, 3)])
-    from lipro_core.section import _clip
-
-    fast = _last(subject, clip, DIFFERENCE, 0.0, 0)
-    strict = _tree_section(_clip(subject, clip, DIFFERENCE, tree=True), 0.0, 0)
-    assert not _repeats_vertex(fast)
+    subject = to_paths([square(0, 0, 4, 4), square(3, 1, 6, 2), square(10, 0, 11, 1)])
+    hole = to_paths([square(1, 1, 2, 3)])
+    fast = fast_section(subject, hole, DIFFERENCE, 0.0, 0)
+    strict = tree_section(clip(subject, hole, DIFFERENCE, tree=True), 0.0, 0)
+    assert not repeats_vertex(fast)
     assert fast.area == pytest.approx(strict.area) == pytest.approx(16 + 2 - 2 + 1)
     assert (fast.depth, fast.parent) == (strict.depth, strict.parent)
     for a, b in zip(fast.expolygons, strict.expolygons, strict=True):
@@ -160,16 +151,16 @@ def test_fast_last_step_equals_the_strictly_simple_one_without_touching_vertices
 
 def test_corner_touching_parts_take_the_strictly_simple_path():
     # two squares meeting at (1, 1) repeat a vertex: the StrictlySimple result is used
-    subject = _paths([square(0, 0, 1, 1), square(1, 1, 2, 2)])
-    got = _last(subject, [], UNION, 0.0, 0)
+    subject = to_paths([square(0, 0, 1, 1), square(1, 1, 2, 2)])
+    got = fast_section(subject, [], UNION, 0.0, 0)
     assert got.area == pytest.approx(2.0)
     assert shapely.is_valid(got.to_shapely())
-    assert _repeats_vertex(got)  # two valid pieces sharing the corner point
+    assert repeats_vertex(got)  # two valid pieces sharing the corner point
     assert len(got.expolygons) == 2
 
 
 def test_only_components_that_may_wind_otherwise_than_once_are_normalised(monkeypatch):
-    import lipro_core.section as section
+    import lipro_core.section.booleans as section
 
     seen = []
     real = section._normalised

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from lipro_core.geometry.mesh import Mesh
-from lipro_core.section import OpenMeshWarning, dissect, ring_area
+from lipro_core.section import OpenMeshWarning, dissect, signed_area
 
 
 def _quiet(mesh, z):
@@ -21,7 +21,7 @@ def test_cube_mid_height_is_the_unit_square_ccw():
     assert len(rings) == 1
     r = rings[0]
     assert r.shape[1] == 2
-    assert ring_area(r) == pytest.approx(1.0)
+    assert signed_area(r) == pytest.approx(1.0)
     assert {tuple(p) for p in r} >= {(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)}
     assert np.all((r == 0) | (r == 1) | (r == 0.5))
 
@@ -29,7 +29,7 @@ def test_cube_mid_height_is_the_unit_square_ccw():
 def test_plane_on_top_face_gives_section_just_below_and_bottom_face_nothing():
     cube = M.box(0, 0, 0, 1, 1, 1)
     (top,) = _quiet(cube, 1.0)
-    assert ring_area(top) == pytest.approx(1.0)
+    assert signed_area(top) == pytest.approx(1.0)
     assert len(top) == 4  # repeated on-plane corners are removed
     assert _quiet(cube, 0.0) == []
     assert _quiet(cube, 1.0 + 1e-6) == []
@@ -38,7 +38,7 @@ def test_plane_on_top_face_gives_section_just_below_and_bottom_face_nothing():
 
 def test_single_mesh_tube_gives_ccw_outer_and_cw_hole():
     rings = _quiet(M.tube(2.0, 1.0, 3.0, n=16), 1.3)
-    areas = sorted(ring_area(r) for r in rings)
+    areas = sorted(signed_area(r) for r in rings)
     assert areas == pytest.approx([-M.ngon_area(1.0, 16), M.ngon_area(2.0, 16)])
 
 
@@ -52,11 +52,11 @@ def test_vertices_on_the_plane_octahedron():
     octa = _octahedron()
     assert octa.is_closed and octa.volume == pytest.approx(4 / 3)
     (eq,) = _quiet(octa, 0.0)  # all four equator vertices on the plane
-    assert ring_area(eq) == pytest.approx(2.0)
+    assert signed_area(eq) == pytest.approx(2.0)
     assert len(eq) == 4
     assert _quiet(octa, 1.0) == []  # the apex alone: no spike, no ring
     (r,) = _quiet(octa, 0.5)
-    assert ring_area(r) == pytest.approx(0.5)
+    assert signed_area(r) == pytest.approx(0.5)
 
 
 def test_horizontal_step_face_in_the_plane():
@@ -65,9 +65,9 @@ def test_horizontal_step_face_in_the_plane():
     step = M.swap_yz(M.prism(ell, 0.0, 1.0))
     step = Mesh(step.vertices * [1, -1, 1], step.faces[:, ::-1])  # y from 0..-1 to 0..1
     assert step.is_closed and step.volume == pytest.approx(3.0)
-    assert sum(ring_area(r) for r in _quiet(step, 1.0)) == pytest.approx(2.0)
-    assert sum(ring_area(r) for r in _quiet(step, 1.5)) == pytest.approx(1.0)
-    assert sum(ring_area(r) for r in _quiet(step, 2.0)) == pytest.approx(1.0)
+    assert sum(signed_area(r) for r in _quiet(step, 1.0)) == pytest.approx(2.0)
+    assert sum(signed_area(r) for r in _quiet(step, 1.5)) == pytest.approx(1.0)
+    assert sum(signed_area(r) for r in _quiet(step, 2.0)) == pytest.approx(1.0)
 
 
 def test_degenerate_sliver_triangle_makes_no_gap_or_spike():
@@ -81,7 +81,7 @@ def test_degenerate_sliver_triangle_makes_no_gap_or_spike():
     assert m.is_closed
     for z in (0.25, 0.5, 0.75):
         (r,) = _quiet(m, z)
-        assert ring_area(r) == pytest.approx(1.0)
+        assert signed_area(r) == pytest.approx(1.0)
         assert np.all((r >= 0) & (r <= 1))
 
 
@@ -93,7 +93,7 @@ def test_open_mesh_keeps_closed_loops_and_warns():
     with pytest.warns(OpenMeshWarning, match="open"):
         rings = dissect(m, 0.5)
     assert len(rings) == 1
-    assert ring_area(rings[0]) == pytest.approx(1.0)
+    assert signed_area(rings[0]) == pytest.approx(1.0)
 
 
 def test_empty_and_garbage_meshes_do_not_raise():
@@ -110,4 +110,4 @@ def test_orientation_follows_the_mesh():
     cube = M.box(0, 0, 0, 1, 1, 1)
     inside_out = Mesh(cube.vertices, cube.faces[:, ::-1])
     (r,) = _quiet(inside_out, 0.5)
-    assert ring_area(r) == pytest.approx(-1.0)
+    assert signed_area(r) == pytest.approx(-1.0)

@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from shapely.geometry import box as sbox
 
 from lipro_core.geometry.mesh import Mesh
-from lipro_core.section import OpenMeshWarning, Section, dissect, ring_area, xsect
+from lipro_core.section import OpenMeshWarning, Section, dissect, signed_area, xsect
 
 GRID = st.integers(0, 8).map(lambda i: i * 0.5)  # coordinates and planes on a shared grid
 
@@ -28,8 +28,8 @@ def assert_valid(sec: Section) -> None:
     assert g.is_valid, shapely.is_valid_reason(g)
     for e in sec.expolygons:
         assert e.contour.ndim == 2 and e.contour.shape[1] == 2
-        assert ring_area(e.contour) > 0
-        assert all(ring_area(h) < 0 for h in e.holes)
+        assert signed_area(e.contour) > 0
+        assert all(signed_area(h) < 0 for h in e.holes)
     assert g.area == sec.area or abs(g.area - sec.area) < 1e-9 * max(1.0, g.area)
     assert len(sec.depth) == len(sec.parent) == len(sec.expolygons)
 

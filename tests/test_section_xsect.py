@@ -16,15 +16,15 @@ from lipro_core.section import (
     ExPolygon,
     Section,
     modify,
-    ring_area,
+    signed_area,
     xsect,
 )
 
 
 def _check_orientation(sec: Section) -> None:
     for e in sec.expolygons:
-        assert ring_area(e.contour) > 0
-        assert all(ring_area(h) < 0 for h in e.holes)
+        assert signed_area(e.contour) > 0
+        assert all(signed_area(h) < 0 for h in e.holes)
 
 
 def test_reexported_from_lipro_core():
@@ -131,9 +131,9 @@ def test_xsect_validation():
 def test_modify_keeps_disjoint_polygons_and_subtracts():
     a, b = M.ngon(1, 4), M.ngon(1, 4, center=(5, 0))
     both = modify([a], b, UNION)
-    assert len(both) == 2 and sum(ring_area(r) for r in both) == pytest.approx(4.0)
+    assert len(both) == 2 and sum(signed_area(r) for r in both) == pytest.approx(4.0)
     cut = modify(both, M.ngon(1, 4, center=(1, 0)), DIFFERENCE)
-    assert sum(ring_area(r) for r in cut) == pytest.approx(3.5)
+    assert sum(signed_area(r) for r in cut) == pytest.approx(3.5)
     with pytest.raises(ModelError, match="operation 0"):
         modify([a], b, 0)
 
@@ -188,17 +188,17 @@ def test_hand_made_section_defaults_to_a_flat_tree():
 def test_dissect_accepts_a_triangle_soup():
     soup = M.box(0, 0, 0, 3, 1, 1).triangles
     (r,) = lipro_core.dissect(soup, 0.5)
-    assert ring_area(r) == pytest.approx(3.0)
+    assert signed_area(r) == pytest.approx(3.0)
 
 
 def test_repair_fallback_rebuilds_the_tree_from_shapely():
     from shapely.geometry import box as sbox
 
-    from lipro_core.section import _from_valid_polygons
+    from lipro_core.section.repair import from_valid_polygons
 
     part = sbox(0, 0, 10, 10).difference(sbox(2, 2, 8, 8))
     ring = sbox(3, 3, 7, 7).difference(sbox(4, 4, 6, 6))
-    s = _from_valid_polygons([sbox(4.5, 4.5, 5.5, 5.5), ring, part], 1.0, 4)
+    s = from_valid_polygons([sbox(4.5, 4.5, 5.5, 5.5), ring, part], 1.0, 4)
     assert s.depth == (0, 1, 2) and s.parent == (-1, 0, 1)
     assert [len(e.holes) for e in s.expolygons] == [1, 1, 0]
     assert s.area == pytest.approx(64 + 12 + 1)
@@ -218,7 +218,7 @@ def test_self_intersecting_sweep_non_zero_union():
     assert s.area == pytest.approx(2 * 60 - 4, rel=1e-6)  # the crossing square once
     assert [len(e.holes) for e in s.expolygons] == [1]
     assert s.expolygons[0].holes[0].shape[1] == 2
-    assert ring_area(s.expolygons[0].holes[0]) == pytest.approx(-(8 * 8), rel=1e-6)
+    assert signed_area(s.expolygons[0].holes[0]) == pytest.approx(-(8 * 8), rel=1e-6)
 
 
 def test_absurd_coordinates_are_a_clear_error_not_a_crash():

@@ -7,15 +7,8 @@ import meshes as M
 import numpy as np
 import pytest
 
-from lipro_core.section import (
-    _chain,
-    _link,
-    _successors,
-    combine,
-    cut,
-    cut_labelled,
-    xsect,
-)
+from lipro_core.section import combine, cut, cut_labelled, xsect
+from lipro_core.section.cut import link, successors
 from lipro_core.slicing import Slicer, _Index, _Merged
 
 
@@ -84,7 +77,7 @@ def test_successors_fast_path_equals_the_general_pairing():
         n = int(rng.integers(1, 40))
         start = rng.integers(0, 25, n)
         end = rng.integers(0, 25, n)
-        got = _successors(start, end)
+        got = successors(start, end)
         # the general rule: the k-th segment ending on an edge pairs with the k-th starting on it
         want = np.full(n, -1)
         for e in np.unique(end):
@@ -99,10 +92,9 @@ def test_chain_drops_repeated_points_and_open_chains():
     start = np.array([0, 1, 2, 3, 4, 10, 11])
     end = np.array([1, 2, 3, 4, 0, 11, 12])
     pts = np.array([[0, 0], [1, 0], [1, 0], [1, 1], [0, 1], [5, 5], [6, 6]], float)
-    rings, n_open = _chain(start, end, pts)
-    assert n_open == 1 and len(rings) == 1
+    rings, first, open_first = link(start, end, pts)
+    assert len(rings) == 1
     np.testing.assert_array_equal(rings[0], [[0, 0], [1, 0], [1, 1], [0, 1]])
-    rings, first, open_first = _link(start, end, pts)
     assert first.tolist() == [0] and open_first.tolist() == [5]
 
 

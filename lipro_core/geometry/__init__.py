@@ -5,7 +5,8 @@ The renderer (``lipro_core.geometry.render``) is imported on demand; it needs Pi
 """
 
 from lipro_core.geometry.mesh import Mesh, MeshWarning, load_stl
-from lipro_core.geometry.profiles import Load, circle, load, polygon, rectangle, signed_area
+from lipro_core.geometry.polygons import signed_area
+from lipro_core.geometry.profiles import Load, circle, load, polygon, rectangle
 from lipro_core.geometry.sweep import revolve, sweep
 from lipro_core.geometry.transform import rotation_matrix, transform
 

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from lipro_core.errors import ModelError
+from lipro_core.geometry.polygons import signed_area
 
 __all__ = ["Load", "circle", "load", "polygon", "rectangle", "signed_area"]
 
@@ -38,12 +39,6 @@ def rectangle(w: float, h: float) -> np.ndarray:
     if not (np.isfinite(w) and np.isfinite(h)) or w <= 0 or h <= 0:
         raise ModelError(f"rectangle: w={w!r}, h={h!r} are not valid; use positive numbers")
     return np.array([[-w / 2, -h / 2], [w / 2, -h / 2], [w / 2, h / 2], [-w / 2, h / 2]], float)
-
-
-def signed_area(ring: np.ndarray) -> float:
-    """Shoelace area of an (n, 2) ring: positive when counter-clockwise."""
-    x, y = ring[:, 0], ring[:, 1]
-    return float(0.5 * (np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
 
 
 # -- files ----------------------------------------------------------------------------------

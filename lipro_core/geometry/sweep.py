@@ -22,7 +22,8 @@ import numpy as np
 
 from lipro_core.errors import ModelError
 from lipro_core.geometry.mesh import Mesh
-from lipro_core.geometry.profiles import polygon, signed_area
+from lipro_core.geometry.polygons import signed_area
+from lipro_core.geometry.profiles import polygon
 
 __all__ = ["initial_frame", "match_profiles", "revolve", "sweep"]
 

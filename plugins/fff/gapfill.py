@@ -28,10 +28,11 @@ from dataclasses import dataclass
 from itertools import pairwise
 
 import numpy as np
-import pyclipper
 import shapely
-from lipro_fff.clip import SCALE, Region, islands, offset, stacked, to_mm
+from lipro_fff.clip import Region
 from lipro_fff.perimeters import ring_measures
+
+from lipro_core.geometry.polygons import offset
 
 
 @dataclass(frozen=True)
@@ -180,8 +181,9 @@ def _longest_runs(ok: np.ndarray, counts: np.ndarray) -> np.ndarray:
 
 def _loops(isl: Region, g: float) -> list[CentreLine]:
     """The closed centre lines of a strip with holes (an annulus): its outer ring offset g/2."""
-    shrunk = offset(isl[:1], -g / 2)
-    return [CentreLine(to_mm(r), g, True) for r in shrunk if pyclipper.Orientation(r)]
+    shrunk = offset(Region(isl[:1]), -g / 2)
+    rings, outer = shrunk.rings(), (shrunk.ring_areas() >= 0).tolist()
+    return [CentreLine(r, g, True) for r, o in zip(rings, outer, strict=True) if o]
 
 
 def _strip_lines(
@@ -232,19 +234,20 @@ def centre_lines(
     """Centre lines (at least ``min_length`` long) of the islands of ``region`` whose
     strip width is in [min_gap, max_gap], each within ``slack`` (≥ 0) of its island and
     simplified to ``tolerance`` mm."""
-    least = (min_gap * SCALE) ** 2
-    isls = islands([r for r in region if abs(pyclipper.Area(r)) >= least])
+    if not region:
+        return []
+    big = (np.abs(region.ring_areas()) >= (min_gap * region.scale) ** 2).tolist()
+    isls = Region(r for r, b in zip(region, big, strict=True) if b).islands()
     if not isls:
         return []
-    pts, counts = stacked([isl[0] for isl in isls])
+    pts, counts = Region(isl[0] for isl in isls).stacked()
     ends = counts.cumsum().tolist()
     area, length, _ = ring_measures(
         [pts[b - n : b] for b, n in zip(ends, counts.tolist(), strict=True)]
     )
     holes = np.array([len(isl) > 1 for isl in isls])
     for k in np.nonzero(holes)[0]:  # holes: their area and length count too
-        hr = [to_mm(r) for r in isls[k][1:]]
-        ha, hl, _ = ring_measures(hr)
+        ha, hl, _ = ring_measures(Region(isls[k][1:]).rings())
         area[k] += ha.sum()
         length[k] += hl.sum()
     half = length / 2

@@ -18,7 +18,9 @@ from typing import Any
 
 import numpy as np
 import shapely
-from lipro_fff.clip import Region, boolean, offset, polygons, ring_arrays, stacked
+from lipro_fff.clip import Region
+
+from lipro_core.geometry.polygons import DIFFERENCE, INTERSECTION, boolean, offset, ring_arrays
 
 #: a connector may be at most this many line spacings long
 MAX_JOIN = 5.0
@@ -132,7 +134,7 @@ def fill(
     """Infill polylines (each (n, 2) in mm) covering ``region`` with lines ``spacing`` apart."""
     if not region:
         return []
-    mm, counts = stacked(region)
+    mm, counts = region.stacked()
     j, seg = scan(np.split(mm, np.cumsum(counts)[:-1]), spacing, angle)
     if not len(j):
         return []
@@ -147,7 +149,7 @@ def fill(
         a = np.nonzero(cand >= 0)[0]
         if len(a):
             rot = _rotation(angle).T
-            ok = _inside(polygons(region), ends[a, 1] @ rot, ends[cand[a], 0] @ rot)
+            ok = _inside(region.polygons(), ends[a, 1] @ rot, ends[cand[a], 0] @ rot)
             nxt[a[ok]] = cand[a[ok]]
     root, depth = _chains(nxt)
     order = np.lexsort((depth, root))
@@ -178,10 +180,10 @@ def zoned(
     for zone, own in reversed(zones):
         if not rest:
             break
-        piece = boolean(rest, zone, "intersection")
+        piece = boolean(rest, zone, INTERSECTION)
         if piece:
             out.append((piece, ChainMap(dict(own), settings)))
-            rest = boolean(rest, zone, "difference")
+            rest = boolean(rest, zone, DIFFERENCE)
     if rest:
         out.append((rest, settings))
     return out
@@ -219,9 +221,9 @@ def region_lines(
             if piece is fill_region:
                 clip = piece
             else:
-                clip = boolean(offset(piece, overlap), fill_region, "intersection")
+                clip = boolean(offset(piece, overlap), fill_region, INTERSECTION)
                 if len(pieces) > 1:
-                    clip = boolean(clip, boolean(region, piece, "difference"), "difference")
+                    clip = boolean(clip, boolean(region, piece, DIFFERENCE), DIFFERENCE)
             angle = float(own["infill_angle"]) + 90 * (index % 2)
             out += [(kind, p) for p in fill(clip, spacing * 100 / density, angle, min_length=width)]
     return out

@@ -1,4 +1,4 @@
-"""Shells: the paper's curve offsets (step 5a), with pyclipper, and the gaps they leave.
+"""Shells: the paper's curve offsets (step 5a) on the polygon kernel, and the gaps they leave.
 
 Loop i's centre line lies ``width/2 + i·spacing`` inside the boundary of the
 layer's region, holes included. A part too thin for a loop gets none, never a
@@ -29,8 +29,16 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-import pyclipper
-from lipro_fff.clip import SCALE, Region, boolean, offset, ring_arrays, rings_mm, simplified
+from lipro_fff.clip import Region, simplified
+
+from lipro_core.geometry.polygons import (
+    DIFFERENCE,
+    INTERSECTION,
+    boolean,
+    offset,
+    ring_arrays,
+    shoelace,
+)
 
 MICRON = 1e-3  # mm
 
@@ -45,9 +53,9 @@ class Shells:
     """A region's shells and what they leave for gap fill (regions in clipper units)."""
 
     loops: list[list[np.ndarray]] = field(default_factory=list)  # loops[i]: rings (mm)
-    fill: Region = field(default_factory=list)  # where infill line centres may go
-    gaps: Region = field(default_factory=list)  # too narrow for another loop
-    thin: Region = field(default_factory=list)  # too narrow for loop 0
+    fill: Region = field(default_factory=Region)  # where infill line centres may go
+    gaps: Region = field(default_factory=Region)  # too narrow for another loop
+    thin: Region = field(default_factory=Region)  # too narrow for loop 0
 
 
 def ring_measures(rings: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -55,7 +63,7 @@ def ring_measures(rings: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.n
     pts, nxt, start = ring_arrays(rings)
     q = pts.take(nxt, axis=0)  # take: several times faster than indexing on small arrays
     edge = q - pts
-    area = 0.5 * np.add.reduceat(pts[:, 0] * q[:, 1] - pts[:, 1] * q[:, 0], start)
+    area = shoelace(pts, q, start)
     length = np.add.reduceat(np.hypot(edge[:, 0], edge[:, 1]), start)
     out = edge.take(nxt, axis=0)  # the edge leaving each edge's end point
     turn = np.arctan2(
@@ -74,23 +82,19 @@ def _event(measures: Measures, t: float, shrunk: Region, tol: float) -> bool:
         return True
     area, length, tans = measures
     predicted = float(area.sum() - length.sum() * t + tans.sum() * t * t)
-    return abs(_area(shrunk) - predicted) > tol
-
-
-def _area(region: Region) -> float:
-    return sum(pyclipper.Area(q) for q in region) / SCALE**2
+    return abs(shrunk.area - predicted) > tol
 
 
 def _keep(region: Region, min_width: float) -> tuple[Region, list[np.ndarray], bool, Measures]:
     """(rings kept, the same in mm, whether any was dropped, their ``ring_measures``):
     drops outer slivers."""
     if not region:
-        return [], [], False, (np.zeros(0),) * 3
-    rings = rings_mm(region)
+        return Region(), [], False, (np.zeros(0),) * 3
+    rings = region.rings()
     area, length, tans = ring_measures(rings)
     keep = (area < 0) | (2 * area >= min_width * length)  # holes always
     flags = keep.tolist()
-    kept = [r for r, k in zip(region, flags, strict=True) if k]
+    kept = Region(r for r, k in zip(region, flags, strict=True) if k)
     mm = [r for r, k in zip(rings, flags, strict=True) if k]
     return kept, mm, not all(flags), (area[keep], length[keep], tans[keep])
 
@@ -122,7 +126,7 @@ def shells(
     levels: list[Region] = []  # loop i's rings in clipper units
     flags: set[int] = set()  # i: fill the gap between loops i and i+1 (-1: thin walls)
     x = offset(region, -width / 2)
-    if thin and _event(ring_measures(rings_mm(region)), width / 2, x, tol):
+    if thin and _event(ring_measures(region.rings()), width / 2, x, tol):
         flags.add(-1)
     for i in range(count):
         kept, rings, dropped, measures = _keep(x, spacing / 2)
@@ -133,15 +137,15 @@ def shells(
         step = spacing - reach if last else spacing
         nxt = offset(kept, -step)  # the next loop, or the fill region, before opening
         if _event(measures, step, nxt, tol):  # a part vanished or split: open this loop
-            before = _area(kept)
+            before = kept.area
             # a mitred dilation can push a sharp corner past an edge that vanished in the
             # erosion: clip the opening to the loop it came from (w/2 + i·s inside, exactly)
             # (simplified at 1 µm: the mitres of a fine curve cross the loop every few nm)
-            opened = boolean(offset(offset(kept, -r), r), kept, "intersection")
-            opened = simplified(rings_mm(opened), MICRON)
+            opened = boolean(offset(offset(kept, -r), r), kept, INTERSECTION)
+            opened = simplified(opened.rings(), MICRON)
             kept, rings, dropped, _ = _keep(opened, spacing / 2)
             flags.add(i)
-            if before - _area(kept) > tol:  # the opening cut something off
+            if before - kept.area > tol:  # the opening cut something off
                 flags.add(i - 1)
             if not rings:
                 break
@@ -153,8 +157,8 @@ def shells(
     if len(levels) == count:
         out.fill = x
     if thin and (-1 in flags):
-        outer = offset(levels[0], width / 2) if levels else []
-        out.thin = boolean(region, outer, "difference")
+        outer = offset(levels[0], width / 2) if levels else Region()
+        out.thin = boolean(region, outer, DIFFERENCE)
     if gaps:
         for i in sorted(f for f in flags if 0 <= f < len(levels)):
             inner = offset(levels[i], -spacing / 2)
@@ -165,8 +169,8 @@ def shells(
                 nxt = offset(core, r + spacing / 2)
                 out.fill = offset(core, r + reach)
             else:
-                nxt = []
-            out.gaps += boolean(inner, nxt, "difference")
+                nxt = Region()
+            out.gaps += boolean(inner, nxt, DIFFERENCE)
     return out
 
 

@@ -19,11 +19,13 @@ from __future__ import annotations
 
 import numpy as np
 import shapely
-from lipro_fff.clip import Region, boolean, opening, polygons
+from lipro_fff.clip import Region
+
+from lipro_core.geometry.polygons import DIFFERENCE, INTERSECTION, boolean, opening
 
 
 def _meet(a: Region | None, b: Region) -> Region:
-    return b if a is None else boolean(a, b, "intersection")
+    return b if a is None else boolean(a, b, INTERSECTION)
 
 
 class Window:
@@ -67,10 +69,10 @@ class Window:
             self._back_meet = _meet(self._back_meet, region)
         self._folded = len(self._back)
         if self._front and self._back_meet is not None:
-            return boolean(self._suffix[-1], self._back_meet, "intersection")
+            return boolean(self._suffix[-1], self._back_meet, INTERSECTION)
         if self._front:
             return self._suffix[-1]
-        return self._back_meet if self._back_meet is not None else []
+        return self._back_meet if self._back_meet is not None else Region()
 
     def covers(self, region: Region) -> bool:
         """Whether every region in the window covers ``region`` (shapely predicates)."""
@@ -78,7 +80,7 @@ class Window:
         if not region or not items or not all(items):
             return False
         shapes = np.array([self._shape(r)[1] for r in items])
-        return bool(shapely.covers(shapes, shapely.multipolygons(polygons(region))).all())
+        return bool(shapely.covers(shapes, shapely.multipolygons(region.polygons())).all())
 
     def parts(self, region: Region) -> list[shapely.Polygon]:
         """The islands of ``region`` as shapely polygons (built once while it is in the window)."""
@@ -88,7 +90,7 @@ class Window:
         """(polygons, prepared multipolygon) of ``region``, kept while it is in the window."""
         if id(region) in self._shapes:
             return self._shapes[id(region)]
-        polys = polygons(region)
+        polys = region.polygons()
         shape = shapely.multipolygons(polys)
         shapely.prepare(shape)
         if any(r is region for r in (*self._front, *self._back)):
@@ -110,25 +112,25 @@ def classify(
     ``above`` / ``below`` the sections of the next layer up / down (None when
     top_layers / bottom_layers is 0).
     """
-    out: dict[str, Region] = {"infill": fill, "solid_infill": [], "top_skin": [], "bottom_skin": []}
+    out = {"infill": fill, "solid_infill": Region(), "top_skin": Region(), "bottom_skin": Region()}
     if not fill or covered is None:
         return out
     if isinstance(covered, Window):
         if covered.covers(fill):  # fill - covered has no area (opening drops rounding slivers)
             return out
         covered = covered.value()
-    solid = opening(boolean(fill, covered, "difference"), radius)
+    solid = opening(boolean(fill, covered, DIFFERENCE), radius)
     if not solid:
         return out
     # what is left for sparse infill, without slivers: those go to the solid area
-    out["infill"] = opening(boolean(fill, solid, "difference"), radius)
-    solid = boolean(fill, out["infill"], "difference")
+    out["infill"] = opening(boolean(fill, solid, DIFFERENCE), radius)
+    solid = boolean(fill, out["infill"], DIFFERENCE)
     rest = solid
     if above is not None:
-        out["top_skin"] = opening(boolean(solid, above, "difference"), radius)
-        rest = boolean(rest, out["top_skin"], "difference")
+        out["top_skin"] = opening(boolean(solid, above, DIFFERENCE), radius)
+        rest = boolean(rest, out["top_skin"], DIFFERENCE)
     if below is not None and rest:
-        out["bottom_skin"] = opening(boolean(rest, below, "difference"), radius)
-        rest = boolean(rest, out["bottom_skin"], "difference")
-    out["solid_infill"] = opening(rest, radius / 4) if rest else []
+        out["bottom_skin"] = opening(boolean(rest, below, DIFFERENCE), radius)
+        rest = boolean(rest, out["bottom_skin"], DIFFERENCE)
+    out["solid_infill"] = opening(rest, radius / 4) if rest else Region()
     return out
