@@ -10,16 +10,15 @@ import pytest
 from lipro_sim import deposition as dep
 from lipro_sim.deposition import (
     SIM_SETTINGS,
-    Grid,
     ReportSink,
     SimTechnology,
     band_width,
     deposit_counts,
     deposition_metrics,
-    section_mask,
     strokes,
 )
 
+from lipro_core.raster import Grid, section_mask
 from lipro_core.section import ExPolygon, Section
 from lipro_core.settings import Schema, Setting
 from lipro_core.technology import Technology

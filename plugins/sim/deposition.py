@@ -14,9 +14,9 @@ bead's cross-section area over its height, w - h·(1 - π/4) (the Slic3r spacing
 spaced that far apart tile the layer with no plastic laid twice, although their
 footprints overlap by h·(1 - π/4).
 
-Both rasters come from one exact scan-line routine (``winding``): every polygon edge adds
-its crossing of each pixel row to a difference array, a cumulative sum along the rows gives
-the winding number of every pixel centre. No per-pixel Python.
+Both rasters come from the core's scan conversion (``lipro_core.raster.winding``): every
+polygon edge adds its crossing of each pixel row to a difference array, a cumulative sum
+along the rows gives the winding number of every pixel centre. No per-pixel Python.
 
 A path counts once where it meets itself at a joint; different paths, and different
 passes of one path (strokes split at turns sharper than ``SPLIT_ANGLE``), count apart.
@@ -33,6 +33,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from lipro_core.errors import LiproError
+from lipro_core.raster import Grid, polygon_edges, section_mask, winding
 from lipro_core.settings import Schema, Setting, Settings
 from lipro_core.technology import Sink, Technology
 from lipro_core.toolpath import LayerPlan, Path
@@ -60,108 +61,6 @@ SIM_SETTINGS = Schema(
         ),
     ]
 )
-
-
-# --------------------------------------------------------------------------- the grid
-
-
-@dataclass(frozen=True)
-class Grid:
-    """A raster of ``width`` × ``height`` square pixels of ``pixel`` mm; (x0, y0) is the
-    lower-left corner of pixel (row 0, column 0); rows go up in y."""
-
-    x0: float
-    y0: float
-    pixel: float
-    width: int
-    height: int
-
-    @classmethod
-    def covering(cls, bounds: Sequence[float], pixel: float, margin: float = 0.0) -> Grid:
-        """The grid, aligned to multiples of ``pixel``, that covers (xmin, ymin, xmax, ymax)."""
-        xmin, ymin, xmax, ymax = (float(b) for b in bounds)
-        i0 = math.floor((xmin - margin) / pixel)
-        j0 = math.floor((ymin - margin) / pixel)
-        i1 = math.ceil((xmax + margin) / pixel)
-        j1 = math.ceil((ymax + margin) / pixel)
-        return cls(i0 * pixel, j0 * pixel, pixel, max(i1 - i0, 1), max(j1 - j0, 1))
-
-    @property
-    def pixel_area(self) -> float:
-        return self.pixel * self.pixel
-
-
-def _ring_edges(rings: Sequence[np.ndarray], weights: np.ndarray) -> np.ndarray:
-    """Edges (m, 5) = x0, y0, x1, y1, weight of open rings (last point joins the first)."""
-    rings = [np.asarray(r, dtype=np.float64).reshape(-1, 2) for r in rings]
-    lengths = np.array([len(r) for r in rings], dtype=np.int64)
-    if lengths.sum() == 0:
-        return np.zeros((0, 5))
-    pts = np.concatenate(rings)
-    start = np.repeat(np.cumsum(lengths) - lengths, lengths)
-    idx = np.arange(len(pts))
-    nxt = idx + 1
-    last = np.cumsum(lengths) - 1
-    nxt[last[lengths > 0]] = start[last[lengths > 0]]
-    w = np.repeat(np.asarray(weights, dtype=np.float64), lengths)
-    return np.column_stack([pts, pts[nxt], w])
-
-
-def winding(grid: Grid, edges: np.ndarray) -> np.ndarray:
-    """Weighted winding number at every pixel centre, an (height, width) int16 array.
-
-    ``edges`` is (m, 5): x0, y0, x1, y1, integer weight. A counter-clockwise ring of weight 1
-    gives 1 inside and 0 outside. Rows use the half-open rule, so shared vertices count once.
-    """
-    h, w, r = grid.height, grid.width, grid.pixel
-    edges = np.asarray(edges, dtype=np.float64).reshape(-1, 5)
-    edges = edges[edges[:, 1] != edges[:, 3]]  # horizontal edges cross no row
-    x0, y0, x1, y1, wt = edges.T
-    lo, hi = np.minimum(y0, y1), np.maximum(y0, y1)
-    # rows whose centre y_c = y0 + (j + 0.5) r satisfies lo <= y_c < hi
-    j_lo = np.clip(np.ceil((lo - grid.y0) / r - 0.5), 0, h).astype(np.int64)
-    j_hi = np.clip(np.ceil((hi - grid.y0) / r - 0.5), 0, h).astype(np.int64)
-    n = np.maximum(j_hi - j_lo, 0)
-    total = int(n.sum())
-    count = np.zeros((h, w + 1), dtype=np.int16)
-    if total:
-        e = np.repeat(np.arange(len(n)), n)
-        j = np.arange(total) - np.repeat(np.cumsum(n) - n, n) + j_lo[e]
-        yc = grid.y0 + (j + 0.5) * r
-        xc = x0[e] + (yc - y0[e]) * (x1[e] - x0[e]) / (y1[e] - y0[e])
-        # first column whose centre lies right of the crossing
-        i = np.clip(np.floor((xc - grid.x0) / r - 0.5) + 1, 0, w).astype(np.int64)
-        sign = (np.where(y1[e] < y0[e], 1, -1) * wt[e]).astype(np.int16)
-        np.add.at(count.reshape(-1), j * (w + 1) + i, sign)
-    np.cumsum(count, axis=1, out=count)
-    return count[:, :w]
-
-
-def _signed_areas(rings: Sequence[np.ndarray]) -> np.ndarray:
-    out = np.empty(len(rings))
-    for k, ring in enumerate(rings):
-        x, y = ring[:, 0], ring[:, 1]
-        out[k] = 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
-    return out
-
-
-def section_mask(section: Section, grid: Grid) -> np.ndarray:
-    """(height, width) bool: pixel centres inside the Section (non-zero rule).
-
-    Contours count +1 and holes -1 whatever their orientation, so an island in a hole
-    (depth 2) is inside again.
-    """
-    rings, signs = [], []
-    for ex in section.expolygons:
-        rings.append(np.asarray(ex.contour, dtype=np.float64))
-        signs.append(1.0)
-        for hole in ex.holes:
-            rings.append(np.asarray(hole, dtype=np.float64))
-            signs.append(-1.0)
-    if not rings:
-        return np.zeros((grid.height, grid.width), dtype=bool)
-    weights = np.array(signs) * np.sign(_signed_areas(rings))
-    return winding(grid, _ring_edges(rings, weights)) > 0
 
 
 # --------------------------------------------------------------------------- bands
@@ -222,25 +121,6 @@ def strokes(points: np.ndarray, closed: bool) -> tuple[list[np.ndarray], bool]:
     return [p[a : b + 1] for a, b in zip(cuts[:-1], cuts[1:], strict=True)], wrap
 
 
-def _polygon_edges(geoms: np.ndarray, weights: np.ndarray) -> np.ndarray:
-    """Edges of (multi)polygons, each ring oriented so its inside counts ``weight``."""
-    import shapely
-
-    parts, src = shapely.get_parts(geoms, return_index=True)
-    poly = shapely.get_type_id(parts) == 3
-    parts, src = parts[poly], src[poly]
-    if len(parts) == 0:
-        return np.zeros((0, 5))
-    rings, owner = shapely.get_rings(parts, return_index=True)
-    exterior = np.concatenate([[True], owner[1:] != owner[:-1]])
-    ccw = shapely.is_ccw(rings)
-    w = weights[src[owner]] * np.where(exterior, 1.0, -1.0) * np.where(ccw, 1.0, -1.0)
-    coords, ring_of = shapely.get_coordinates(rings, return_index=True)
-    same = ring_of[1:] == ring_of[:-1]  # shapely rings repeat their first point
-    a, b = coords[:-1][same], coords[1:][same]
-    return np.column_stack([a, b, w[ring_of[:-1][same]]])
-
-
 def deposit_counts(paths: Sequence[Path], grid: Grid, band: str = "spacing") -> np.ndarray:
     """(height, width) int16: how many passes cover each pixel centre."""
     import shapely
@@ -266,11 +146,11 @@ def deposit_counts(paths: Sequence[Path], grid: Grid, band: str = "spacing") -> 
         np.concatenate(lines), indices=np.repeat(np.arange(len(lines)), lens)
     )
     bands = shapely.buffer(geoms, np.array(radii), quad_segs=QUAD_SEGS)
-    edges = [_polygon_edges(bands, np.ones(len(bands)))]
+    edges = [polygon_edges(bands, np.ones(len(bands)))]
     if pairs_a:
         joints = shapely.intersection(bands[pairs_a], bands[pairs_b])
-        edges.append(_polygon_edges(joints, -np.ones(len(joints))))
-    return winding(grid, np.concatenate(edges))
+        edges.append(polygon_edges(joints, -np.ones(len(joints))))
+    return winding(grid, *(np.concatenate(e) for e in zip(*edges, strict=True)))
 
 
 # --------------------------------------------------------------------------- metrics
