@@ -90,35 +90,17 @@ def winding_block(
     return r0, c0, mask.reshape(h, w)[:, :-1]
 
 
-def coverage_block(
-    u0: np.ndarray,
-    v0: np.ndarray,
-    u1: np.ndarray,
-    v1: np.ndarray,
-    rows: int,
-    cols: int,
-    samples: int,
-):
-    """Area coverage 0..1 of each pixel: ``samples`` sub-rows per pixel row, exact along a row.
-
-    ``v`` is in sub-row units (pixel v times ``samples``). Along each sub-row the covered
-    length of every pixel is exact: a crossing at u adds ``1 - frac(u)`` to the pixel it
-    falls in and ``frac(u)`` to the next, and a running sum along the row integrates them.
-    The sub-rows of a pixel row share one accumulator (the running sum is linear), so the
-    cost is that of the binary image plus the extra crossings. Assumes the winding is 0 or
-    ±1 everywhere, as for the disjoint ExPolygons of a Section. Returns (r0, c0, coverage).
-    """
-    found = coverage_runs(u0, v0, u1, v1, rows, cols, samples)
-    if found is None:
-        return None
-    r0, c0, shape, starts, values = found
-    cover = np.abs(expand(starts, values, shape))  # mirrored rings wind the other way
-    np.minimum(cover, 1.0, out=cover)
-    return r0, c0, cover
-
-
 def coverage_runs(u0, v0, u1, v1, rows: int, cols: int, samples: int):
-    """``coverage_block`` as runs: (r0, c0, (h, w), run starts, signed coverage of each run).
+    """Area coverage of each pixel as runs: (r0, c0, (h, w), run starts, signed coverage).
+
+    ``samples`` sub-rows per pixel row, exact along a row; ``v`` is in sub-row units
+    (pixel v times ``samples``). Along each sub-row the covered length of every pixel is
+    exact: a crossing at u adds ``1 - frac(u)`` to the pixel it falls in and ``frac(u)``
+    to the next, and a running sum along the row integrates them. The sub-rows of a
+    pixel row share one accumulator (the running sum is linear), so the cost is that of
+    the binary image plus the extra crossings. Assumes the winding is 0 or ±1 everywhere,
+    as for the disjoint ExPolygons of a Section; |value| clipped to 1 is the coverage
+    (mirrored rings wind the other way), ``expand`` gives the (h, w - 1) block.
 
     The running sum along a row changes only at the pixels that received a crossing's
     share, so it is computed on those (sorted by position, summed in float32 in the same

@@ -9,7 +9,7 @@ from lipro_dlp.raster import Rasterizer
 from lipro_dlp.sl1 import _adler_zeros, _zeros, encode_png
 from PIL import Image
 
-from lipro_core.raster import coverage_block, crossings, winding_block
+from lipro_core.raster import coverage_runs, crossings, expand, winding_block
 
 
 def dense_winding(u0, v0, u1, v1, rows, cols):
@@ -60,6 +60,12 @@ def dense_coverage(u0, v0, u1, v1, rows, cols, samples):
     np.add.at(acc, (i - r0, m + 1 - c0), w * frac)
     np.cumsum(acc, axis=1, out=acc)
     return r0, c0, np.minimum(np.abs(acc[:, :-1]), 1.0)
+
+
+def coverage_block(u0, v0, u1, v1, rows, cols, samples):
+    """(r0, c0, coverage 0..1) of the runs."""
+    r0, c0, shape, starts, values = coverage_runs(u0, v0, u1, v1, rows, cols, samples)
+    return r0, c0, np.minimum(np.abs(expand(starts, values, shape)), 1.0)
 
 
 @pytest.mark.parametrize("seed", range(6))

@@ -34,8 +34,7 @@ def test_signed_areas_of_float_and_integer_rings_in_one_pass():
     rings = [square(0, 0, 2, 3), square(0, 0, 1, 1, ccw=False), np.array([[0, 0], [4, 0], [0, 1]])]
     assert signed_areas(rings).tolist() == [6.0, -1.0, 2.0]
     assert signed_area(rings[0]) == 6.0
-    # integer Clipper paths: exact, as Clipper's own Area (10 cm square at 1 nm: 1e22 units²
-    # would overflow 2**53; at FFF's 10 nm grid a 20 cm square is exact)
+    # integer Clipper paths: a 200 mm square on FFF's 10 nm grid is 4e14 units², exactly
     paths = to_paths([square(0, 0, 200, 200), square(0, 0, 0.00003, 0.00002)], 1e5)
     assert signed_areas(paths).tolist() == [4e14, 6.0]
     assert signed_areas([]).shape == (0,)

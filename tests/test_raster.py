@@ -5,7 +5,8 @@ import shapely
 
 from lipro_core.raster import (
     Grid,
-    coverage_block,
+    coverage_runs,
+    expand,
     polygon_edges,
     ring_edges,
     section_mask,
@@ -55,7 +56,10 @@ def test_section_mask_is_the_winding_of_the_dlp_block_in_the_image_frame():
 
 def test_antialiased_coverage_is_the_exact_area():
     e = ring_edges([square(1.25, 1.0, 3.5, 2.0)])
-    r0, c0, cover = coverage_block(e[:, 0], e[:, 1] * 4, e[:, 2], e[:, 3] * 4, 5, 5, 4)
+    r0, c0, shape, starts, values = coverage_runs(
+        e[:, 0], e[:, 1] * 4, e[:, 2], e[:, 3] * 4, 5, 5, 4
+    )
+    cover = np.abs(expand(starts, values, shape))  # signed: v runs up here, not down
     assert (r0, c0) == (1, 1) and float(cover.sum()) == 2.25
     assert cover[0].tolist() == [0.75, 1.0, 0.5]
 

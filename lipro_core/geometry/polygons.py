@@ -80,8 +80,9 @@ def ring_arrays(rings: Sequence) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def signed_areas(rings: Sequence) -> np.ndarray:
     """Shoelace area of every ring (positive when counter-clockwise), in one pass.
 
-    Rings are (n, 2) arrays or integer Clipper paths; an integer ring's area is exact
-    (products and sums of integers below 2**53), so it equals Clipper's own ``Area``.
+    Rings are (n, 2) arrays or integer Clipper paths. On integers the result is exact
+    (Clipper's own ``Area``) while the products and partial sums stay below 2**53;
+    coordinates within ±67 mm at 1 nm, or ±670 mm at 10 nm, keep the products exact.
     """
     if not len(rings):
         return np.zeros(0)
@@ -240,11 +241,11 @@ class Region(list):
 
     @property
     def area(self) -> float:
-        """Area in mm² (holes count negative), exact on the integer grid."""
+        """Area in mm² (holes count negative), from the integer rings."""
         return float(signed_areas(self).sum()) / self.scale**2
 
     def ring_areas(self) -> np.ndarray:
-        """Signed area of each ring in grid units² (exact; positive: an outer ring)."""
+        """Signed area of each ring in grid units² (positive: an outer ring)."""
         return signed_areas(self)
 
     def stacked(self) -> tuple[np.ndarray, np.ndarray]:
