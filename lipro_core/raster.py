@@ -2,13 +2,15 @@
 
 Edges are given in pixel units, u across and v along the rows (pixel (i, j) has its centre
 at u = j + 0.5, v = i + 0.5). A pixel is inside when the winding number of its centre is
-non-zero. Rows are half-open (a row centre at an edge's smaller v counts, at its larger v
-not) and a crossing belongs to the first pixel whose centre is at or right of it, so two
-abutting polygons never share or miss a pixel. ``crossings`` is the one scan-line routine;
-``winding_block`` (a boolean image as runs), ``coverage_runs`` (antialias: exact coverage
-along ``samples`` sub-rows per pixel row) and ``winding`` (weighted counts on a ``Grid`` in
-mm) accumulate its crossings. DLP draws projector images with it (``lipro_dlp.raster``:
-the image frame, mirrors, rotation, gamma), the sim's deposition check its masks.
+non-zero. ``row_crossings`` finds every edge's crossings with the row centre lines
+(half-open: a row centre at an edge's smaller v counts, at its larger v not). On it:
+``crossings`` (where, in pixel units; a crossing belongs to the first pixel whose centre
+is at or right of it), ``winding_block`` (a boolean image as runs) and ``coverage_runs``
+(antialias: exact coverage along ``samples`` sub-rows per pixel row), which draw DLP's
+projector images (``lipro_dlp.raster`` adds the frame, mirrors, rotation, gamma); and
+``winding`` (weighted counts on a ``Grid`` in mm), ``section_mask`` and ``polygon_edges``
+for the sim's deposition check. Either way two abutting polygons never share or miss a
+pixel.
 """
 
 from __future__ import annotations
@@ -39,26 +41,36 @@ def section_edges(section: Section) -> np.ndarray:
     return ring_edges([r for r in section.rings() if len(r) >= 3])
 
 
+def row_crossings(v0: np.ndarray, v1: np.ndarray, rows: int):
+    """Which row centre lines v = i + 0.5 (0 <= i < rows) each edge from v0 to v1 crosses.
+
+    A row centre at the edge's smaller v counts, at its larger v not (half-open), so an
+    edge's rows and the next edge's never overlap or leave a gap, and a horizontal edge
+    crosses none. Returns (i, keep, edge): the row of every crossing, the indices of the
+    edges that cross any row, and for each crossing its position in ``keep``.
+    """
+    i_lo = np.clip(np.ceil(np.minimum(v0, v1) - 0.5), 0, rows).astype(np.int64)
+    i_hi = np.clip(np.ceil(np.maximum(v0, v1) - 0.5), 0, rows).astype(np.int64)
+    n = i_hi - i_lo
+    keep = np.flatnonzero(n > 0)
+    i_lo, n = i_lo[keep], n[keep]
+    edge = np.repeat(np.arange(len(n)), n)
+    first = np.cumsum(n) - n
+    return i_lo[edge] + (np.arange(len(edge)) - first[edge]), keep, edge
+
+
 def crossings(u0: np.ndarray, v0: np.ndarray, u1: np.ndarray, v1: np.ndarray, rows: int):
     """Where edges (pixel units: u across, v down) cross the row centre lines v = i + 0.5.
 
-    Returns (i, x, d, edge): row index, u of the crossing, +1/-1 for an edge going to
-    larger/smaller v, and the index of the crossing edge. A row centre at the edge's smaller
-    v counts, at its larger v not (half-open).
+    Returns (i, x, d): row index, u of the crossing, and +1/-1 for a downward/upward edge
+    (rows as ``row_crossings``).
     """
-    vmin, vmax = np.minimum(v0, v1), np.maximum(v0, v1)
-    i_lo = np.clip(np.ceil(vmin - 0.5), 0, rows).astype(np.int64)
-    i_hi = np.clip(np.ceil(vmax - 0.5), 0, rows).astype(np.int64)
-    n = i_hi - i_lo
-    keep = np.flatnonzero(n > 0)
-    u0, v0, u1, v1, i_lo, n = u0[keep], v0[keep], u1[keep], v1[keep], i_lo[keep], n[keep]
-    edge = np.repeat(np.arange(len(n)), n)
-    first = np.cumsum(n) - n
-    i = i_lo[edge] + (np.arange(len(edge)) - first[edge])
+    i, keep, edge = row_crossings(v0, v1, rows)
+    u0, v0, u1, v1 = u0[keep], v0[keep], u1[keep], v1[keep]
     slope = (u1 - u0) / (v1 - v0)
     x = u0[edge] + (i + 0.5 - v0[edge]) * slope[edge]
     d = np.where(v1 > v0, 1, -1).astype(np.int16)[edge]
-    return i, x, d, keep[edge]
+    return i, x, d
 
 
 def winding_block(
@@ -75,7 +87,7 @@ def winding_block(
     only changes at crossings: the crossings are sorted by their position in the block and
     the mask is written as runs between them (np.repeat), not summed pixel by pixel.
     """
-    i, x, d, _ = crossings(u0, v0, u1, v1, rows)
+    i, x, d = crossings(u0, v0, u1, v1, rows)
     if not len(i):
         return None
     j = np.clip(np.ceil(x - 0.5), 0, cols).astype(np.int64)
@@ -108,7 +120,7 @@ def coverage_runs(u0, v0, u1, v1, rows: int, cols: int, samples: int):
     and holds from one of them to the next; each row's first pixel starts a run at 0.
     Block pixel (r, c) lies at flat position ``r * w + c``; w includes one spare column.
     """
-    i, x, d, _ = crossings(u0, v0, u1, v1, rows * samples)
+    i, x, d = crossings(u0, v0, u1, v1, rows * samples)
     if not len(i):
         return None
     i //= samples
@@ -175,16 +187,21 @@ def winding(grid: Grid, edges: np.ndarray, weights: np.ndarray) -> np.ndarray:
     """Weighted winding number at every pixel centre of ``grid``, an (height, width) int16 array.
 
     ``edges`` is (m, 4) in mm (x0, y0, x1, y1), ``weights`` an integer per edge. A
-    counter-clockwise ring of weight 1 gives 1 inside and 0 outside.
+    counter-clockwise ring of weight 1 gives 1 inside and 0 outside. Rows go up in y and
+    are ``row_crossings``'; each crossing is computed in mm and counts from the first
+    centre strictly right of it (the deposition check's arithmetic and rule, kept so its
+    reports stay byte for byte: a centre exactly on a left edge is outside, on a right
+    edge inside, the mirror image of ``crossings``'; abutting parts share no centre).
     """
     h, w, r = grid.height, grid.width, grid.pixel
     count = np.zeros((h, w + 1), dtype=np.int16)
-    if len(edges):
-        u0, u1 = (edges[:, 0] - grid.x0) / r, (edges[:, 2] - grid.x0) / r
-        v0, v1 = (edges[:, 1] - grid.y0) / r, (edges[:, 3] - grid.y0) / r
-        j, x, d, e = crossings(u0, v0, u1, v1, h)
-        i = np.clip(np.ceil(x - 0.5), 0, w).astype(np.int64)
-        sign = (-d * np.asarray(weights)[e]).astype(np.int16)  # y up: upward edges count -1
+    j, keep, e = row_crossings((edges[:, 1] - grid.y0) / r, (edges[:, 3] - grid.y0) / r, h)
+    if len(j):
+        x0, y0, x1, y1 = edges[keep].T
+        yc = grid.y0 + (j + 0.5) * r
+        xc = x0[e] + (yc - y0[e]) * (x1[e] - x0[e]) / (y1[e] - y0[e])
+        i = np.clip(np.floor((xc - grid.x0) / r - 0.5) + 1, 0, w).astype(np.int64)
+        sign = (np.where(y1[e] < y0[e], 1, -1) * np.asarray(weights)[keep][e]).astype(np.int16)
         np.add.at(count.reshape(-1), j * (w + 1) + i, sign)
     np.cumsum(count, axis=1, out=count)
     return count[:, :w]

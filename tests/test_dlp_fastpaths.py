@@ -14,7 +14,7 @@ from lipro_core.raster import coverage_runs, crossings, expand, winding_block
 
 def dense_winding(u0, v0, u1, v1, rows, cols):
     """The plain scan conversion: ±1 per crossing, running sum along each row."""
-    i, x, d, _ = crossings(u0, v0, u1, v1, rows)
+    i, x, d = crossings(u0, v0, u1, v1, rows)
     j = np.clip(np.ceil(x - 0.5), 0, cols).astype(np.int64)
     acc = np.zeros((rows, cols + 1), np.int64)
     np.add.at(acc, (i, j), d)
@@ -48,7 +48,7 @@ def test_run_length_winding_equals_the_dense_running_sum(seed):
 def dense_coverage(u0, v0, u1, v1, rows, cols, samples):
     """The plain anti-aliased scan conversion over the crossings' bounding block:
     a float32 accumulator summed along each row. Returns (r0, c0, coverage)."""
-    i, x, d, _ = crossings(u0, v0, u1, v1, rows * samples)
+    i, x, d = crossings(u0, v0, u1, v1, rows * samples)
     i //= samples
     x = np.clip(x, 0.0, cols)
     m = np.minimum(np.floor(x), cols - 1).astype(np.int64)

@@ -29,7 +29,7 @@ def test_centres_on_edges_belong_to_one_of_two_abutting_squares():
     assert count.max() == 1 and count.sum() == 18
     lit = np.argwhere(count > 0)
     assert lit[:, 0].tolist() == sorted([2, 3, 4] * 6)  # rows: y = 2.5 counts, 5.5 does not
-    assert sorted(set(lit[:, 1].tolist())) == [2, 3, 4, 5, 6, 7]  # x = 2.5 counts, 8.5 not
+    assert sorted(set(lit[:, 1].tolist())) == [3, 4, 5, 6, 7, 8]  # x = 2.5 does not, 8.5 does
 
 
 def test_weights_and_orientation_add_up():
