@@ -241,12 +241,16 @@ class Region(list):
 
     @property
     def area(self) -> float:
-        """Area in mm² (holes count negative), from the integer rings."""
-        return float(signed_areas(self).sum()) / self.scale**2
+        """Area in mm² (holes count negative)."""
+        return sum(map(pyclipper.Area, self)) / self.scale**2
 
     def ring_areas(self) -> np.ndarray:
-        """Signed area of each ring in grid units² (positive: an outer ring)."""
-        return signed_areas(self)
+        """Signed area of each ring in grid units² (positive: an outer ring).
+
+        Clipper's own shoelace on the integers: ``signed_areas`` would first copy the
+        Python lists into an array, which costs eight times more.
+        """
+        return np.fromiter(map(pyclipper.Area, self), np.float64, len(self))
 
     def stacked(self) -> tuple[np.ndarray, np.ndarray]:
         """Every ring stacked into one (n, 2) float array in mm, and their lengths."""
@@ -279,7 +283,7 @@ class Region(list):
 
         if not self:
             return np.empty(0, object)
-        outer = np.flatnonzero(signed_areas(self) >= 0).tolist()
+        outer = np.flatnonzero(self.ring_areas() >= 0).tolist()
         if len(outer) == 1:
             k = outer[0]
             groups = [[self[k], *self[:k], *self[k + 1 :]]]
