@@ -100,7 +100,7 @@ def main() -> None:
         t0 = time.perf_counter()
         times, lines, est, mat = [], 0, 0.0, 0.0
         a = t0
-        for k, plan in enumerate(fff.plan(model, s)):
+        for k, plan in enumerate(fff.start(model, s).plan()):
             b = time.perf_counter()
             if k == 0:
                 first.append(b - t0)
@@ -121,7 +121,7 @@ def main() -> None:
             pass
         slicing.append(time.process_time() - c0)
     tracemalloc.start()
-    for _ in fff.plan(model, s, layers=range(0, 60)):
+    for _ in fff.start(model, s).plan(range(0, 60)):
         pass
     peak = tracemalloc.get_traced_memory()[1] / 1e6
     tracemalloc.stop()

@@ -30,10 +30,10 @@ def main() -> None:
         tech = BoxTechnology()
         settings = profiles.resolve(tech, None, ["layer_height=0.01"])
         model = runner.place(cube_model((10, 10, 100)), tech.build_volume(settings))
-        n = tech.layer_count(model, settings)
+        n = tech.start(model, settings).layer_count
 
         def plan_only():
-            for _ in tech.plan(model, settings):
+            for _ in tech.start(model, settings).plan():
                 pass
 
         def pipeline():

@@ -186,7 +186,7 @@ def stage_fff(spec: dict) -> dict:
     comp, printer = [], []
     first = None
     job.sink.open(job.prologue)
-    it = iter(job.technology.plan(job.model, job.settings, job.layers))
+    it = iter(job.technology.start(job.model, job.settings).plan(job.layers))
     while True:
         a = time.perf_counter()
         plan = next(it, None)
@@ -240,7 +240,7 @@ def stage_fffwindow(spec: dict) -> dict:
     z0, z1 = spec["window"]
     layers = range(round((z0 - 2 * lh) / lh) + 1, round((z1 - 2 * lh) / lh) + 1)
     per = []
-    it = iter(tech.plan(m, s, layers))
+    it = iter(tech.start(m, s).plan(layers))
     a = time.perf_counter()
     for plan in it:
         "\n".join(plan.gcode)
@@ -276,7 +276,7 @@ def stage_raster(spec: dict) -> dict:
             per.append(time.perf_counter() - a)
     else:
         layers = range(0, len(slicer), every)
-        it = iter(tech.plan(m, s, layers))
+        it = iter(tech.start(m, s).plan(layers))
         for _ in layers:
             a = time.perf_counter()
             next(it)

@@ -64,12 +64,11 @@ def _common() -> argparse.ArgumentParser:
 
 def parse_define(text: str) -> tuple[str, str]:
     """``-D name=value`` -> (name, value); the model converts value to its parameter's type."""
-    name, sep, value = text.partition("=")
-    name = name.strip()
-    if not sep or not name.isidentifier():
-        raise UsageError(
-            f"-D {text!r}: expected name=value with a parameter name, for example -D teeth=12"
-        )
+    from lipro_core.settings import parse_assignment
+
+    name, value = parse_assignment(text, "-D", "-D teeth=12", UsageError)
+    if not name.isidentifier():
+        raise UsageError(f"-D {text!r}: {name!r} is not a parameter name, for example -D teeth=12")
     return name, value.strip()
 
 
@@ -107,9 +106,6 @@ def _fmt_seconds(s: float) -> str:
     return f"{h} h {m:02d} min {sec:02d} s" if h else f"{m} min {sec:02d} s"
 
 
-_UNITS = {"_mm3": "mm³", "_mm": "mm", "_ml": "ml", "_g": "g", "_m": "m"}
-
-
 def print_summary(summary: Mapping[str, Any], out: Any = None) -> None:
     """``key: value`` lines; a key's unit suffix (``_s``, ``_mm3``, ...) becomes its unit."""
     out = out or sys.stdout
@@ -118,7 +114,9 @@ def print_summary(summary: Mapping[str, Any], out: Any = None) -> None:
         if key.endswith("_s") and isinstance(value, (int, float)):
             label, text = key[:-2], _fmt_seconds(value)
         else:
-            for suffix, unit in _UNITS.items():
+            from lipro_core.technology import UNITS
+
+            for suffix, unit in UNITS.items():
                 if key.endswith(suffix) and isinstance(value, (int, float)):
                     label, text = key[: -len(suffix)], f"{value:g} {unit}"
                     break

@@ -27,6 +27,7 @@ from lipro_core import sandbox
 from lipro_core.errors import ModelError, SettingsError
 from lipro_core.geometry.mesh import Mesh, load_stl
 from lipro_core.section import DIFFERENCE, INTERSECTION, OPS, UNION
+from lipro_core.settings import parse_assignment, parse_bool
 
 DEFAULT_TIMEOUT = 30.0  # seconds; environment variable LIPRO_P3D_TIMEOUT
 DEFAULT_MEMORY_MB = 2048.0  # MiB; environment variable LIPRO_P3D_MEMORY_MB (0 = no limit)
@@ -244,9 +245,6 @@ def _in_range(p: Param, value: Any) -> bool:
     )
 
 
-_TRUE, _FALSE = ("1", "true", "yes", "on"), ("0", "false", "no", "off")
-
-
 def _coerce(p: Param, raw: Any) -> Any:
     """The override ``raw`` (a string from -D, or a Python value) as a value of ``p``."""
     flag = f"-D {p.name}={raw}"
@@ -255,9 +253,7 @@ def _coerce(p: Param, raw: Any) -> Any:
         text = raw.strip().lower()
         try:
             if p.type == "bool":
-                if text not in _TRUE + _FALSE:
-                    raise ValueError
-                value = text in _TRUE
+                value = parse_bool(text)
             else:
                 value = int(text) if p.type == "int" else float(text)
                 if not math.isfinite(value):
@@ -310,10 +306,7 @@ def parse_overrides(params: Mapping[str, Any] | Iterable[str] | str | None) -> d
         return dict(params)
     out: dict[str, Any] = {}
     for item in [params] if isinstance(params, str) else params:
-        name, sep, value = str(item).partition("=")
-        name = name.strip()
-        if not sep or not name:
-            raise ParamError(f"-D {item!r}: expected name=value, for example -D height=20")
+        name, value = parse_assignment(item, "-D", "-D height=20", ParamError)
         out[name] = value.strip()
     return out
 

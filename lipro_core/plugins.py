@@ -101,22 +101,47 @@ def problems() -> dict[str, str]:
     return dict(_problems)
 
 
-def call_each(hook_name: str, **kwargs: Any) -> list[tuple[str, Any]]:
-    """Call every implementation of a hook separately: [(plugin name, result)].
-
-    Implementations are called in pluggy's order; one that raises is recorded
-    in ``problems()`` and skipped.
-    """
+def one_by_one(hook_name: str) -> list[tuple[str, Callable[..., list]]]:
+    """(plugin name, caller) for each plugin implementing a hook, in pluggy's call order:
+    each caller is pluggy's ``subset_hook_caller`` reaching that one plugin only."""
     pm = manager()
-    results = []
-    for impl in reversed(getattr(pm.hook, hook_name).get_hookimpls()):
-        try:
-            result = impl.function(**{k: kwargs[k] for k in impl.argnames})
-        except Exception as exc:
-            _problems[impl.plugin_name] = f"{hook_name} failed ({type(exc).__name__}: {exc})"
+    hook = getattr(pm.hook, hook_name)
+    if not hook.get_hookimpls():
+        return []
+    out = []
+    for impl in reversed(hook.get_hookimpls()):
+        if impl.hookwrapper or impl.wrapper:
             continue
-        results.append((impl.plugin_name, result))
+        others = [p for p in pm.get_plugins() if p is not impl.plugin]
+        out.append((impl.plugin_name, pm.subset_hook_caller(hook_name, others)))
+    return out
+
+
+def call_each(hook_name: str, **kwargs: Any) -> list[tuple[str, Any]]:
+    """Call every plugin's implementation of a hook separately: [(plugin name, result)].
+
+    Plugins are called in pluggy's order; one that raises is recorded in ``problems()``
+    and skipped, so one broken plugin does not hide the others.
+    """
+    results = []
+    for name, call in one_by_one(hook_name):
+        try:
+            answer = call(**kwargs)
+        except Exception as exc:
+            _problems[name] = f"{hook_name} failed ({type(exc).__name__}: {exc})"
+            continue
+        results.append((name, answer[0] if answer else None))
     return results
+
+
+def chained(hook_name: str, key: str, value: Any, **kwargs: Any) -> Any:
+    """``value`` passed through every plugin's implementation of a hook in pluggy's order,
+    each getting the previous one's result as ``key`` (None leaves it)."""
+    for _name, call in one_by_one(hook_name):
+        answer = call(**{key: value}, **kwargs)
+        if answer:
+            value = answer[0]
+    return value
 
 
 def registrations() -> list[Registration]:
@@ -175,30 +200,25 @@ def sink_origins() -> dict[str, Origin]:
     return found
 
 
-def process_layer_chain() -> list[Callable[..., Any]]:
-    """The ``lipro_process_layer`` implementations, in call order (empty when none)."""
-    impls = reversed(manager().hook.lipro_process_layer.get_hookimpls())
-    return [_bind(impl) for impl in impls]
-
-
 def process_section(section: Any, technology: Technology, settings: Any) -> Any:
     """Pass a Section through every ``lipro_process_section`` implementation, in order.
 
     Technologies that plan from Sections call this for each layer.
     """
-    for impl in reversed(manager().hook.lipro_process_section.get_hookimpls()):
-        new = _bind(impl)(section=section, technology=technology, settings=settings)
-        if new is not None:
-            section = new
-    return section
+    return chained(
+        "lipro_process_section", "section", section, technology=technology, settings=settings
+    )
 
 
-def _bind(impl: Any) -> Callable[..., Any]:
-    def call(**kwargs: Any) -> Any:
-        return impl.function(**{k: kwargs[k] for k in impl.argnames})
+def process_layer(layer: Any, technology: Technology, settings: Any) -> Any:
+    """Pass a LayerPlan through every ``lipro_process_layer`` implementation, in order
+    (the runner calls it for every layer)."""
+    return chained("lipro_process_layer", "layer", layer, technology=technology, settings=settings)
 
-    call.__name__ = impl.plugin_name
-    return call
+
+def has_hook(hook_name: str) -> bool:
+    """Whether any plugin implements ``hook_name``."""
+    return bool(getattr(manager().hook, hook_name).get_hookimpls())
 
 
 def origin(plugin: object) -> tuple[str, str]:

@@ -1,10 +1,11 @@
-"""Run a job: model -> settings -> placement -> plan -> bounded queue -> sink.
+"""Run a job: model -> settings -> placement -> Job -> plan -> bounded queue -> sink.
 
-``prepare()`` validates everything (model, settings, placement, fit, sink
-choice, layer range) before anything is opened; ``execute()`` then plans on a
-worker thread that stays a few layers ahead of the sink, so layer N+1 is
-computed while layer N is being made. Ctrl-C or any fault stops the worker
-between layers and calls ``sink.abort(reason)``.
+``setup()`` resolves the settings, loads and places the model and starts the
+technology's ``Job`` (the run's one Slicer, its layer count and checks);
+``prepare()`` adds the sink choice and makes a ``Run``, all before anything is
+opened; ``execute()`` then plans on a worker thread that stays a few layers ahead
+of the sink, so layer N+1 is computed while layer N is being made. Ctrl-C or any
+fault stops the worker between layers and calls ``sink.abort(reason)``.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ import numpy as np
 
 from lipro_core import plugins, profiles
 from lipro_core.errors import Cancelled, LiproError, ModelError, SettingsError
+from lipro_core.job import Job
 from lipro_core.settings import Settings
 from lipro_core.technology import Sink, Technology, Totals
 from lipro_core.toolpath import LayerPlan
@@ -38,15 +40,35 @@ POLL = 0.05
 
 
 @dataclass
-class Job:
-    """A validated job, ready to execute."""
+class Setup:
+    """A started Job and the layers of it to make (``--layers``, ``--resume-from``)."""
 
-    technology: Technology
-    settings: Settings
-    model: Any
-    sink: Sink
+    job: Job
     layers: range
-    layer_count: int
+
+    @property
+    def technology(self) -> Technology:
+        return self.job.technology
+
+    @property
+    def settings(self) -> Settings:
+        return self.job.settings
+
+    @property
+    def model(self) -> Any:
+        return self.job.model
+
+    @property
+    def layer_count(self) -> int:
+        return self.job.layer_count
+
+
+@dataclass
+class Run(Setup):
+    """A validated run, ready to execute: its Job, layers, (unopened) sink and the
+    commands before and after the layers."""
+
+    sink: Sink = None  # type: ignore[assignment]
     prologue: list[str] = field(default_factory=list)
     epilogue: list[str] = field(default_factory=list)
     machine: bool = False  # True when the sink drives a machine (--port)
@@ -55,7 +77,7 @@ class Job:
 # -- placement ---------------------------------------------------------------
 
 
-def _fmt(v: Sequence[float]) -> str:
+def _size_text(v: Sequence[float]) -> str:
     return " x ".join(f"{x:g}" for x in np.round(np.asarray(v, dtype=float), 3)) + " mm"
 
 
@@ -69,8 +91,8 @@ def place(model: Any, volume: np.ndarray, center: bool = True) -> Any:
     size, room = bounds[1] - bounds[0], vol[1] - vol[0]
     if np.any(size > room + 1e-9):
         raise ModelError(
-            f"{model.source or 'the part'}: the part is {_fmt(size)} but the build volume is "
-            f"{_fmt(room)}; scale the part down or choose a bigger printer profile"
+            f"{model.source or 'the part'}: the part is {_size_text(size)} but the build volume is "
+            f"{_size_text(room)}; scale the part down or choose a bigger printer profile"
         )
     shift = np.array([0.0, 0.0, -bounds[0, 2]])
     if center:
@@ -196,17 +218,6 @@ def check_components(model: Any, settings: Settings) -> None:
             )
 
 
-@dataclass
-class Setup:
-    """A model loaded, checked and placed for one technology at resolved settings."""
-
-    technology: Technology
-    settings: Settings
-    model: Any
-    layer_count: int
-    layers: range
-
-
 def setup(
     model_path: str | Path,
     tech: str | Technology,
@@ -217,17 +228,20 @@ def setup(
     resume_from: int | None = None,
 ) -> Setup:
     """Resolve the settings, load the model, check its components' settings, place it in the
-    build volume and count its layers: what ``lipro run`` and ``lipro view`` share."""
+    build volume, start the Job, count its layers and run its checks: what ``lipro run``
+    and ``lipro view`` share."""
     technology = plugins.technology(tech) if isinstance(tech, str) else tech
     settings = profiles.resolve(technology, profile, overrides)
     model = _load_model(model_path, params)
     check_components(model, settings)
     volume = np.asarray(technology.build_volume(settings), dtype=float)
     model = place(model, volume, bool(settings.get("center", True)))
-    count = int(technology.layer_count(model, settings))
+    job = technology.start(model, settings)
+    count = job.layer_count
     if count <= 0:
         raise ModelError(f"{model_path}: the model has no layers at these settings")
-    return Setup(technology, settings, model, count, layer_range(layers, count, resume_from))
+    job.check()
+    return Setup(job, layer_range(layers, count, resume_from))
 
 
 def prepare(
@@ -240,10 +254,11 @@ def prepare(
     output: str | Path | None = None,
     layers: Any = None,
     resume_from: int | None = None,
-) -> Job:
+) -> Run:
     """Validate a whole job and build its (unopened) sink; nothing is opened or sent."""
     work = setup(model_path, tech, params, profile, overrides, layers, resume_from)
-    technology, settings, model = work.technology, work.settings, work.model
+    job = work.job
+    technology, settings, model = job.technology, job.settings, job.model
     if output is None and port is None:
         output = Path(model_path).stem + technology.default_suffix
     sink_cls = choose_sink(technology, port, None if output is None else str(output))
@@ -251,20 +266,13 @@ def prepare(
         raise SettingsError(
             f"-o {output}: the folder {Path(output).parent} does not exist; create it first"
         )
-    if resume_from is not None:
-        prologue = technology.resume_prologue(model, settings, resume_from)
-    else:
-        prologue = technology.prologue(model, settings)
-    epilogue = technology.epilogue(model, settings)
-    return Job(
-        technology,
-        settings,
-        model,
-        sink_cls(port if port is not None else str(output), technology, settings, model),
+    prologue = job.prologue() if resume_from is None else job.resume_prologue(resume_from)
+    return Run(
+        job,
         work.layers,
-        work.layer_count,
-        list(prologue),
-        list(epilogue),
+        sink_cls(port if port is not None else str(output), technology, settings, model),
+        prologue,
+        job.epilogue(),
         machine=port is not None,
     )
 
@@ -275,8 +283,8 @@ def prepare(
 class Progress:
     """Progress reporting; this base class is silent (not a terminal, or --quiet)."""
 
-    def start(self, job: Job) -> None:
-        self.total = len(job.layers)
+    def start(self, run: Run) -> None:
+        self.total = len(run.layers)
         self.t0 = time.monotonic()
 
     def layer(self, done: int, index: int, ahead: int) -> None:
@@ -341,32 +349,28 @@ class _Failure:
 
 
 class Planner(threading.Thread):
-    """Runs ``technology.plan()`` on a worker thread into a bounded queue.
+    """Runs ``job.plan()`` on a worker thread into a bounded queue.
 
     The cancellation flag is checked between layers; the generator is closed
     when the worker stops, however it stops.
     """
 
-    def __init__(self, job: Job, maxsize: int = QUEUE_SIZE):
+    def __init__(self, run: Run, maxsize: int = QUEUE_SIZE):
         super().__init__(name="lipro-planner", daemon=True)
-        self.job = job
+        self.run_ = run
         self.queue: queue.Queue = queue.Queue(maxsize=maxsize)
         self.cancel = threading.Event()
         self.planned = 0
 
     def run(self) -> None:
-        job = self.job
-        chain = plugins.process_layer_chain()
+        job = self.run_.job
         gen = None
         try:
-            gen = job.technology.plan(job.model, job.settings, job.layers)
+            gen = job.plan(self.run_.layers)
             for layer in gen:
                 if self.cancel.is_set():
                     return
-                for hook in chain:
-                    new = hook(layer=layer, technology=job.technology, settings=job.settings)
-                    if new is not None:
-                        layer = new
+                layer = plugins.process_layer(layer, job.technology, job.settings)
                 self.planned += 1
                 if not self._put(layer):
                     return
@@ -445,13 +449,13 @@ def fewer_collections() -> Iterator[None]:
         gc.set_threshold(*before)
 
 
-def execute(job: Job, progress: Progress | None = None) -> dict:
+def execute(job: Run, progress: Progress | None = None) -> dict:
     """Plan -> queue -> sink; return the summary. On any fault abort the sink and raise."""
     with fewer_collections():
         return _execute(job, progress)
 
 
-def _execute(job: Job, progress: Progress | None) -> dict:
+def _execute(job: Run, progress: Progress | None) -> dict:
     progress = progress or Progress()
     planner = Planner(job)
     totals, last = Totals(), None

@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -16,6 +17,33 @@ _TYPES: dict[str, type | tuple[type, ...]] = {
     "str": str,
     "list": (list, tuple),
 }
+
+
+#: The words a bool setting, a ``-D`` bool parameter or a URL flag accepts.
+TRUE_WORDS = ("1", "true", "yes", "on")
+FALSE_WORDS = ("0", "false", "no", "off")
+
+
+def parse_bool(text: str) -> bool:
+    """``1/true/yes/on`` -> True, ``0/false/no/off`` -> False (any case); ValueError otherwise."""
+    low = text.strip().lower()
+    if low in TRUE_WORDS:
+        return True
+    if low in FALSE_WORDS:
+        return False
+    raise ValueError(f"{text!r} is not a bool")
+
+
+def parse_assignment(
+    text: str, option: str, example: str, error: type[Exception] = SettingsError, left="name"
+) -> tuple[str, str]:
+    """``name=value`` (``--set``, ``-D``) -> (name, value text); otherwise ``error``
+    naming the option, the form (``left=value``) and an ``example``."""
+    name, sep, value = str(text).partition("=")
+    name = name.strip()
+    if not sep or not name:
+        raise error(f"{option} {text!r}: expected {left}=value, for example {example}")
+    return name, value
 
 
 @dataclass(frozen=True)
@@ -54,12 +82,7 @@ class Setting:
         t = text.strip()
         try:
             if self.type == "bool":
-                low = t.lower()
-                if low in ("1", "true", "yes", "on"):
-                    return True
-                if low in ("0", "false", "no", "off"):
-                    return False
-                raise ValueError
+                return parse_bool(t)
             if self.type == "int":
                 return int(t)
             if self.type == "float":
@@ -121,11 +144,17 @@ class Setting:
         return value
 
 
-class Schema(Mapping[str, Setting]):
-    """An ordered collection of Settings, looked up by name."""
+#: A cross-setting check: raises SettingsError for a combination the ranges cannot catch.
+Check = Callable[["Settings"], None]
 
-    def __init__(self, settings: Iterable[Setting]):
+
+class Schema(Mapping[str, Setting]):
+    """An ordered collection of Settings, looked up by name, with the cross-setting
+    ``checks`` that ``resolve`` runs once on the resolved values."""
+
+    def __init__(self, settings: Iterable[Setting], checks: Iterable[Check] = ()):
         self._by_name = {s.name: s for s in settings}
+        self.checks = tuple(checks)
 
     def __getitem__(self, name: str) -> Setting:
         return self._by_name[name]
@@ -137,7 +166,13 @@ class Schema(Mapping[str, Setting]):
         return len(self._by_name)
 
     def __add__(self, other: Iterable[Setting]) -> Schema:
-        return Schema([*self.values(), *(other.values() if isinstance(other, Schema) else other)])
+        more = other.checks if isinstance(other, Schema) else ()
+        items = other.values() if isinstance(other, Schema) else other
+        return Schema([*self.values(), *items], (*self.checks, *more))
+
+    def tuned(self, name: str, **changes: Any) -> Setting:
+        """The setting ``name`` with some fields changed (a technology's own default/range)."""
+        return dataclasses.replace(self[name], **changes)
 
     def defaults(self) -> dict[str, Any]:
         return {s.name: s.default for s in self.values()}
@@ -163,15 +198,17 @@ class Schema(Mapping[str, Setting]):
             for key, value in mapping.items():
                 values[key] = self._lookup(key, origin).check(value, origin)
         for item in overrides:
-            key, sep, text = item.partition("=")
-            key = key.strip()
-            if not sep or not key:
-                raise SettingsError(
-                    f"--set {item!r}: expected key=value, for example layer_height=0.2"
-                )
+            key, text = parse_assignment(item, "--set", "layer_height=0.2", left="key")
             s = self._lookup(key, "--set")
             values[key] = s.check(s.parse(text), "--set")
-        return Settings(values, self)
+        return self.checked(values)
+
+    def checked(self, values: Mapping[str, Any]) -> Settings:
+        """Settings of ``values`` after the schema's cross-setting checks."""
+        settings = Settings(values, self)
+        for check in self.checks:
+            check(settings)
+        return settings
 
 
 class Settings(Mapping[str, Any]):
@@ -201,7 +238,7 @@ class Settings(Mapping[str, Any]):
         vals = dict(self._values)
         for k, v in changes.items():
             vals[k] = self.schema._lookup(k, "").check(v)
-        return Settings(vals, self.schema)
+        return self.schema.checked(vals)
 
     def __repr__(self) -> str:
         return f"Settings({self._values!r})"

@@ -21,7 +21,9 @@ from __future__ import annotations
 import math
 import warnings
 from collections import OrderedDict
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Mapping
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -35,6 +37,58 @@ from lipro_core.section import (
     combine,
     cut_labelled,
 )
+
+
+@dataclass(frozen=True)
+class Layers:
+    """The layer rule (docs/architecture.md): layer k's top, thickness and cut plane.
+
+    ``top(k) = first_layer_height + k·layer_height``; layer 0 is ``first_layer_height``
+    thick, the others ``layer_height``; a layer is cut at its mid-height.
+    """
+
+    layer_height: float
+    first_layer_height: float
+
+    @classmethod
+    def of(cls, settings: Mapping[str, Any]) -> Layers:
+        """The layers of a job's settings (``first_layer_height`` 0 or absent: layer_height)."""
+        lh = float(settings["layer_height"])
+        return cls(lh, float(settings.get("first_layer_height") or lh))
+
+    def top(self, k: int) -> float:
+        """Top of layer k (where the nozzle or the build plate goes)."""
+        return self.first_layer_height + k * self.layer_height
+
+    def height(self, k: int) -> float:
+        """Thickness of layer k."""
+        return self.first_layer_height if k == 0 else self.layer_height
+
+    def cut_z(self, k: int) -> float:
+        """Height of the plane that cuts layer k (its mid-height)."""
+        return self.top(k) - self.height(k) / 2
+
+    def count(self, z_max: float) -> int:
+        """Number of layers whose cut plane lies below ``z_max``."""
+        fl, lh = self.first_layer_height, self.layer_height
+        if not z_max > fl / 2:
+            return 0
+        x = (z_max - fl) / lh + 0.5  # layers k >= 1 with cut_z(k) < z_max: k < x
+        return 1 + max(0, math.ceil(x - 1e-9) - 1)
+
+
+@dataclass(frozen=True)
+class Zone:
+    """One component's own cut at a layer, with the settings it sets for its region.
+
+    ``rings`` are closed rings as the mesh cut gives them (a P3D script's ``SL`` entry
+    for that component is ``settings``); a technology intersects them with what it makes
+    of the layer (FFF: the infill), the later component winning where zones overlap.
+    """
+
+    component: int
+    rings: tuple[np.ndarray, ...]
+    settings: Mapping[str, Any]
 
 
 class _Index:
@@ -53,14 +107,6 @@ class _Index:
         self.hi = float(self.zmax.max()) if len(faces) else -math.inf
         self.op = op
         self.warned = False
-
-    def faces_at(self, h: float) -> np.ndarray:
-        """The triangles that can cross the plane h (strictly below and at/above h - eps)."""
-        c = h - EPS
-        if not self.lo < c <= self.hi:
-            return self.faces[:0]
-        n = int(np.searchsorted(self.zmin, c, "left"))
-        return self.faces[:n][self.zmax[:n] >= c]
 
 
 class _Merged:
@@ -96,7 +142,9 @@ class Slicer:
     """Lazy per-layer cross-sections of a model (anything with ``.components``,
     each with ``.mesh`` and ``.op``).
 
-    ``section(k)`` keeps the last few Sections (skins look at neighbours).
+    ``section(k)`` keeps the last few Sections (skins look at neighbours);
+    ``zones(k)`` gives the layer's Zones, one per component that has settings of its
+    own, from the same cut.
     """
 
     cache_size = 16
@@ -119,19 +167,14 @@ class Slicer:
             if i == 0 and op != UNION:
                 raise ModelError(f"component 0 has operation {op}; the first must be a union (1)")
             self._index.append(_Index(c.mesh, int(op)))
+        own = [(i, getattr(c, "settings", None)) for i, c in enumerate(comps)]
+        self._own = [(i, dict(mine)) for i, mine in own if mine]
+        self.layers = Layers(self.layer_height, self.first_layer_height)
         tops = [ix.hi for ix in self._index if ix.op == UNION]
         self.z_max = max(tops)
-        self._n = self._count(self.z_max)
+        self._n = self.layers.count(self.z_max)
         self._all = _Merged(self._index)
-        self._cache: OrderedDict[int, Section] = OrderedDict()
-
-    def _count(self, z_max: float) -> int:
-        """Number of layers whose cut plane lies below z_max."""
-        fl, lh = self.first_layer_height, self.layer_height
-        if not z_max > fl / 2:
-            return 0
-        x = (z_max - fl) / lh + 0.5  # layers k >= 1 with cut_z(k) < z_max: k < x
-        return 1 + max(0, math.ceil(x - 1e-9) - 1)
+        self._cache: OrderedDict[int, tuple[Section, list[Zone]]] = OrderedDict()
 
     def __len__(self) -> int:
         return self._n
@@ -143,19 +186,25 @@ class Slicer:
 
     def top(self, k: int) -> float:
         """Top of layer k (where the nozzle goes)."""
-        k = self._check(k)
-        return self.first_layer_height + k * self.layer_height
+        return self.layers.top(self._check(k))
 
     def height(self, k: int) -> float:
         """Thickness of layer k."""
-        return self.first_layer_height if self._check(k) == 0 else self.layer_height
+        return self.layers.height(self._check(k))
 
     def cut_z(self, k: int) -> float:
         """Height of the plane that cuts layer k (its mid-height)."""
-        return self.top(k) - self.height(k) / 2
+        return self.layers.cut_z(self._check(k))
 
     def section(self, k: int) -> Section:
         """The Section of layer k (cached: the last ``cache_size`` are kept)."""
+        return self._layer(k)[0]
+
+    def zones(self, k: int) -> list[Zone]:
+        """Layer k's Zones: each component with settings of its own, where it is cut."""
+        return self._layer(k)[1]
+
+    def _layer(self, k: int) -> tuple[Section, list[Zone]]:
         k = self._check(k)
         hit = self._cache.get(k)
         if hit is not None:
@@ -167,7 +216,7 @@ class Slicer:
             self._cache.popitem(last=False)
         return s
 
-    def _compute(self, k: int) -> Section:
+    def _compute(self, k: int) -> tuple[Section, list[Zone]]:
         h = self.cut_z(k)
         faces, labels = self._all.at(h)
         rings, ring_label, open_label = cut_labelled(self._all.vertices, faces, labels, h)
@@ -176,7 +225,8 @@ class Slicer:
             per[i].append(r)
         for i in sorted(set(open_label.tolist())):  # (np.unique would import numpy.ma)
             self._warn_open(i, h)
-        return combine(((per[i], ix.op) for i, ix in enumerate(self._index)), h, k)
+        zones = [Zone(i, tuple(per[i]), own) for i, own in self._own if per[i]]
+        return combine(((per[i], ix.op) for i, ix in enumerate(self._index)), h, k), zones
 
     def _warn_open(self, i: int, h: float) -> None:
         ix = self._index[i]

@@ -16,12 +16,14 @@ import numpy as np
 from lipro_core.settings import Schema, Settings
 
 if TYPE_CHECKING:
+    from lipro_core.job import Job
     from lipro_core.model import Model
     from lipro_core.toolpath import LayerPlan
 
 
-#: Unit suffixes of summary keys; ``lipro run`` prints the unit (``time_s`` -> "time: 1 min").
-UNIT_SUFFIXES = ("_s", "_mm", "_mm3", "_m", "_g", "_ml")
+#: Unit suffixes of summary keys and the unit ``lipro run`` prints (``time_s`` -> "time: 1 min").
+UNITS = {"_s": "s", "_mm3": "mm³", "_mm": "mm", "_ml": "ml", "_g": "g", "_m": "m"}
+UNIT_SUFFIXES = tuple(UNITS)
 #: ``LayerPlan.info`` keys with a shared meaning that the run summary totals: info key ->
 #: (summary key, factor from the info value's unit to the summary key's, decimals shown).
 SHARED_TOTALS = {
@@ -52,14 +54,21 @@ class Totals:
 class Technology:
     """An additive-manufacturing technology: turns a Model into LayerPlans.
 
+    A Technology is stateless (one instance serves every job); ``start(model, settings)``
+    makes the ``lipro_core.job.Job`` of one run, which owns its Slicer and calls the
+    methods below with itself. Override ``plan`` (and what else differs from the defaults).
+
     name          short id used on the command line (``--tech NAME``)
     description   one line for ``lipro plugins``
-    settings      the Schema of everything it reads from a profile / --set
+    settings      the Schema of everything it reads from a profile / --set (built from
+                  ``lipro_core.machine``'s fragment and its own settings)
     outputs       what its LayerPlans carry: a subset of {"gcode", "image", "paths",
                   "deposition"}
     default_suffix file suffix written when no -o is given (".gcode", ".sl1", ...)
     port_sink     name of the sink used with ``--port`` (e.g. "printer", "projector")
     default_profile bundled profile used when no --profile is given (or None)
+    fixed_settings settings a running job cannot change (``Job.with_settings``), besides
+                  the layer heights
     """
 
     name: ClassVar[str] = ""
@@ -69,30 +78,39 @@ class Technology:
     default_suffix: ClassVar[str] = ""
     port_sink: ClassVar[str | None] = None
     default_profile: ClassVar[str | None] = None
+    fixed_settings: ClassVar[tuple[str, ...]] = ()
 
     def build_volume(self, settings: Settings) -> np.ndarray:
         """[[xmin, ymin, zmin], [xmax, ymax, zmax]] in mm the machine can reach."""
         raise NotImplementedError
 
-    def layer_count(self, model: Model, settings: Settings) -> int:
-        """How many layers ``plan`` yields for this (placed) model."""
-        raise NotImplementedError
+    def start(self, model: Model, settings: Settings) -> Job:
+        """The Job of one run on ``model`` (already placed) at ``settings``."""
+        from lipro_core.job import Job
 
-    def plan(
-        self, model: Model, settings: Settings, layers: range | None = None
-    ) -> Iterator[LayerPlan]:
+        return Job(self, model, settings)
+
+    def layer_count(self, job: Job) -> int:
+        """How many layers ``plan`` yields: by default the job's Slicer's."""
+        return len(job.slicer)
+
+    def check(self, job: Job) -> None:
+        """Refuse what the settings alone cannot catch, before anything is sent (default: none)."""
+
+    def plan(self, job: Job, layers: range | None = None) -> Iterator[LayerPlan]:
         """Yield one LayerPlan per layer, in order, lazily (layer k is computed when asked for).
 
-        ``model`` is already placed in the build volume; ``layers`` restricts the
-        output to those layer indices (``--layers A:B``), default all.
+        ``job.model`` is already placed in the build volume; ``job.slicer`` gives its
+        Sections; ``layers`` restricts the output to those layer indices (``--layers
+        A:B``), default all.
         """
         raise NotImplementedError
 
-    def prologue(self, model: Model, settings: Settings) -> list[str]:
+    def prologue(self, job: Job) -> list[str]:
         """Machine commands sent once before the first layer (start G-code, homing)."""
         return []
 
-    def resume_prologue(self, model: Model, settings: Settings, layer: int) -> list[str]:
+    def resume_prologue(self, job: Job, layer: int) -> list[str]:
         """Commands sent instead of ``prologue`` when a job restarts at ``layer``
         (``--resume-from LAYER``): heat, home X/Y only, set Z and E, continue.
 
@@ -105,7 +123,7 @@ class Technology:
             "start, or make some of its layers with --layers A:B"
         )
 
-    def epilogue(self, model: Model, settings: Settings) -> list[str]:
+    def epilogue(self, job: Job) -> list[str]:
         """Machine commands sent once after the last layer (end G-code)."""
         return []
 

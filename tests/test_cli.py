@@ -7,7 +7,7 @@ import json
 import pytest
 
 from lipro_core import cli, profiles
-from lipro_core.testing import RecordingSink, box_mesh, installed
+from lipro_core.testing import HookSet, RecordingSink, box_mesh, installed
 from lipro_core.testing.box import box_plugin
 
 COMMANDS = ["run", "plugins", "params", "profiles", "settings", "stop"]
@@ -193,11 +193,9 @@ def test_ctrl_c_during_a_job_exits_130_with_one_line(capsys, cube):
         name = "box2"
         port_sink = "interrupting"
 
-    from types import SimpleNamespace
-
     from lipro_core.hookspecs import hookimpl
 
-    plugin = SimpleNamespace(
+    plugin = HookSet(
         lipro_technologies=hookimpl(lambda: [Tech()]), lipro_sinks=hookimpl(lambda: [Interrupting])
     )
     with installed(plugin, "box2"):
@@ -316,7 +314,6 @@ def test_stop_sends_an_emergency_stop(capsys, monkeypatch):
 
 
 def test_plugin_commands_are_added_through_the_hook(capsys):
-    from types import SimpleNamespace
 
     from lipro_core.hookspecs import hookimpl
 
@@ -325,7 +322,7 @@ def test_plugin_commands_are_added_through_the_hook(capsys):
         p.add_argument("--name", default="world")
         p.set_defaults(func=lambda args: print(f"hello {args.name}") or 0)
 
-    with installed(SimpleNamespace(lipro_add_commands=hookimpl(add)), "greeter"):
+    with installed(HookSet(lipro_add_commands=hookimpl(add)), "greeter"):
         assert lipro(capsys, "hello", "--name", "LIPRO", "--quiet") == (0, "hello LIPRO\n", "")
         assert lipro(capsys, "hello", "--help")[0] == 0
 

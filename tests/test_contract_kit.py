@@ -9,14 +9,13 @@ pytest_plugins = ["pytester"]
 BROKEN = """
 import itertools
 from dataclasses import replace
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 from lipro_core.hookspecs import hookimpl
 from lipro_core.settings import Schema, Setting
-from lipro_core.testing import TechnologyContract, installed
+from lipro_core.testing import HookSet, TechnologyContract, installed
 from lipro_core.testing.box import BoxTechnology
 from lipro_core.testing.helpers import RecordingSink
 
@@ -24,16 +23,16 @@ from lipro_core.testing.helpers import RecordingSink
 class Eager(BoxTechnology):
     name = "eager"
 
-    def plan(self, model, settings, layers=None):
-        yield from list(super().plan(model, settings, layers))
+    def plan(self, job, layers=None):
+        yield from list(super().plan(job, layers))
 
 
 class Swapped(BoxTechnology):
     name = "swapped"
 
-    def plan(self, model, settings, layers=None):
+    def plan(self, job, layers=None):
         held = None
-        for layer in super().plan(model, settings, layers):
+        for layer in super().plan(job, layers):
             if layer.index == 3:
                 held = layer
                 continue
@@ -47,17 +46,17 @@ class Noisy(BoxTechnology):
     name = "noisy"
     runs = itertools.count()
 
-    def plan(self, model, settings, layers=None):
+    def plan(self, job, layers=None):
         run = next(self.runs)
-        for layer in super().plan(model, settings, layers):
+        for layer in super().plan(job, layers):
             yield replace(layer, gcode=(*layer.gcode, f"; run {run}"))
 
 
 class Wandering(BoxTechnology):
     name = "wandering"
 
-    def plan(self, model, settings, layers=None):
-        for layer in super().plan(model, settings, layers):
+    def plan(self, job, layers=None):
+        for layer in super().plan(job, layers):
             p = layer.paths[0]
             yield replace(layer, paths=(replace(p, points=p.points + [1000.0, 0.0]),))
 
@@ -68,7 +67,7 @@ class Undocumented(BoxTechnology):
 
 
 def plugin_for(tech):
-    return SimpleNamespace(
+    return HookSet(
         lipro_technologies=hookimpl(lambda: [tech()]),
         lipro_sinks=hookimpl(lambda: [RecordingSink]),
     )
@@ -101,8 +100,9 @@ def test_each_flaw_fails_its_own_check(pytester):
     assert failed == {
         ("TestEager", "test_plan_is_lazy"),
         ("TestSwapped", "test_layers_come_in_order"),
+        ("TestSwapped", "test_one_slicer_per_run"),  # the runner refuses its run
         ("TestNoisy", "test_output_is_deterministic"),
         ("TestWandering", "test_everything_is_inside_the_build_volume"),
         ("TestUndocumented", "test_schema_is_valid"),
     }
-    result.assert_outcomes(failed=5, passed=5 * 11 - 5)
+    result.assert_outcomes(failed=6, passed=5 * 14 - 6)

@@ -40,7 +40,7 @@ def test_impeller_sl1_has_the_right_keys_layer_count_and_image_size(tmp_path):
     tech = plugins.technology("dlp")
     s = profiles.resolve(tech, "prusa-sl1", overrides)
     placed = runner.place(models.load(IMPELLER, params), tech.build_volume(s), True)
-    count = tech.layer_count(placed, s)
+    count = tech.start(placed, s).layer_count
     assert count == 120  # 30 mm in 0.25 mm layers
 
     with zipfile.ZipFile(out) as z:
@@ -102,7 +102,7 @@ def test_port_sim_shows_every_layer_on_the_virtual_projector(tmp_path, monkeypat
     tech = plugins.technology("dlp")
     s = profiles.resolve(tech, None, overrides)
     placed = runner.place(models.load(part), tech.build_volume(s), True)
-    for frame, plan in zip(display.frames, tech.plan(placed, s), strict=True):
+    for frame, plan in zip(display.frames, tech.start(placed, s).plan(), strict=True):
         np.testing.assert_array_equal(frame.image, plan.image)
         assert frame.duration == plan.exposure  # simulated time: exactly the plan
     assert display.frames[0].lit_pixels == pytest.approx(np.pi * 5**2 / 0.05**2, rel=0.01)

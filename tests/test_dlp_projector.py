@@ -145,10 +145,10 @@ def run_job(monkeypatch, s, layer_plans, display):
     monkeypatch.setattr(projector, "open_display", lambda target, settings: display)
     tech = DlpTechnology()
     sink = projector.ProjectorSink("/dev/ttyACM0", tech, s, None)
-    sink.open(tech.prologue(None, s))
+    sink.open(tech.start(None, s).prologue())
     for plan in layer_plans:
         sink.write(plan)
-    return sink, sink.close(tech.epilogue(None, s))
+    return sink, sink.close(tech.start(None, s).epilogue())
 
 
 def test_layer_cycle_moves_waits_settles_exposes_and_blanks_in_order(monkeypatch):
@@ -159,8 +159,8 @@ def test_layer_cycle_moves_waits_settles_exposes_and_blanks_in_order(monkeypatch
     log = display.log
     sent = [entry[1] for entry in log if entry[0] == "send"]
     tech = DlpTechnology()
-    expected = tech.prologue(None, s) + [g for p in layer_plans for g in p.gcode]
-    assert sent == expected + tech.epilogue(None, s)
+    expected = tech.start(None, s).prologue() + [g for p in layer_plans for g in p.gcode]
+    assert sent == expected + tech.start(None, s).epilogue()
     # the frames, read back from the screen, are the bitmaps, in order
     assert len(display.shown) == 3
     for frame, plan in zip(display.shown, layer_plans, strict=True):

@@ -7,8 +7,8 @@ import pytest
 from lipro_dlp.settings import SCHEMA
 from lipro_dlp.technology import DlpTechnology, exposure, stage_gcode
 
-from lipro_core import hookimpl
 from lipro_core.errors import SettingsError
+from lipro_core.plugin import hookimpl
 from lipro_core.plugins import manager, sinks, technology
 from lipro_core.printer.guard import Limits
 from lipro_core.section import ExPolygon, Section
@@ -90,13 +90,15 @@ def test_plan_sections_builds_one_layer_plan_per_section():
 def test_every_line_passes_the_guard():
     tech, s = DlpTechnology(), settings()
     limits = Limits.from_settings(tech, s)
-    lines = tech.prologue(None, s) + list(stage_gcode(12.3, s)) + tech.epilogue(None, s)
+    lines = (
+        tech.start(None, s).prologue() + list(stage_gcode(12.3, s)) + tech.start(None, s).epilogue()
+    )
     limits.check_all(lines)
-    assert tech.prologue(None, s) == ["G21", "G90", "G28 Z", "M400"]
-    assert tech.epilogue(None, s) == ["G1 Z150.0 F60", "M400", "M84"]
+    assert tech.start(None, s).prologue() == ["G21", "G90", "G28 Z", "M400"]
+    assert tech.start(None, s).epilogue() == ["G1 Z150.0 F60", "M400", "M84"]
     assert tech.abort(s) == ["M410"]
     # resuming must not home Z: the part is on the plate
-    assert tech.resume_prologue(None, s, 5) == ["G21", "G90", "M400"]
+    assert tech.start(None, s).resume_prologue(5) == ["G21", "G90", "M400"]
 
 
 def test_bad_placeholder_in_start_gcode_is_one_clear_error():

@@ -128,7 +128,7 @@ def test_gap_lines_never_cross_the_shells():
 def test_plan_carries_its_section():
     model = Model((Component(box(100, 100, 0, 120, 120, 2)),))
     s = profiles.resolve(plugins.technology("fff"))
-    plan = next(iter(plugins.technology("fff").plan(model, s, layers=range(2, 3))))
+    plan = next(iter(plugins.technology("fff").start(model, s).plan(range(2, 3))))
     section = plan.info["section"]
     assert isinstance(section, Section) and section.index == 2
     assert section.area == pytest.approx(400.0)

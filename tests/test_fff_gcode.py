@@ -27,7 +27,7 @@ def fff():
 def cube_job(fff):
     s = profiles.resolve(fff, overrides=["infill_density=100"])
     model = Model((Component(box(100, 100, 0, 120, 120, 20)),))
-    plans = list(fff.plan(model, s))
+    plans = list(fff.start(model, s).plan())
     return s, model, plans
 
 
@@ -46,7 +46,11 @@ def test_solid_cube_gets_its_own_volume(cube_job):
 def test_every_move_is_inside_the_build_volume(fff, cube_job):
     s, model, plans = cube_job
     lo, hi = fff.build_volume(s)
-    lines = fff.prologue(model, s) + [ln for p in plans for ln in p.gcode] + fff.epilogue(model, s)
+    lines = (
+        fff.start(model, s).prologue()
+        + [ln for p in plans for ln in p.gcode]
+        + fff.start(model, s).epilogue()
+    )
     seen = 0
     for ln in lines:
         code, args = parse(ln)
@@ -72,26 +76,26 @@ def test_layer_comments_speeds_temperatures_and_fan(cube_job):
 
 def test_prologue_header_relative_extrusion_and_templates(fff, cube_job):
     s, model, _ = cube_job
-    pro = fff.prologue(model, s)
+    pro = fff.start(model, s).prologue()
     assert pro[0] == ";FLAVOR:Marlin"
     assert ";  infill_density = 100.0" in pro
     assert "M83" in pro and "G90" in pro
     assert f"M190 S{s['bed_temperature']:g}" in pro
-    epi = fff.epilogue(model, s)
+    epi = fff.start(model, s).epilogue()
     assert "G0 Z30 F600" in epi and "M84" in epi
     bad = s.replace(start_gcode="M104 S{nozzle_temp}\n")
     with pytest.raises(SettingsError, match=r"unknown placeholder \{nozzle_temp\}"):
-        fff.prologue(model, bad)
+        fff.start(model, bad).prologue()
 
 
 def test_resume_prologue_homes_xy_only_and_sets_z(fff, cube_job):
     s, model, _ = cube_job
-    pro = fff.resume_prologue(model, s, 10)
+    pro = fff.start(model, s).resume_prologue(10)
     codes = [ln for ln in pro if not ln.startswith(";")]
     assert "G28 X0 Y0" in codes and "G28" not in codes
     assert "G92 Z7.200 E0" in codes  # top of layer 10 (2.2 mm) + the 5 mm abort lift
     assert codes.index("M109 S205") < codes.index("G28 X0 Y0")
-    plans = list(fff.plan(model, s, layers=range(10, 12)))
+    plans = list(fff.start(model, s).plan(range(10, 12)))
     assert [p.index for p in plans] == [10, 11]
     # the first move of a resumed job travels over the part before going down
     moves = [ln for ln in plans[0].gcode if ln.startswith("G0")]
@@ -106,7 +110,7 @@ def test_abort_makes_the_machine_safe(fff, cube_job):
 def test_travel_between_islands_retracts_and_hops(fff):
     s = profiles.resolve(fff, overrides=["z_hop=0.4", "retract_before_travel=50"])
     model = Model((Component(box(50, 50, 0, 60, 60, 1)), Component(box(62, 50, 0, 72, 60, 1))))
-    plan = next(iter(fff.plan(model, s, layers=range(2, 3))))
+    plan = next(iter(fff.start(model, s).plan(range(2, 3))))
     g = list(plan.gcode)
     retracts = [i for i, ln in enumerate(g) if ln.startswith("G1 E-")]
     assert len(retracts) == 2  # layer change + the hop to the other island
@@ -126,7 +130,7 @@ def test_too_thick_layers_are_refused(fff):
     s = profiles.resolve(fff, overrides=["layer_height=0.5"])
     model = Model((Component(box(100, 100, 0, 110, 110, 2)),))
     with pytest.raises(SettingsError, match="layer_height"):
-        next(iter(fff.plan(model, s)))
+        next(iter(fff.start(model, s).plan()))
 
 
 def test_impeller_gcode_stays_inside_the_build_volume(fff):
@@ -139,11 +143,15 @@ def test_impeller_gcode_stays_inside_the_build_volume(fff):
     path = Path(__file__).resolve().parents[1] / "examples" / "impeller.p3d"
     s = profiles.resolve(fff, "ultimaker2go")
     model = place(model_mod.load(str(path)), fff.build_volume(s))
-    n = fff.layer_count(model, s)
+    n = fff.start(model, s).layer_count
     assert n == 399  # 0.2 mm first layer + 398 × 0.1 mm = 40 mm
-    plans = list(fff.plan(model, s, layers=range(0, n, 57)))
+    plans = list(fff.start(model, s).plan(range(0, n, 57)))
     assert [p.index for p in plans] == list(range(0, n, 57))
-    lines = fff.prologue(model, s) + [ln for p in plans for ln in p.gcode] + fff.epilogue(model, s)
+    lines = (
+        fff.start(model, s).prologue()
+        + [ln for p in plans for ln in p.gcode]
+        + fff.start(model, s).epilogue()
+    )
     limits = Limits.from_settings(fff, s)
     lo, hi = fff.build_volume(s)
     for ln in lines:
@@ -176,7 +184,7 @@ def test_a_layer_outside_the_build_volume_is_refused(fff):
     s = profiles.resolve(fff)
     model = Model((Component(box(210, 100, 0, 230, 120, 1)),))  # the bed is 220 mm wide
     with pytest.raises(MachineError, match=r"layer 0: .* X 0\.\.220 Y 0\.\.220 Z 0\.\.250 mm"):
-        next(iter(fff.plan(model, s)))
+        next(iter(fff.start(model, s).plan()))
 
 
 def test_an_empty_layer_is_only_its_comment(fff):

@@ -98,7 +98,7 @@ def test_process_section_hook_replaces_the_section(settings):
     model = Model((Component(box(100, 100, 0, 120, 120, 2)),))
     with installed(Shrink(), "shrink"):
         fff = plugins.technology("fff")
-        plan = next(iter(fff.plan(model, settings, layers=range(3, 4))))
+        plan = next(iter(fff.start(model, settings).plan(range(3, 4))))
     pts = np.concatenate([p.points for p in plan.paths if p.kind != "travel"])
     assert pts.max(axis=0) == pytest.approx([110 - 0.225, 110 - 0.225], abs=1e-3)
 
@@ -112,14 +112,14 @@ def scan_directions(paths):
 
 def test_infill_angle_alternates_45_and_135_degrees_between_layers(settings):
     model = Model((Component(box(100, 100, 0, 120, 120, 20)),))
-    plans = list(plugins.technology("fff").plan(model, settings, layers=range(40, 43)))
+    plans = list(plugins.technology("fff").start(model, settings).plan(range(40, 43)))
     c = np.sqrt(0.5)
     for plan, want in zip(plans, ([c, c], [-c, c], [c, c]), strict=True):
         d = scan_directions(plan.paths)
         assert len(d) >= 10  # a 20 mm square at 20 %: 12 or 13 lines
         assert d == pytest.approx(np.tile(want, (len(d), 1)), abs=1e-6), plan.index
     turned = settings.replace(infill_angle=0.0)
-    (plan,) = plugins.technology("fff").plan(model, turned, layers=range(41, 42))
+    (plan,) = plugins.technology("fff").start(model, turned).plan(range(41, 42))
     d = scan_directions(plan.paths)  # odd layer: 0° + 90°
     assert len(d) >= 8 and d == pytest.approx(np.tile([0.0, 1.0], (len(d), 1)), abs=1e-6)
 

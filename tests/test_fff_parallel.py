@@ -99,8 +99,8 @@ def test_small_model_with_skins_gap_fill_and_zones_is_identical(fff, small_chunk
     one = profiles.resolve(fff, overrides=[*base, "workers=1"])
     two = profiles.resolve(fff, overrides=[*base, "workers=2"])
     model, before = stepped_wall(), children()
-    serial = list(fff.plan(model, one))
-    parallel = list(fff.plan(model, two))
+    serial = list(fff.start(model, one).plan())
+    parallel = list(fff.start(model, two).plan())
     kinds = {p.kind for plan in serial for p in plan.paths}
     assert {"gap_fill", "top_skin", "bottom_skin", "solid_infill", "infill"} <= kinds
     assert len(serial) == 30
@@ -116,7 +116,7 @@ def test_impeller_band_is_identical(fff, small_chunks, pools):
     lo, hi = m.bounds
     m = m.translated(60 - (lo[0] + hi[0]) / 2, 60 - (lo[1] + hi[1]) / 2, -lo[2])
     band = range(100, 125)
-    assert_same(list(fff.plan(m, one, band)), list(fff.plan(m, two, band)))
+    assert_same(list(fff.start(m, one).plan(band)), list(fff.start(m, two).plan(band)))
     assert pools == [2]
 
 
@@ -126,7 +126,7 @@ def test_closing_early_from_a_thread_leaves_no_processes(fff, small_chunks):
     before = children()
 
     def consume():  # the runner plans on a worker thread
-        gen = fff.plan(Model((Component(box(100, 100, 0, 120, 120, 10)),)), s)
+        gen = fff.start(Model((Component(box(100, 100, 0, 120, 120, 10)),)), s).plan()
         seen["first"] = [next(gen).index for _ in range(7)]
         seen["running"] = len(children() - before)
         gen.close()
@@ -157,7 +157,7 @@ def test_a_section_hook_keeps_planning_in_process(fff, small_chunks, pools, monk
     monkeypatch.setattr(planner, "_hooked", lambda: True)
     s = profiles.resolve(fff, overrides=["perimeters=2", "workers=2"])
     before = children()
-    gen = fff.plan(Model((Component(box(100, 100, 0, 120, 120, 10)),)), s)
+    gen = fff.start(Model((Component(box(100, 100, 0, 120, 120, 10)),)), s).plan()
     assert [next(gen).index for _ in range(12)] == list(range(12))
     assert children() - before == set() and pools == []
     gen.close()
@@ -167,10 +167,10 @@ def test_the_gcode_header_does_not_record_workers(fff):
     model = stepped_wall()
     one = profiles.resolve(fff, overrides=["workers=1"])
     two = profiles.resolve(fff, overrides=["workers=2"])
-    assert fff.prologue(model, one) == fff.prologue(model, two)
-    assert fff.resume_prologue(model, one, 3) == fff.resume_prologue(model, two, 3)
-    assert not any("workers" in line for line in fff.prologue(model, two))
-    assert ";  perimeters = 3" in fff.prologue(model, two)  # generic-marlin
+    assert fff.start(model, one).prologue() == fff.start(model, two).prologue()
+    assert fff.start(model, one).resume_prologue(3) == fff.start(model, two).resume_prologue(3)
+    assert not any("workers" in line for line in fff.start(model, two).prologue())
+    assert ";  perimeters = 3" in fff.start(model, two).prologue()  # generic-marlin
 
 
 def test_this_process_plans_tasks_while_the_workers_are_busy(fff, small_chunks, monkeypatch):
@@ -195,9 +195,11 @@ def test_this_process_plans_tasks_while_the_workers_are_busy(fff, small_chunks, 
 
     monkeypatch.setattr(workers, "Worker", SlowWorker)
     base = ["perimeters=2", "top_layers=3", "bottom_layers=2"]
-    serial = list(fff.plan(stepped_wall(), profiles.resolve(fff, overrides=[*base, "workers=1"])))
+    serial = list(
+        fff.start(stepped_wall(), profiles.resolve(fff, overrides=[*base, "workers=1"])).plan()
+    )
     two = profiles.resolve(fff, overrides=[*base, "workers=2"])
-    assert_same(serial, list(fff.plan(stepped_wall(), two)))
+    assert_same(serial, list(fff.start(stepped_wall(), two).plan()))
     # 30 layers in tasks of 5: task 0 here; the worker takes 1 and sleeps; meanwhile this
     # process plans 2, 3, ... itself, so the worker gets only a few of the six
     assert taken[0] == (5, 10)
@@ -222,7 +224,7 @@ def test_a_plain_script_needs_no_main_guard(tmp_path):
         "m = m.translated(100, 100, 0)\n"
         "for w in (1, 2):\n"
         "    s = profiles.resolve(fff, overrides=['layer_height=0.05', f'workers={w}'])\n"
-        "    print(w, sum(len(p.gcode) for p in fff.plan(m, s)))\n"
+        "    print(w, sum(len(p.gcode) for p in fff.start(m, s).plan()))\n"
     )
     out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
@@ -242,7 +244,7 @@ def test_a_worker_that_dies_stops_the_job_with_one_clear_error(fff, small_chunks
     monkeypatch.setattr(workers, "Worker", Doomed)
     s = profiles.resolve(fff, overrides=["perimeters=2", "workers=2"])
     with pytest.raises(LiproError, match="worker process stopped unexpectedly .*workers=1"):
-        list(fff.plan(stepped_wall(), s))
+        list(fff.start(stepped_wall(), s).plan())
 
 
 def test_a_module_in_the_current_folder_does_not_shadow_the_workers_imports(
@@ -251,7 +253,7 @@ def test_a_module_in_the_current_folder_does_not_shadow_the_workers_imports(
     (tmp_path / "pyclipper.py").write_text("raise ImportError('not the real pyclipper')\n")
     monkeypatch.chdir(tmp_path)  # `python -m` would put it first on the worker's path
     s = profiles.resolve(fff, overrides=["perimeters=2", "workers=2"])
-    assert len(list(fff.plan(stepped_wall(), s))) == 30  # the worker always has task 1
+    assert len(list(fff.start(stepped_wall(), s).plan())) == 30  # the worker always has task 1
 
 
 def test_a_ctrl_c_at_the_terminal_does_not_reach_a_starting_worker():
@@ -302,8 +304,8 @@ def test_closing_the_plan_closes_the_workers_pipes(fff, small_chunks, monkeypatc
 
     monkeypatch.setattr(workers, "Worker", Spied)
     s = profiles.resolve(fff, overrides=["perimeters=2", "workers=2"])
-    assert len(list(fff.plan(stepped_wall(), s))) == 30
-    gen = fff.plan(stepped_wall(), s)
+    assert len(list(fff.start(stepped_wall(), s).plan())) == 30
+    gen = fff.start(stepped_wall(), s).plan()
     assert [next(gen).index for _ in range(7)] == list(range(7))
     gen.close()
     assert len(started) == 2
@@ -327,7 +329,7 @@ def test_a_workers_warning_is_issued_in_the_consumers_thread_with_its_layers(
     with warnings.catch_warnings():
         warnings.simplefilter("always")
         monkeypatch.setattr(warnings, "showwarning", show)
-        for plan in fff.plan(open_box(), s):
+        for plan in fff.start(open_box(), s).plan():
             seen.append(plan.index)
     assert len(seen) == 30
     # one from this process's slicer (layer 0), one from the worker's, which always has
@@ -366,7 +368,7 @@ def test_an_error_in_a_later_task_comes_after_the_layers_before_it(fff, small_ch
     failed = next(t for t in planner.tasks(range(30), 5, 2) if 17 in t)
     seen = []
     with pytest.raises(ValueError, match="layer 17"):
-        for plan in fff.plan(stepped_wall(), s):
+        for plan in fff.start(stepped_wall(), s).plan():
             seen.append(plan.index)
     assert seen == list(range(failed.start))
 

@@ -101,8 +101,10 @@ def test_a_component_of_no_infill_next_to_a_solid_one(fff):
     s = profiles.resolve(fff, overrides=["perimeters=2", "layer_height=0.2"])
     left = Component(box(100, 100, 0, 120, 120, 10), 1, {"infill_density": 0})
     right = Component(box(120, 100, 0, 140, 120, 10), 1, {"infill_density": 100})
-    (plain,) = fff.plan(Model((Component(left.mesh), Component(right.mesh))), s, range(25, 26))
-    (plan,) = fff.plan(Model((left, right)), s, layers=range(25, 26))
+    (plain,) = fff.start(Model((Component(left.mesh), Component(right.mesh))), s).plan(
+        range(25, 26)
+    )
+    (plan,) = fff.start(Model((left, right)), s).plan(range(25, 26))
     assert {p.kind for p in plan.paths} - {"travel"} == {
         "perimeter",
         "external_perimeter",
@@ -130,7 +132,7 @@ def test_a_component_setting_that_cannot_vary_is_refused(fff, tmp_path):
     s = profiles.resolve(fff)
     model = Model((Component(box(0, 0, 0, 10, 10, 10), 1, {"layer_height": 0.3}),), {}, "m.p3d")
     with pytest.raises(SettingsError) as err:
-        fff.layer_count(model, s)
+        fff.start(model, s).check()
     assert str(err.value) == (
         "m.p3d: component 0 sets 'layer_height', which fff cannot vary per component; "
         "a component may set only infill_angle and infill_density "

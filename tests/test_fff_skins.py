@@ -22,7 +22,7 @@ def kinds(plan):
 def test_skins_on_exactly_the_first_and_last_layers_of_a_box(fff):
     s = profiles.resolve(fff, overrides=["top_layers=4", "bottom_layers=3", "perimeters=2"])
     model = Model((Component(box(100, 100, 0, 120, 120, 20)),))
-    plans = list(fff.plan(model, s))
+    plans = list(fff.start(model, s).plan())
     assert len(plans) == 100
     solid = [p.index for p in plans if kinds(p) & SOLID]
     assert solid == [0, 1, 2, 96, 97, 98, 99]
@@ -36,7 +36,7 @@ def test_skin_above_a_step(fff):
     s = profiles.resolve(fff, overrides=["top_layers=3", "bottom_layers=2", "perimeters=2"])
     lower = Component(box(100, 100, 0, 120, 120, 10))
     upper = Component(box(100, 100, 10, 110, 120, 20))
-    plans = {p.index: p for p in fff.plan(Model((lower, upper)), s, layers=range(44, 53))}
+    plans = {p.index: p for p in fff.start(Model((lower, upper)), s).plan(range(44, 53))}
     assert [k for k in range(44, 53) if kinds(plans[k]) & SOLID] == [47, 48, 49]
     ledge = [p for p in plans[49].paths if p.kind == "top_skin"]
     assert ledge

@@ -12,7 +12,7 @@ import pytest
 
 from lipro_core import cli, plugins
 from lipro_core.errors import LiproError
-from lipro_core.testing import TechnologyContract, box_mesh, installed
+from lipro_core.testing import HookSet, TechnologyContract, box_mesh, installed
 
 ROOT = Path(__file__).resolve().parents[1]
 HELLO = ROOT / "examples" / "plugins" / "lipro-hello"
@@ -49,12 +49,11 @@ def test_the_core_sinks_are_registered_as_a_default_plugin():
 
 
 def test_two_plugins_with_one_technology_name_are_an_error():
-    from types import SimpleNamespace
 
     from lipro_core.hookspecs import hookimpl
     from lipro_core.testing.box import BoxTechnology, box_plugin
 
-    twin = SimpleNamespace(lipro_technologies=hookimpl(lambda: [BoxTechnology()]))
+    twin = HookSet(lipro_technologies=hookimpl(lambda: [BoxTechnology()]))
     with (
         installed(box_plugin, "box-a"),
         installed(twin, "box-b"),
@@ -64,14 +63,13 @@ def test_two_plugins_with_one_technology_name_are_an_error():
 
 
 def test_a_failing_hook_is_recorded_and_skipped():
-    from types import SimpleNamespace
 
     from lipro_core.hookspecs import hookimpl
 
     def boom():
         raise RuntimeError("no licence")
 
-    with installed(SimpleNamespace(lipro_technologies=hookimpl(boom)), "moody"):
+    with installed(HookSet(lipro_technologies=hookimpl(boom)), "moody"):
         assert "fff" in plugins.technologies()
         assert plugins.problems()["moody"] == "lipro_technologies failed (RuntimeError: no licence)"
 

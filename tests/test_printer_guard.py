@@ -94,9 +94,17 @@ def test_fast_feed_refused():
         limits().check("G1 X10 F9001")
 
 
-def test_checks_skipped_when_settings_absent():
+def test_absent_limits_are_the_cores_machine_defaults_never_skipped():
     g = limits({})
-    g.check_all(["M104 S400", "M140 S200", "G1 F60000"])
+    assert (g.max_nozzle, g.max_bed, g.max_feed) == (260.0, 110.0, 300.0 * 60)
+    g.check_all(["M104 S260", "M140 S110", "G1 X10 F18000"])
+    for line, key in (
+        ("M104 S261", "max_nozzle"),
+        ("M140 S111", "max_bed"),
+        ("G1 F18060", "max_sp"),
+    ):
+        with pytest.raises(MachineError, match=key):
+            g.check(line)
     with pytest.raises(MachineError, match="outside the build volume"):
         g.check("G1 X300")
 

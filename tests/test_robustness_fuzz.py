@@ -130,17 +130,17 @@ def test_random_printer_profiles_resolve_or_name_the_problem(values, technology)
             assert s[key] == value
     model = cube_model((6.0, 6.0, 1.0))
     try:
-        count = FFF.layer_count(model, s)
+        count = FFF.start(model, s).layer_count
         volume = FFF.build_volume(s)
         if np.any(np.ptp(model.bounds, axis=0) > volume[1] - volume[0]):
             return
         model = model.translated(*(volume[1] - volume[0] - 6.0) / 2 * np.array([1, 1, 0]))
-        prologue, epilogue = FFF.prologue(model, s), FFF.epilogue(model, s)
+        prologue, epilogue = FFF.start(model, s).prologue(), FFF.start(model, s).epilogue()
         guard = Limits.from_settings(FFF, s)
         guard.check_all(prologue, "start G-code")
     except LiproError:
         return
-    for layer in FFF.plan(model, s, range(min(2, count))):
+    for layer in FFF.start(model, s).plan(range(min(2, count))):
         guard.check_all(layer.gcode, f"layer {layer.index}")  # the planner never breaks a limit
     with pytest.raises(MachineError) if _refused(epilogue, s) else _nothing():
         Limits.from_settings(FFF, s).check_all(epilogue)

@@ -258,8 +258,8 @@ def test_process_layer_hooks_chain_in_pluggy_order_on_every_layer(cube_stl):
 
 
 class _Breaking(BoxTechnology):
-    def plan(self, model, settings, layers=None):
-        for layer in super().plan(model, settings, layers):
+    def plan(self, job, layers=None):
+        for layer in super().plan(job, layers):
             if layer.index == 3:
                 raise LiproError("layer 3 cannot be planned")
             yield layer
@@ -296,9 +296,9 @@ def _job(tech, sink_cls, model=None, **over):
 
     settings = profiles.resolve(tech, None, [f"{k}={v}" for k, v in over.items()])
     model = runner.place(model or cube_model(), tech.build_volume(settings))
-    n = tech.layer_count(model, settings)
+    n = tech.start(model, settings).layer_count
     sink = sink_cls("p", tech, settings, model)
-    return runner.Job(tech, settings, model, sink, range(n), n, machine=True)
+    return runner.Run(tech.start(model, settings), range(n), sink, machine=True)
 
 
 def test_ctrl_c_stops_the_worker_and_aborts(box):
@@ -349,7 +349,7 @@ def test_a_sink_whose_abort_fails_still_reports_the_first_error(box):
 
 def test_an_internal_error_in_a_technology_is_raised_unchanged(box):
     class Buggy(BoxTechnology):
-        def plan(self, model, settings, layers=None):
+        def plan(self, job, layers=None):
             yield from ()
             raise ZeroDivisionError("oops")
 
@@ -370,7 +370,7 @@ def test_the_gcode_sink_refuses_a_move_outside_the_build_volume(cube_stl, tmp_pa
     from lipro_core.errors import MachineError
 
     class Wild(BoxTechnology):
-        def epilogue(self, model, settings):
+        def epilogue(self, job):
             return ["G0 X500 Y10"]  # the bed is 100 mm wide
 
     out = tmp_path / "wild.gcode"

@@ -45,7 +45,7 @@ def test_default_summary_units_and_shared_info_keys():
 
 def _layers(tech: str, cube, overrides) -> list[LayerPlan]:
     work = runner.setup(cube, tech, overrides=overrides)
-    return list(work.technology.plan(work.model, work.settings))
+    return list(work.technology.start(work.model, work.settings).plan())
 
 
 def test_fff_summary_is_the_exact_sum_of_its_layers(cube, tmp_path):

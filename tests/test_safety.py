@@ -14,7 +14,6 @@ import signal
 import subprocess
 import sys
 import time
-from types import SimpleNamespace
 
 import pytest
 from lipro_fff.technology import ABORT_LIFT
@@ -22,10 +21,11 @@ from lipro_sim import marlin
 from lipro_sim import projector as sim_projector
 from lipro_sim.marlin import Faults, PtyServer, VirtualMarlin
 
-from lipro_core import cli, hookimpl
+from lipro_core import cli
 from lipro_core.errors import SettingsError
+from lipro_core.plugin import hookimpl
 from lipro_core.printer import LineSender, parse
-from lipro_core.testing import box_mesh, installed
+from lipro_core.testing import HookSet, box_mesh, installed
 
 FFF_ABORT = ["M104 S0", "M140 S0", "M107", "G91", f"G1 Z{ABORT_LIFT:g} F600", "G90", "M84"]
 needs_pty = pytest.mark.skipif(not hasattr(os, "openpty"), reason="needs a pseudo-terminal")
@@ -72,7 +72,7 @@ def fail_at(layer_index, exc):
             raise exc
         return None
 
-    return SimpleNamespace(lipro_process_layer=lipro_process_layer)
+    return HookSet(lipro_process_layer=lipro_process_layer)
 
 
 def assert_fff_safe(printer, commands_before_abort):

@@ -202,7 +202,7 @@ class FakeFFF(Technology):
     )
     default_profile = "generic-marlin"
 
-    def plan(self, model, settings, layers=None):
+    def plan(self, job, layers=None):
         sec = section(ExPolygon(square(0, 0, 20, 20)))
         for k in layers or range(2):
             paths = tuple(solid_square_paths(drop=(1,) if k == 1 else ()))
@@ -227,7 +227,7 @@ def test_sim_schema_is_fff_plus_raster(sim):
 
 def test_plan_enriches_the_fff_layers_and_the_report_is_written(sim, tmp_path):
     settings = sim.settings.resolve()
-    plans = list(sim.plan(None, settings))
+    plans = list(sim.start(None, settings).plan())
     assert [p.index for p in plans] == [0, 1]
     first = plans[0].info["deposition"]
     assert first["coverage"] >= 0.99 and first["time_s"] == 12.5
@@ -324,8 +324,8 @@ def test_plan_uses_the_sections_the_fff_plans_carry(monkeypatch):
     yielded = []
 
     class Spy(FakeFFF):
-        def plan(self, model, settings, layers=None):
-            for p in super().plan(model, settings, layers):
+        def plan(self, job, layers=None):
+            for p in super().plan(job, layers):
                 yielded.append(p)
                 yield p
 
@@ -335,7 +335,7 @@ def test_plan_uses_the_sections_the_fff_plans_carry(monkeypatch):
     monkeypatch.setattr(SimTechnology, "fff", staticmethod(lambda: Spy()))
     monkeypatch.setattr(dep, "slicer_for", no_slicing)
     sim = SimTechnology()
-    plans = list(sim.plan(None, sim.settings.resolve()))
+    plans = list(sim.start(None, sim.settings.resolve()).plan())
     assert len(plans) == len(yielded) == 2
     assert all(a.info["section"] is b.info["section"] for a, b in zip(plans, yielded, strict=True))
     assert plans[0].info["deposition"]["section_mm2"] == pytest.approx(400.0)
@@ -343,15 +343,15 @@ def test_plan_uses_the_sections_the_fff_plans_carry(monkeypatch):
 
 def test_plan_slices_once_when_the_fff_plans_carry_no_section(monkeypatch):
     class Bare(FakeFFF):
-        def plan(self, model, settings, layers=None):
-            for p in super().plan(model, settings, layers):
+        def plan(self, job, layers=None):
+            for p in super().plan(job, layers):
                 yield LayerPlan(p.index, p.z, p.height, paths=p.paths, material=p.material)
 
     made = []
     monkeypatch.setattr(SimTechnology, "fff", staticmethod(lambda: Bare()))
     monkeypatch.setattr(dep, "slicer_for", lambda model, settings: _Slicer(made))
     sim = SimTechnology()
-    plans = list(sim.plan(None, sim.settings.resolve()))
+    plans = list(sim.start(None, sim.settings.resolve()).plan())
     (slicer,) = made
     assert slicer.asked == [0, 1]
     assert all(p.info["section"].area == pytest.approx(400.0) for p in plans)

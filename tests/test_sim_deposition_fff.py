@@ -47,7 +47,7 @@ def test_a_dropped_perimeter_is_a_coverage_hole(cube):
     model = model_mod.load(cube)
     model = runner.place(model, sim.build_volume(settings))
     k = 50
-    layer = next(iter(sim.plan(model, settings, range(k, k + 1))))
+    layer = next(iter(sim.start(model, settings).plan(range(k, k + 1))))
     section = Slicer(model, settings.layer_height, settings.first_layer_height).section(k)
     inner = [i for i, p in enumerate(layer.paths) if p.kind == "perimeter"]
     assert inner, "the FFF plan has inner perimeters"

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from lipro_core.section import (
+    EPS,
     _chain,
     _link,
     _successors,
@@ -33,6 +34,11 @@ def parts():
     )
 
 
+def crossing(ix, h):
+    """The component's triangles that can cross the plane h, in its own (zmin) order."""
+    return ix.faces[(ix.zmin < h - EPS) & (ix.zmax >= h - EPS)]
+
+
 def test_labelled_cut_gives_each_mesh_its_own_rings_in_order():
     ixs = [_Index(m, op) for m, op in parts()]
     merged = _Merged(ixs)
@@ -41,7 +47,7 @@ def test_labelled_cut_gives_each_mesh_its_own_rings_in_order():
         rings, ring_label, open_label = cut_labelled(merged.vertices, faces, labels, h)
         assert len(open_label) == 0
         for i, ix in enumerate(ixs):
-            alone, n_open = cut(ix.vertices, ix.faces_at(h), h)
+            alone, n_open = cut(ix.vertices, crossing(ix, h), h)
             mine = [r for r, lab in zip(rings, ring_label, strict=True) if lab == i]
             assert n_open == 0 and len(mine) == len(alone)
             for a, b in zip(mine, alone, strict=True):

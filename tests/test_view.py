@@ -43,7 +43,7 @@ class CountingFFF(FakeFFF):
     def __init__(self):
         self.planned = []
 
-    def plan(self, model, settings, layers=None):
+    def plan(self, job, layers=None):
         for k in layers:
             self.planned.append(k)
             sec = section(ExPolygon(square(0, 0, 20, 20)))
@@ -58,7 +58,7 @@ class FakeDLP(Technology):
         [Setting("layer_height", "float", 0.05, "mm"), Setting("pixel_size", "float", 0.05, "mm")]
     )
 
-    def plan(self, model, settings, layers=None):
+    def plan(self, job, layers=None):
         for k in layers:
             img = np.zeros((60, 80), np.uint8)
             img[10 : 20 + k, 10:30] = 255
@@ -289,8 +289,8 @@ def test_the_section_comes_from_the_plan_without_slicing(source, monkeypatch):
 
 def test_a_plan_without_a_section_is_sliced_once_for_the_viewer(monkeypatch):
     class Bare(CountingFFF):
-        def plan(self, model, settings, layers=None):
-            for p in super().plan(model, settings, layers):
+        def plan(self, job, layers=None):
+            for p in super().plan(job, layers):
                 yield LayerPlan(p.index, p.z, p.height, paths=p.paths)
 
     asked = []

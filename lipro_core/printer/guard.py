@@ -2,7 +2,8 @@
 
 ``Limits.from_settings(technology, settings)`` reads the build volume from the technology
 and ``max_nozzle_temperature``, ``max_bed_temperature`` and ``max_speed`` (mm/s) from the
-settings (a check is skipped when its setting is absent). ``check(line)`` follows the
+settings: keys of the core's machine fragment (``lipro_core.machine``), which every
+technology's settings have, so no check is skipped. ``check(line)`` follows the
 machine state (G90/G91, G92 offsets, G28) so absolute positions are known, and raises
 MachineError for a move outside the volume, a temperature or a feed rate above the limit.
 Arcs (G2/G3) are checked at their end point.
@@ -20,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from lipro_core.errors import MachineError
+from lipro_core.machine import limit
 from lipro_core.printer.gcode import parse, strip_comment
 
 AXES = ("X", "Y", "Z")
@@ -58,13 +60,13 @@ class Limits:
 
     @classmethod
     def from_settings(cls, technology: Any, settings: Mapping[str, Any]) -> Limits:
+        """The limits of ``lipro_core.machine``'s keys (the core's defaults where absent)."""
         volume = np.asarray(technology.build_volume(settings), dtype=float).reshape(2, 3)
-        speed = settings.get("max_speed")
         return cls(
             volume=volume,
-            max_nozzle=settings.get("max_nozzle_temperature"),
-            max_bed=settings.get("max_bed_temperature"),
-            max_feed=None if speed is None else float(speed) * 60.0,
+            max_nozzle=float(limit(settings, "max_nozzle_temperature")),
+            max_bed=float(limit(settings, "max_bed_temperature")),
+            max_feed=float(limit(settings, "max_speed")) * 60.0,
         )
 
     def check_all(self, lines: Iterable[str], where: str = "") -> str:
@@ -231,6 +233,6 @@ def check_templates(technology, settings, model, prologue: Iterable[str]) -> Lim
     limits = Limits.from_settings(technology, settings)
     limits.check_all(prologue, "start G-code")
     if model is not None:
-        end = technology.epilogue(model, settings)
+        end = technology.start(model, settings).epilogue()  # templates only: nothing sliced
         Limits.from_settings(technology, settings).check_all(end, "end G-code")
     return limits

@@ -25,7 +25,9 @@ def open_port(url: str, settings: Mapping[str, Any] | None = None) -> Any:
         return port
     import serial
 
-    baud = settings.get("baudrate") or 115200
+    from lipro_core.machine import limit
+
+    baud = limit(settings, "baudrate")
     try:
         return serial.serial_for_url(url, baudrate=int(baud), timeout=0.1, write_timeout=5)
     except (serial.SerialException, OSError, ValueError) as e:

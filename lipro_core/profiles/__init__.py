@@ -118,9 +118,13 @@ def bundled() -> list[Profile]:
 
 
 def schema_for(tech: Technology) -> Schema:
-    """The technology's settings plus the core's COMMON settings."""
-    extra = [s for name, s in COMMON.items() if name not in tech.settings]
-    return tech.settings + extra
+    """The technology's settings, any machine setting it lacks (``lipro_core.machine``),
+    then the core's COMMON settings."""
+    from lipro_core.machine import completed
+
+    schema = completed(tech.settings)
+    extra = [s for name, s in COMMON.items() if name not in schema]
+    return schema + extra
 
 
 def accepted_technologies(tech: Technology) -> set[str]:

@@ -10,33 +10,31 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Iterator
-from types import SimpleNamespace
-from typing import Any
 
 import numpy as np
 
 from lipro_core import plugins
 from lipro_core.hookspecs import hookimpl
+from lipro_core.job import Job
+from lipro_core.machine import machine_schema
 from lipro_core.section import ExPolygon, Section
-from lipro_core.settings import Schema, Setting, Settings
+from lipro_core.settings import Setting, Settings
 from lipro_core.technology import Technology
-from lipro_core.testing.helpers import RecordingSink
+from lipro_core.testing.helpers import HookSet, RecordingSink
 from lipro_core.toolpath import LayerPlan, Path
 
 
 class BoxTechnology(Technology):
     name = "box"
     description = "traces the model's bounding box on every layer (for tests)"
-    settings = Schema(
+    settings = machine_schema(
         [
-            Setting("layer_height", "float", 0.2, "mm", "layer thickness", 0.01, 10.0),
             Setting("bed_size", "list", [100.0, 100.0], "mm", "bed width and depth", 1.0, 1000.0),
-            Setting("max_height", "float", 100.0, "mm", "highest reachable z", 1.0, 1000.0),
             Setting("speed", "float", 30.0, "mm/s", "tracing speed", 1.0, 300.0),
-            Setting("max_speed", "float", 300.0, "mm/s", "fastest feed rate allowed", 1.0, 1000.0),
             Setting("delay", "float", 0.0, "s", "extra planning time per layer", 0.0, 10.0),
             Setting("label", "str", "box", "", "name written in the G-code header"),
-        ]
+        ],
+        tuning={"max_height": {"default": 100.0, "maximum": 1000.0}},
     )
     outputs = frozenset({"gcode", "paths"})
     default_suffix = ".gcode"
@@ -47,18 +45,18 @@ class BoxTechnology(Technology):
         w, d = settings.bed_size[:2]
         return np.array([[0.0, 0.0, 0.0], [w, d, settings.max_height]])
 
-    def layer_count(self, model: Any, settings: Settings) -> int:
-        height = float(model.bounds[1, 2] - model.bounds[0, 2])
-        return max(0, math.ceil(height / settings.layer_height - 1e-9))
+    def layer_count(self, job: Job) -> int:
+        """Layers of ``layer_height`` up to the model's top (no slicing)."""
+        height = float(job.model.bounds[1, 2] - job.model.bounds[0, 2])
+        return max(0, math.ceil(height / job.settings.layer_height - 1e-9))
 
-    def plan(
-        self, model: Any, settings: Settings, layers: range | None = None
-    ) -> Iterator[LayerPlan]:
-        (x0, y0, _), (x1, y1, _) = model.bounds
+    def plan(self, job: Job, layers: range | None = None) -> Iterator[LayerPlan]:
+        settings = job.settings
+        (x0, y0, _), (x1, y1, _) = job.model.bounds
         ring = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], dtype=float)
         h = float(settings.layer_height)
         feed = settings.speed * 60
-        for k in range(self.layer_count(model, settings)) if layers is None else layers:
+        for k in range(job.layer_count) if layers is None else layers:
             if settings.delay:
                 time.sleep(settings.delay)
             z = (k + 1) * h
@@ -78,13 +76,13 @@ class BoxTechnology(Technology):
                 material=path.length * 0.4 * h,
             )
 
-    def prologue(self, model: Any, settings: Settings) -> list[str]:
-        return [f"; {settings.label}", "G90", "G28"]
+    def prologue(self, job: Job) -> list[str]:
+        return [f"; {job.settings.label}", "G90", "G28"]
 
-    def resume_prologue(self, model: Any, settings: Settings, layer: int) -> list[str]:
-        return [f"; {settings.label} resumed at layer {layer}", "G90", "G28 X Y"]
+    def resume_prologue(self, job: Job, layer: int) -> list[str]:
+        return [f"; {job.settings.label} resumed at layer {layer}", "G90", "G28 X Y"]
 
-    def epilogue(self, model: Any, settings: Settings) -> list[str]:
+    def epilogue(self, job: Job) -> list[str]:
         return ["M84"]
 
     def abort(self, settings: Settings) -> list[str]:
@@ -102,4 +100,4 @@ def _sinks() -> list:
 
 
 #: The plugin object to install: ``installed(box_plugin, "box")``.
-box_plugin = SimpleNamespace(lipro_technologies=_technologies, lipro_sinks=_sinks)
+box_plugin = HookSet(lipro_technologies=_technologies, lipro_sinks=_sinks)

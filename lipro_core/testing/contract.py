@@ -20,8 +20,9 @@ import numpy as np
 import pytest
 
 from lipro_core import plugins, profiles, runner
-from lipro_core.errors import LiproError, ModelError, SettingsError
+from lipro_core.errors import LiproError, MachineError, ModelError, SettingsError
 from lipro_core.hookspecs import hookimpl
+from lipro_core.job import Job
 from lipro_core.settings import Settings
 from lipro_core.technology import Technology
 from lipro_core.testing.helpers import RecordingSink, cube_model
@@ -107,6 +108,10 @@ class TechnologyContract:
         return runner.place(self.make_model(), volume, bool(settings["center"]))
 
     @pytest.fixture
+    def job(self, technology: Technology, model: Any, settings: Settings) -> Job:
+        return technology.start(model, settings)
+
+    @pytest.fixture
     def watch(self, monkeypatch: pytest.MonkeyPatch):
         """Record which layers get sliced (Slicer.section or the section hook) and planned."""
         w = _Watch()
@@ -181,9 +186,9 @@ class TechnologyContract:
 
     # -- planning -------------------------------------------------------------
 
-    def test_layers_come_in_order(self, technology, model, settings):
-        n = technology.layer_count(model, settings)
-        layers = list(technology.plan(model, settings))
+    def test_layers_come_in_order(self, job):
+        n = job.layer_count
+        layers = list(job.plan())
         assert len(layers) == n >= 3
         assert all(isinstance(layer, LayerPlan) for layer in layers)
         assert [layer.index for layer in layers] == list(range(n))
@@ -191,15 +196,15 @@ class TechnologyContract:
         assert np.all(np.diff(z) > 0)
         assert all(layer.height > 0 for layer in layers)
         assert z[-1] == pytest.approx(self.model_size[2], abs=max(layers[-1].height, 1e-6))
-        part = list(technology.plan(model, settings, range(1, 3)))
+        part = list(job.plan(range(1, 3)))
         assert [layer.index for layer in part] == [1, 2]
         # A job that starts at layer 1 may enter it differently (travel, G-code), but the
         # layers themselves are the same.
         assert [_work(layer) for layer in part] == [_work(x) for x in layers[1:3]]
 
-    def test_plan_is_lazy(self, technology, model, settings, watch):
-        n = technology.layer_count(model, settings)
-        gen = technology.plan(model, settings)
+    def test_plan_is_lazy(self, job, watch):
+        n = job.layer_count
+        gen = job.plan()
         assert iter(gen) is gen, "plan() must return an iterator (a generator), not a list"
         first = next(gen)
         assert first.index == 0
@@ -210,13 +215,14 @@ class TechnologyContract:
         gen.close()
 
     def test_output_is_deterministic(self, technology, model, settings):
-        a = [fingerprint(x) for x in technology.plan(model, settings)]
-        b = [fingerprint(x) for x in technology.plan(model, settings)]
+        a = [fingerprint(x) for x in technology.start(model, settings).plan()]
+        b = [fingerprint(x) for x in technology.start(model, settings).plan()]
         assert a == b
-        assert technology.prologue(model, settings) == technology.prologue(model, settings)
+        again = technology.start(model, settings)
+        assert technology.start(model, settings).prologue() == again.prologue()
 
-    def test_closing_the_plan_stops_it(self, technology, model, settings, watch):
-        gen = technology.plan(model, settings)
+    def test_closing_the_plan_stops_it(self, job, watch):
+        gen = job.plan()
         next(gen)
         next(gen)
         sliced = set(watch.sections)
@@ -225,7 +231,7 @@ class TechnologyContract:
             next(gen)
         assert watch.sections == sliced
 
-    def test_runner_stops_the_planner_on_a_fault(self, technology, model, settings, watch):
+    def test_runner_stops_the_planner_on_a_fault(self, technology, model, settings, job, watch):
         class Failing(RecordingSink):
             def write(self, layer):
                 super().write(layer)
@@ -233,19 +239,18 @@ class TechnologyContract:
                     raise LiproError("the test sink failed")
 
         sink = Failing("fault", technology, settings, model)
-        n = technology.layer_count(model, settings)
-        job = runner.Job(technology, settings, model, sink, range(n), n)
+        run = runner.Run(job, range(job.layer_count), sink)
         with pytest.raises(LiproError, match="the test sink failed"):
-            runner.execute(job)
+            runner.execute(run)
         assert sink.events[-1][0] == "abort"
         assert not [t for t in threading.enumerate() if t.name == "lipro-planner" and t.is_alive()]
         assert watch.layers <= 2 + runner.QUEUE_SIZE + 1
 
-    def test_everything_is_inside_the_build_volume(self, technology, model, settings):
+    def test_everything_is_inside_the_build_volume(self, technology, settings, job):
         volume = np.asarray(technology.build_volume(settings), dtype=float)
         assert volume.shape == (2, 3) and np.all(volume[1] > volume[0])
-        lines = list(technology.prologue(model, settings))
-        for layer in technology.plan(model, settings):
+        lines = job.prologue()
+        for layer in job.plan():
             assert volume[0, 2] <= layer.z <= volume[1, 2] + 1e-9
             for p in layer.paths:
                 pts = np.asarray(p.points, dtype=float)
@@ -254,12 +259,59 @@ class TechnologyContract:
             if layer.image is not None:
                 assert layer.image.ndim == 2 and layer.image.dtype == np.uint8
             lines += layer.gcode
-        lines += technology.epilogue(model, settings)
+        lines += job.epilogue()
         lines += technology.abort(settings)
         if lines:
             from lipro_core.printer.guard import Limits
 
             Limits.from_settings(technology, settings).check_all(lines, technology.name)
+
+    def test_has_the_machine_settings(self, settings):
+        from lipro_core.machine import MACHINE
+
+        missing = [name for name in MACHINE if name not in settings]
+        assert not missing, f"settings lack the core's machine settings {missing}"
+
+    def test_the_guard_refuses_too_fast_and_too_hot(self, technology, settings):
+        """``max_speed`` and the temperature limits are core keys: the printer guard
+        refuses a move above the one and a heater command above the others."""
+        from lipro_core.printer.guard import Limits
+
+        (x0, y0, _), (x1, y1, _) = np.asarray(technology.build_volume(settings), dtype=float)
+        x, y = (x0 + x1) / 2, (y0 + y1) / 2
+        feed = float(settings["max_speed"]) * 60
+        Limits.from_settings(technology, settings).check(f"G1 X{x:.3f} Y{y:.3f} F{feed:.3f}")
+        with pytest.raises(MachineError, match="max_speed"):
+            Limits.from_settings(technology, settings).check(f"G1 X{x:.3f} F{feed + 60:.3f}")
+        for code, key in (("M104", "max_nozzle_temperature"), ("M140", "max_bed_temperature")):
+            limits = Limits.from_settings(technology, settings)
+            limits.check(f"{code} S{settings[key]:g}")
+            with pytest.raises(MachineError, match=key):
+                limits.check(f"{code} S{settings[key] + 1:g}")
+
+    def test_one_slicer_per_run(self, technology, tmp_path, monkeypatch):
+        """``lipro run`` slices through the Job's one Slicer (none for a technology that
+        does not slice): the layer count, the checks and the plan share it."""
+        from lipro_core import cli, slicing
+
+        built = []
+        original = slicing.Slicer.__init__
+
+        def counting(slicer, *args, **kwargs):
+            built.append(1)
+            original(slicer, *args, **kwargs)
+
+        monkeypatch.setattr(slicing.Slicer, "__init__", counting)
+        part = tmp_path / "cube.stl"
+        self.make_model().components[0].mesh.save_stl(part)
+        out = tmp_path / ("part" + technology.default_suffix)
+        args = ["-q", "run", "--tech", technology.name, str(part), "-o", str(out)]
+        if self.profile is not None:
+            args += ["--profile", self.profile]
+        for item in self.overrides:
+            args += ["--set", item]
+        assert cli.main(args) == 0
+        assert len(built) <= 1, f"{len(built)} Slicers for one run"
 
     # -- errors -----------------------------------------------------------
 
@@ -269,5 +321,6 @@ class TechnologyContract:
         with pytest.raises(ModelError, match="build volume"):
             runner.place(huge, volume, True)
         model = runner.place(self.make_model(), volume, True)
-        n = technology.layer_count(model, settings)
-        assert list(technology.plan(model, settings, range(n, n))) == []
+        job = technology.start(model, settings)
+        n = job.layer_count
+        assert list(job.plan(range(n, n))) == []

@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import importlib
 from collections.abc import Iterator, Sequence
+from types import SimpleNamespace
 from typing import Any, ClassVar
 
 import numpy as np
@@ -64,6 +65,14 @@ class _EntryPoint:
 
     def load(self) -> Any:
         return importlib.import_module(self.plugin) if isinstance(self.plugin, str) else self.plugin
+
+
+class HookSet(SimpleNamespace):
+    """A plugin made of hook implementations given as keywords, for tests:
+    ``HookSet(lipro_technologies=hookimpl(f))``. Hashable by identity, as pluggy needs."""
+
+    __eq__ = object.__eq__
+    __hash__ = object.__hash__
 
 
 @contextlib.contextmanager

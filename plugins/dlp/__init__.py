@@ -6,7 +6,7 @@ stays fast.
 
 from __future__ import annotations
 
-from lipro_core import hookimpl
+from lipro_core.plugin import hookimpl
 
 
 @hookimpl

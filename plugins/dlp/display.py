@@ -15,8 +15,7 @@ import time
 import numpy as np
 
 from lipro_core.display import HEADLESS_DRIVERS, init_video, shows_nothing
-from lipro_core.errors import MachineError
-from lipro_core.settings import Settings
+from lipro_core.plugin import MachineError, Settings
 
 
 def image_size(settings: Settings) -> tuple[int, int]:

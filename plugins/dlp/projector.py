@@ -15,10 +15,8 @@ from typing import ClassVar
 
 from lipro_dlp.display import image_size
 
-from lipro_core.errors import MachineError
+from lipro_core.plugin import LayerPlan, MachineError, Sink
 from lipro_core.printer.guard import check_templates
-from lipro_core.technology import Sink
-from lipro_core.toolpath import LayerPlan
 
 
 def open_display(target: str, settings):

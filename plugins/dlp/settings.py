@@ -2,162 +2,169 @@
 
 from __future__ import annotations
 
-from lipro_core.settings import Schema, Setting
+from typing import Any
+
+from lipro_core.machine import completed
+from lipro_core.plugin import MACHINE, Schema, Setting
 
 _START = "G21\nG90\nG28 Z\nM400"
 _END = "G1 Z{max_height} F{lift_feed}\nM400\nM84"
 
-SCHEMA = Schema(
-    [
-        # Layers
-        Setting(
-            "layer_height",
-            "float",
-            0.05,
-            "mm",
-            "thickness of every layer after the first",
-            0.005,
-            0.5,
-        ),
-        Setting(
-            "first_layer_height", "float", 0.05, "mm", "thickness of the first layer", 0.005, 0.5
-        ),
-        # Projector geometry
-        Setting(
-            "resolution_x",
-            "int",
-            1920,
-            "px",
-            "projector width in pixels (landscape, before rotate)",
-            1,
-            16384,
-        ),
-        Setting(
-            "resolution_y",
-            "int",
-            1080,
-            "px",
-            "projector height in pixels (landscape, before rotate)",
-            1,
-            16384,
-        ),
-        Setting(
-            "pixel_size",
-            "float",
-            0.05,
-            "mm",
-            "edge of one square pixel on the build plate",
-            0.001,
-            1.0,
-        ),
-        Setting(
-            "rotate",
-            "int",
-            0,
-            "deg",
-            "rotate the image counter-clockwise (after mirroring)",
-            choices=(0, 90, 180, 270),
-        ),
-        Setting("mirror_x", "bool", False, "", "flip the image left-right (before rotating)"),
-        Setting("mirror_y", "bool", False, "", "flip the image top-bottom (before rotating)"),
-        # Image
-        Setting(
-            "antialias",
-            "int",
-            1,
-            "",
-            "samples per pixel edge (1 = binary image)",
-            choices=(1, 2, 4, 8),
-        ),
-        Setting(
-            "gamma",
-            "float",
-            1.0,
-            "power",
-            "grey = 255 * coverage ** gamma for anti-aliased edges",
-            0.1,
-            10.0,
-        ),
-        Setting(
-            "uniformity_mask",
-            "str",
-            "",
-            "",
-            "greyscale PNG (resolution_x × resolution_y) "
-            "multiplied into every image to even out the light; empty = none",
-        ),
-        # Exposure
-        Setting("exposure_time", "float", 8.0, "s", "exposure of a normal layer", 0.01, 600.0),
-        Setting(
-            "bottom_exposure_time", "float", 35.0, "s", "exposure of the bottom layers", 0.01, 600.0
-        ),
-        Setting("bottom_layers", "int", 3, "", "layers exposed for bottom_exposure_time", 0, 10000),
-        Setting(
-            "fade_layers",
-            "int",
-            5,
-            "",
-            "layers after the bottom ones whose exposure fades linearly to exposure_time",
-            0,
-            10000,
-        ),
-        # Z stage
-        Setting(
-            "lift_distance", "float", 5.0, "mm", "peel lift above the layer height", 0.0, 100.0
-        ),
-        Setting("lift_speed", "float", 1.0, "mm/s", "speed of the peel lift", 0.01, 100.0),
-        Setting(
-            "retract_speed",
-            "float",
-            3.0,
-            "mm/s",
-            "speed back down to the layer height",
-            0.01,
-            100.0,
-        ),
-        Setting(
-            "settle_time",
-            "float",
-            1.0,
-            "s",
-            "wait after the stage stops, before exposing",
-            0.0,
-            600.0,
-        ),
-        Setting("max_height", "float", 150.0, "mm", "highest build-plate position", 1.0, 2000.0),
-        Setting(
-            "max_speed", "float", 20.0, "mm/s", "fastest Z move the guard lets through", 0.01, 200.0
-        ),
-        Setting(
-            "baudrate", "int", 115200, "baud", "serial speed of the Z-stage board", 300, 4000000
-        ),
-        Setting(
-            "start_gcode",
-            "str",
-            _START,
-            "",
-            "sent once before the first layer ({setting} "
-            "placeholders, plus {lift_feed} and {retract_feed} in mm/min)",
-        ),
-        Setting("end_gcode", "str", _END, "", "sent once after the last layer (same placeholders)"),
-        # Display
-        Setting(
-            "display", "int", 0, "", "index of the display (monitor) the projector is on", 0, 16
-        ),
-        # SL1 metadata and statistics
-        Setting(
-            "area_fill",
-            "float",
-            50.0,
-            "%",
-            "layers lit over this share of the display count as slow (SL1 numSlow)",
-            0.0,
-            100.0,
-        ),
-        Setting("printer_model", "str", "LIPRO-DLP", "", "SL1 config.ini printerModel"),
-        Setting("printer_variant", "str", "default", "", "SL1 config.ini printerVariant"),
-        Setting("printer_profile", "str", "Generic DLP", "", "SL1 config.ini printerProfile"),
-        Setting("print_profile", "str", "0.05 Normal", "", "SL1 config.ini printProfile"),
-        Setting("material_name", "str", "Generic resin", "", "SL1 config.ini materialName"),
-    ]
+
+def _machine(name: str, default: Any, lo: Any, hi: Any, help_: str) -> Setting:
+    """A machine setting of the core (``lipro_core.machine``) with dlp's default and range."""
+    return MACHINE.tuned(name, default=default, minimum=lo, maximum=hi, help=help_)
+
+
+SCHEMA = completed(
+    Schema(
+        [
+            # Layers
+            _machine("layer_height", 0.05, 0.005, 0.5, "thickness of every layer after the first"),
+            _machine("first_layer_height", 0.05, 0.005, 0.5, "thickness of the first layer"),
+            # Projector geometry
+            Setting(
+                "resolution_x",
+                "int",
+                1920,
+                "px",
+                "projector width in pixels (landscape, before rotate)",
+                1,
+                16384,
+            ),
+            Setting(
+                "resolution_y",
+                "int",
+                1080,
+                "px",
+                "projector height in pixels (landscape, before rotate)",
+                1,
+                16384,
+            ),
+            Setting(
+                "pixel_size",
+                "float",
+                0.05,
+                "mm",
+                "edge of one square pixel on the build plate",
+                0.001,
+                1.0,
+            ),
+            Setting(
+                "rotate",
+                "int",
+                0,
+                "deg",
+                "rotate the image counter-clockwise (after mirroring)",
+                choices=(0, 90, 180, 270),
+            ),
+            Setting("mirror_x", "bool", False, "", "flip the image left-right (before rotating)"),
+            Setting("mirror_y", "bool", False, "", "flip the image top-bottom (before rotating)"),
+            # Image
+            Setting(
+                "antialias",
+                "int",
+                1,
+                "",
+                "samples per pixel edge (1 = binary image)",
+                choices=(1, 2, 4, 8),
+            ),
+            Setting(
+                "gamma",
+                "float",
+                1.0,
+                "power",
+                "grey = 255 * coverage ** gamma for anti-aliased edges",
+                0.1,
+                10.0,
+            ),
+            Setting(
+                "uniformity_mask",
+                "str",
+                "",
+                "",
+                "greyscale PNG (resolution_x × resolution_y) "
+                "multiplied into every image to even out the light; empty = none",
+            ),
+            # Exposure
+            Setting("exposure_time", "float", 8.0, "s", "exposure of a normal layer", 0.01, 600.0),
+            Setting(
+                "bottom_exposure_time",
+                "float",
+                35.0,
+                "s",
+                "exposure of the bottom layers",
+                0.01,
+                600.0,
+            ),
+            Setting(
+                "bottom_layers", "int", 3, "", "layers exposed for bottom_exposure_time", 0, 10000
+            ),
+            Setting(
+                "fade_layers",
+                "int",
+                5,
+                "",
+                "layers after the bottom ones whose exposure fades linearly to exposure_time",
+                0,
+                10000,
+            ),
+            # Z stage
+            Setting(
+                "lift_distance", "float", 5.0, "mm", "peel lift above the layer height", 0.0, 100.0
+            ),
+            Setting("lift_speed", "float", 1.0, "mm/s", "speed of the peel lift", 0.01, 100.0),
+            Setting(
+                "retract_speed",
+                "float",
+                3.0,
+                "mm/s",
+                "speed back down to the layer height",
+                0.01,
+                100.0,
+            ),
+            Setting(
+                "settle_time",
+                "float",
+                1.0,
+                "s",
+                "wait after the stage stops, before exposing",
+                0.0,
+                600.0,
+            ),
+            _machine("max_height", 150.0, 1.0, 2000.0, "highest build-plate position"),
+            _machine("max_speed", 20.0, 0.01, 200.0, "fastest Z move the guard lets through"),
+            _machine("baudrate", 115200, 300, 4000000, "serial speed of the Z-stage board"),
+            _machine(
+                "start_gcode",
+                _START,
+                None,
+                None,
+                "sent once before the first layer ({setting} "
+                "placeholders, plus {lift_feed} and {retract_feed} in mm/min)",
+            ),
+            _machine(
+                "end_gcode", _END, None, None, "sent once after the last layer (same placeholders)"
+            ),
+            # Display
+            Setting(
+                "display", "int", 0, "", "index of the display (monitor) the projector is on", 0, 16
+            ),
+            # SL1 metadata and statistics
+            Setting(
+                "area_fill",
+                "float",
+                50.0,
+                "%",
+                "layers lit over this share of the display count as slow (SL1 numSlow)",
+                0.0,
+                100.0,
+            ),
+            Setting("printer_model", "str", "LIPRO-DLP", "", "SL1 config.ini printerModel"),
+            Setting("printer_variant", "str", "default", "", "SL1 config.ini printerVariant"),
+            Setting("printer_profile", "str", "Generic DLP", "", "SL1 config.ini printerProfile"),
+            Setting("print_profile", "str", "0.05 Normal", "", "SL1 config.ini printProfile"),
+            Setting("material_name", "str", "Generic resin", "", "SL1 config.ini materialName"),
+        ]
+    )
 )

@@ -24,9 +24,7 @@ from typing import ClassVar
 import numpy as np
 from lipro_dlp.raster import orient
 
-from lipro_core.errors import LiproError
-from lipro_core.technology import Sink
-from lipro_core.toolpath import LayerPlan
+from lipro_core.plugin import LayerPlan, LiproError, Sink
 
 #: zlib level for layer PNGs: 1 is several times faster than 6 and only a little larger.
 PNG_LEVEL = 1

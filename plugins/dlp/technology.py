@@ -7,27 +7,24 @@ sent to the projector; no tool paths (Step 5 of Algorithm 1 is skipped).
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Iterator
-from functools import partial
 from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 from lipro_dlp.raster import Rasterizer
 from lipro_dlp.settings import SCHEMA
 
-from lipro_core import plugins
-from lipro_core.errors import SettingsError
-from lipro_core.section import Section
-from lipro_core.settings import Schema, Settings
-from lipro_core.technology import Technology
-from lipro_core.toolpath import LayerPlan
+from lipro_core.plugin import (
+    LayerPlan,
+    Schema,
+    Section,
+    Settings,
+    Technology,
+    process_section,
+    render,
+)
 
 if TYPE_CHECKING:
-    from lipro_core.model import Model
-
-
-def layer_top(k: int, settings: Settings) -> float:
-    """Top of layer k in mm: first_layer_height, then one layer_height per layer."""
-    return float(settings.first_layer_height) + k * float(settings.layer_height)
+    from lipro_core.plugin import Job
 
 
 def exposure(k: int, settings: Settings) -> float:
@@ -68,17 +65,12 @@ def stage_time(top: float, previous_top: float, settings: Settings) -> float:
 
 
 def _template(name: str, settings: Settings) -> list[str]:
+    """The start/end template ``name``: placeholders are the settings, ``{lift_feed}`` and
+    ``{retract_feed}`` (mm/min)."""
     values = dict(settings)
     values["lift_feed"] = _feed(settings.lift_speed)
     values["retract_feed"] = _feed(settings.retract_speed)
-    try:
-        text = settings[name].format(**values)
-    except (KeyError, IndexError, ValueError) as exc:
-        raise SettingsError(
-            f"setting {name!r}: bad placeholder {exc}; use {{setting_name}}, {{lift_feed}} "
-            f"or {{retract_feed}}"
-        ) from None
-    return [line.strip() for line in text.splitlines() if line.strip()]
+    return render(name, settings[name], values)
 
 
 class DlpTechnology(Technology):
@@ -101,20 +93,10 @@ class DlpTechnology(Technology):
             ]
         )
 
-    def _slicer(self, model: Model, settings: Settings):
-        from lipro_core.slicing import Slicer
-
-        return Slicer(model, settings.layer_height, settings.first_layer_height)
-
-    def layer_count(self, model: Model, settings: Settings) -> int:
-        return len(self._slicer(model, settings))
-
-    def plan(
-        self, model: Model, settings: Settings, layers: range | None = None
-    ) -> Iterator[LayerPlan]:
-        slicer = self._slicer(model, settings)
+    def plan(self, job: Job, layers: range | None = None) -> Iterator[LayerPlan]:
+        slicer = job.slicer
         wanted = range(len(slicer)) if layers is None else layers
-        yield from self.plan_sections(slicer.sections(wanted), settings, slicer.top)
+        yield from self.plan_sections(slicer.sections(wanted), job.settings, slicer.top)
 
     def plan_sections(
         self,
@@ -125,14 +107,16 @@ class DlpTechnology(Technology):
         """LayerPlans for Sections given in order (their ``index`` is the layer number).
 
         ``top(k)`` is the top of layer k (the Slicer's ``top``); by default the layer rule
-        of docs/architecture.md computed from the settings.
+        of docs/architecture.md (``lipro_core.slicing.Layers``) at the settings.
         """
         if top is None:
-            top = partial(layer_top, settings=settings)
+            from lipro_core.plugin import Layers
+
+            top = Layers.of(settings).top
         raster = Rasterizer(settings)
         pixel_area = float(settings.pixel_size) ** 2
         for section in sections:
-            section = plugins.process_section(section, self, settings)
+            section = process_section(section, self, settings)
             k = section.index
             z = float(top(k))
             previous = float(top(k - 1)) if k > 0 else 0.0
@@ -153,10 +137,10 @@ class DlpTechnology(Technology):
                 info={"lit_area": area},
             )
 
-    def prologue(self, model: Model, settings: Settings) -> list[str]:
-        return _template("start_gcode", settings)
+    def prologue(self, job: Job) -> list[str]:
+        return _template("start_gcode", job.settings)
 
-    def resume_prologue(self, model: Model, settings: Settings, layer: int) -> list[str]:
+    def resume_prologue(self, job: Job, layer: int) -> list[str]:
         """Restart at ``layer`` (``--resume-from``): no homing, the part is on the plate.
 
         The Z board must have kept its position (powered, steppers on); the first layer's
@@ -164,8 +148,8 @@ class DlpTechnology(Technology):
         """
         return ["G21", "G90", "M400"]
 
-    def epilogue(self, model: Model, settings: Settings) -> list[str]:
-        return _template("end_gcode", settings)
+    def epilogue(self, job: Job) -> list[str]:
+        return _template("end_gcode", job.settings)
 
     def abort(self, settings: Settings) -> list[str]:
         """Stop the Z stage at once (the projector sink blanks the image before sending this)."""

@@ -1,6 +1,6 @@
 """LIPRO fff technology plugin: the paper's FFF path-planning agent (section III.C)."""
 
-from lipro_core.hookspecs import hookimpl
+from lipro_core.plugin import hookimpl
 
 
 @hookimpl

@@ -7,8 +7,6 @@ layer. Travels are G0, extrusions G1 with E in mm of filament. A feed rate
 
 from __future__ import annotations
 
-import difflib
-import string
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
@@ -16,9 +14,7 @@ import numpy as np
 import shapely
 from lipro_fff import estimate, flow
 
-from lipro_core.errors import MachineError, SettingsError
-from lipro_core.settings import Settings
-from lipro_core.toolpath import Path
+from lipro_core.plugin import MachineError, Path, Settings
 
 
 @dataclass
@@ -35,37 +31,15 @@ def template_values(settings: Settings, **extra: float) -> dict[str, object]:
     bx, by = settings["bed_size"]
     values.update(bed_size_x=bx, bed_size_y=by, fan_pwm=fan_pwm(settings))
     values.update(extra)
-    return {k: _fmt(v) for k, v in values.items()}
+    return {k: number(v) for k, v in values.items()}
 
 
-def _fmt(v: object) -> object:
+def number(v: object) -> object:
+    """A value as templates and temperatures are written: integral floats without ".0",
+    other floats to 4 decimals, anything else as it is."""
     if isinstance(v, float):
         return int(v) if v.is_integer() else round(v, 4)
     return v
-
-
-def render(name: str, text: str, values: dict[str, object]) -> list[str]:
-    """The template ``text`` (setting ``name``) with {placeholders} filled, as lines."""
-    try:
-        fields = [f for _, f, _, _ in string.Formatter().parse(text) if f is not None]
-    except ValueError as exc:
-        msg = f"setting {name!r}: bad template ({exc}); write {{{{ and }}}} for literal braces"
-        raise SettingsError(msg) from None
-    for field in fields:
-        key = field.split(".")[0].split("[")[0]
-        if key not in values:
-            close = difflib.get_close_matches(key, values, n=1)
-            hint = f" (did you mean {{{close[0]}}}?)" if close else ""
-            raise SettingsError(
-                f"setting {name!r}: unknown placeholder {{{field}}}{hint}; valid: "
-                + ", ".join(sorted(values))
-            )
-    try:
-        out = text.format_map(values)
-    except (ValueError, IndexError, KeyError) as exc:
-        msg = f"setting {name!r}: bad template ({exc}); write {{{{ for a literal brace"
-        raise SettingsError(msg) from None
-    return [ln.rstrip() for ln in out.splitlines() if ln.strip()]
 
 
 def header(settings: Settings) -> list[str]:
@@ -178,7 +152,7 @@ def write_layer(
     accel = s["acceleration"]
     lines = [f";LAYER:{index}"]
     if index == 1 and s["nozzle_temperature"] != s["first_layer_nozzle_temperature"]:
-        lines.append(f"M104 S{_fmt(float(s['nozzle_temperature']))}")
+        lines.append(f"M104 S{number(float(s['nozzle_temperature']))}")
     if index == s["fan_from_layer"] and s["fan_speed"] > 0:
         lines.append(f"M106 S{fan_pwm(s)}")
 

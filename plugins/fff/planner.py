@@ -1,13 +1,15 @@
 """The FFF agent's loop (paper III.C, steps 2-7): Sections in, LayerPlans out, lazily.
 
-``layer_paths`` is a pure function of one layer's region, its neighbours'
-regions, the settings and the layer index; ``plan_layers`` walks a slicer,
-keeps the few neighbouring sections the skins need, and writes G-code.
+A layer is planned in two steps. ``features`` is a pure function of one layer's region,
+its neighbours' regions, the settings and the layer index: its shells, gap fill, thin
+walls, infill and skirt (``LayerFeatures``), before any ordering; it is what worker
+processes compute (``lipro_fff.schedule``). ``layer_plan`` then orders them from where
+the nozzle is and writes the G-code. ``layer_features`` walks a Job's Slicer keeping the
+few neighbouring sections the skins need; ``plan`` is the technology's whole loop.
 """
 
 from __future__ import annotations
 
-import os
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -15,28 +17,29 @@ from typing import Any
 import numpy as np
 import shapely
 from lipro_fff import flow, skirt
-from lipro_fff.clip import RESOLUTION, Region, intersect_all, polygons, simplified
+from lipro_fff.clip import RESOLUTION, Region, intersect_all, polygons, simplified, to_region
 from lipro_fff.gapfill import centre_lines
 from lipro_fff.gcode import Head, check_inside, write_layer
 from lipro_fff.infill import Zone, region_lines
 from lipro_fff.ordering import nearest_order, order_loops, seams_first
 from lipro_fff.perimeters import Shells, shells
-from lipro_fff.settings import check, line_width
+from lipro_fff.settings import line_width
 from lipro_fff.skins import Window, classify
 
-from lipro_core.section import Section
-from lipro_core.settings import Settings
-from lipro_core.toolpath import LayerPlan, Path
+from lipro_core.plugin import (
+    LayerPlan,
+    Path,
+    Section,
+    Settings,
+    Slicer,
+    has_hook,
+    process_section,
+)
 
 #: gap fill: strips from this fraction of the line width up to 1.5 bead spacings
 MIN_GAP = 0.2
 #: thin walls: parts from this fraction of the line width up to one that holds a shell
 MIN_THIN = 0.5
-
-#: layers per task sent to a worker process (each task also slices the skins' margin)
-CHUNK = 40
-#: tasks in flight per worker (bounds the layers held in memory)
-AHEAD = 2
 
 #: (kind, polyline, bead width, closed) of one open extrusion before ordering
 Line = tuple[str, np.ndarray, float, bool]
@@ -105,7 +108,7 @@ def _infill(
 
 
 @dataclass(frozen=True)
-class LayerWork:
+class LayerFeatures:
     """The part of one layer's plan that does not depend on where the nozzle is.
 
     Loops (with their depth, seam first) and open lines (gap fill, thin walls,
@@ -120,7 +123,7 @@ class LayerWork:
     skirt: list[np.ndarray] = field(default_factory=list)  # layer 0's skirt loops
 
 
-def layer_work(
+def features(
     region: Region,
     above: Sequence[Region],
     below: Sequence[Region],
@@ -130,12 +133,18 @@ def layer_work(
     parts: Sequence[shapely.Polygon] | None = None,
     covered: Region | Window | None = None,
     zones: Sequence[Zone] = (),
-) -> LayerWork:
-    """Shells, gap fill and infill of one layer, before ordering (see ``layer_paths``)."""
+) -> LayerFeatures:
+    """Shells, gap fill, thin walls, infill and (layer 0) skirt of one layer, before ordering.
+
+    ``above[i]``/``below[i]`` are the regions of layers index+1+i / index-1-i (as many
+    as ``top_layers`` / ``bottom_layers``; empty beyond the part); ``covered``, their
+    intersection (or the skins' Window), saves recomputing it; ``parts``, the region's
+    islands, likewise; ``zones`` are the components' own regions and settings.
+    """
     s = settings
     parts = part_geometry(region) if parts is None else list(parts)
     if not parts:
-        return LayerWork([], [], [], np.zeros(0, int), np.zeros(0, int))
+        return LayerFeatures([], [], [], np.zeros(0, int), np.zeros(0, int))
     w = line_width(s)
     sp = flow.spacing(w, height)
     seam = np.array([0.0, s["bed_size"][1]])
@@ -149,7 +158,7 @@ def layer_work(
     ring_owner = _island_of(np.array([r[0] for _, r in rings]).reshape(-1, 2), parts)
     line_owner = _island_of(np.array([q[1][0] for q in lines]).reshape(-1, 2), parts)
     around = skirt.loops(parts, s["skirts"], s["skirt_distance"], w, sp) if index == 0 else []
-    return LayerWork(parts, rings, lines, ring_owner, line_owner, seams_first(around, seam))
+    return LayerFeatures(parts, rings, lines, ring_owner, line_owner, seams_first(around, seam))
 
 
 def feature_speeds(settings: Settings, index: int) -> dict[str, float]:
@@ -169,9 +178,13 @@ def feature_speeds(settings: Settings, index: int) -> dict[str, float]:
 
 
 def ordered_paths(
-    work: LayerWork, index: int, height: float, settings: Settings, pos: Sequence[float]
+    work: LayerFeatures, index: int, height: float, settings: Settings, pos: Sequence[float]
 ) -> list[Path]:
-    """A layer's paths in print order, starting from the nozzle position ``pos``."""
+    """A layer's paths in print order, starting from the nozzle position ``pos``.
+
+    Islands are visited nearest first; on each, the shells from the inside
+    out (the external one last), then its infill, nearest neighbour.
+    """
     if not work.parts:
         return []
     s, w = settings, line_width(settings)
@@ -203,32 +216,8 @@ def ordered_paths(
     return out
 
 
-def layer_paths(
-    region: Region,
-    above: Sequence[Region],
-    below: Sequence[Region],
-    index: int,
-    height: float,
-    settings: Settings,
-    pos: Sequence[float] = (0.0, 0.0),
-    parts: Sequence[shapely.Polygon] | None = None,
-    covered: Region | None = None,
-    zones: Sequence[Zone] = (),
-) -> list[Path]:
-    """The extrusion paths of one layer, in print order.
-
-    Islands are visited nearest first; on each, the shells from the inside
-    out (the external one last), then its infill, nearest neighbour.
-    ``above[i]``/``below[i]`` are the regions of layers index+1+i / index-1-i
-    (as many as ``top_layers`` / ``bottom_layers``; empty beyond the part);
-    ``covered``, their intersection, saves recomputing it.
-    """
-    work = layer_work(region, above, below, index, height, settings, parts, covered, zones)
-    return ordered_paths(work, index, height, settings, pos)
-
-
-def finish_layer(
-    work: LayerWork,
+def layer_plan(
+    work: LayerFeatures,
     index: int,
     z: float,
     height: float,
@@ -237,7 +226,7 @@ def finish_layer(
     volume: np.ndarray,
     section: Section | None = None,
 ) -> LayerPlan:
-    """One LayerPlan from its LayerWork: order, check, G-code (``head`` moves to its end).
+    """One LayerPlan from its features: order, check, G-code (``head`` moves to its end).
 
     ``section`` (the Section the layer came from) goes into ``info["section"]``.
     """
@@ -269,57 +258,31 @@ def finish_layer(
     )
 
 
-def plan_layer(
-    index: int,
-    z: float,
-    height: float,
-    region: Region,
-    above: Sequence[Region],
-    below: Sequence[Region],
-    settings: Settings,
-    head: Head,
-    volume: np.ndarray,
-    covered: Region | None = None,
-    section: Section | None = None,
-    zones: Sequence[Zone] = (),
-) -> LayerPlan:
-    """One LayerPlan: paths, G-code, time and material (``head`` moves to the layer's end).
-
-    ``section`` (the Section ``region`` came from) goes into ``info["section"]``.
-    """
-    work = layer_work(region, above, below, index, height, settings, None, covered, zones)
-    return finish_layer(work, index, z, height, settings, head, volume, section)
+def fill_zones(slicer: Slicer, k: int, resolution: float) -> list[Zone]:
+    """Layer k's component zones (``Slicer.zones``) as (clipper region, settings)."""
+    out = []
+    for zone in slicer.zones(k):
+        region = to_region(list(zone.rings), resolution)
+        if region:
+            out.append((region, zone.settings))
+    return out
 
 
-def _process(section: Section, technology: Any, settings: Settings) -> Section:
-    """Apply every ``lipro_process_section`` hook in plugin order, each to the last result."""
-    from lipro_core.plugins import manager
-
-    hook = manager().hook.lipro_process_section
-    for impl in reversed(hook.get_hookimpls()):
-        if getattr(impl, "hookwrapper", False) or getattr(impl, "wrapper", False):
-            continue
-        args = {"section": section, "technology": technology, "settings": settings}
-        new = impl.function(*(args[a] for a in impl.argnames))
-        if new is not None:
-            section = new
-    return section
-
-
-def layer_works(
-    slicer: Any,
+def layer_features(
+    slicer: Slicer,
     settings: Settings,
     todo: range,
     technology: Any = None,
     process: bool = True,
-) -> Iterator[tuple[int, Section, LayerWork]]:
-    """(k, section, LayerWork) for the layers ``todo`` of a slicer, in order.
+) -> Iterator[tuple[int, Section, LayerFeatures]]:
+    """(k, section, LayerFeatures) for the layers ``todo`` of a Slicer, in order.
 
     Keeps only the sections the skins need (``bottom_layers`` below to
     ``top_layers`` above); ``process`` applies the ``lipro_process_section`` hooks.
     """
     n = len(slicer)
     top, bottom = settings["top_layers"], settings["bottom_layers"]
+    resolution = settings["resolution"]
     cache: dict[int, tuple[Section, Region]] = {}
 
     def region(k: int) -> Region:
@@ -328,8 +291,8 @@ def layer_works(
         if k not in cache:
             section = slicer.section(k)
             if process:
-                section = _process(section, technology, settings)
-            cache[k] = (section, section_region(section, settings["resolution"]))
+                section = process_section(section, technology, settings)
+            cache[k] = (section, section_region(section, resolution))
         return cache[k][1]
 
     window, last = Window(), None  # the sections of layers k - bottom .. k + top
@@ -349,36 +312,24 @@ def layer_works(
         # the window itself: classify intersects its sections only where it must
         covered = window if top or bottom else None
         parts = window.parts(region(k)) if top or bottom else None  # shared with the skins
-        zones = slicer.zones(k) if hasattr(slicer, "zones") else ()
-        work = layer_work(
+        zones = fill_zones(slicer, k, resolution)
+        work = features(
             region(k), above, below, k, slicer.height(k), settings, parts, covered, zones
         )
         yield k, cache[k][0], work
 
 
-def _hooked() -> bool:
-    """Whether any ``lipro_process_section`` hook is registered (workers would miss it)."""
-    from lipro_core.plugins import manager
+def plan(job: Any, layers: range | None, technology: Any) -> Iterator[LayerPlan]:
+    """LayerPlans for ``layers`` of a Job (its Slicer, settings and model).
 
-    return bool(manager().hook.lipro_process_section.get_hookimpls())
-
-
-def plan_layers(
-    slicer: Any,
-    settings: Settings,
-    layers: range | None,
-    technology: Any,
-    volume: np.ndarray,
-    process: bool = True,
-    model: Any = None,
-) -> Iterator[LayerPlan]:
-    """LayerPlans for ``layers`` of a slicer: ``len``, ``top(k)``, ``height(k)``, ``section(k)``.
-
-    With ``model`` and the ``workers`` setting not 1, the position-independent
-    part of each layer runs in worker processes (``parallel_works``), unless
-    a ``lipro_process_section`` hook is registered; the output is the same.
+    With the ``workers`` setting not 1, the features of each layer are computed in
+    worker processes (``lipro_fff.schedule``), unless a ``lipro_process_section`` hook is
+    registered (a worker would miss it); the output is the same.
     """
-    check(settings)
+    from lipro_fff.schedule import parallel_features, worker_count
+
+    slicer, settings = job.slicer, job.settings
+    volume = technology.build_volume(settings)
     n = len(slicer)
     todo = (
         range(n)
@@ -386,78 +337,18 @@ def plan_layers(
         else range(max(layers.start, 0), min(layers.stop, n), layers.step)
     )
     head = Head()
-    works: Iterator[tuple[int, Section, LayerWork]]
+    works: Iterator[tuple[int, Section, LayerFeatures]]
     workers = worker_count(settings)
-    if workers > 1 and model is not None and not (process and _hooked()):
-        works = parallel_works(model, slicer, settings, todo, workers)
+    if workers > 1 and not has_hook("lipro_process_section"):
+        works = parallel_features(job.model, slicer, settings, todo, workers)
     else:
-        works = layer_works(slicer, settings, todo, technology, process)
+        works = layer_features(slicer, settings, todo, technology)
     try:
         for k, section, work in works:
-            yield finish_layer(
+            yield layer_plan(
                 work, k, slicer.top(k), slicer.height(k), settings, head, volume, section
             )
     finally:
         close = getattr(works, "close", None)
         if close is not None:
             close()
-
-
-def worker_count(settings: Settings) -> int:
-    """Processes planning for ``workers`` (this one included): 0 = min(CPU count, 4),
-    1 = this process only; never more than the CPU count."""
-    n = int(settings["workers"]) if "workers" in settings else 1
-    cpus = os.cpu_count() or 1
-    return min(cpus, 4) if n == 0 else min(n, cpus)
-
-
-def tasks(todo: range, chunk: int, workers: int) -> list[range]:
-    """``todo`` in tasks of ``chunk`` layers, smaller towards the end: at most what is left
-    over twice the number of processes, at least ``chunk // 4``, so that no process is left
-    with a long task when the others run out (each task also slices its skins' margin)."""
-    out, i, least = [], 0, max(1, chunk // 4)
-    while i < len(todo):
-        size = max(least, min(chunk, (len(todo) - i) // (2 * workers)))
-        out.append(todo[i : i + size])
-        i += size
-    return out
-
-
-def _start_pool(tasks: list[range], n: int, model: Any, settings: Settings, ahead: int) -> Any:
-    """``n`` worker processes sharing ``tasks`` with this one (``lipro_fff.workers.Shared``)."""
-    from lipro_fff.workers import Shared
-
-    return Shared(tasks, n, model, settings, ahead)
-
-
-def parallel_works(
-    model: Any, slicer: Any, settings: Settings, todo: range, workers: int, chunk: int = 0
-) -> Iterator[tuple[int, Section, LayerWork]]:
-    """``layer_works`` computed by ``workers`` processes: this one and ``workers - 1`` started.
-
-    The layers go in tasks of ``chunk``. This process plans the first task itself (the
-    first layer comes as fast as in-process) and starts the workers after its first layer;
-    each worker takes the next task as soon as it is free, at most ``AHEAD`` per process
-    beyond the one needed next. Whenever the task needed next is still with a worker,
-    this process plans the next free task itself instead of waiting (it also orders and
-    writes every layer, so it takes fewer). Closing the generator ends the workers.
-    """
-    chunks = tasks(todo, chunk or CHUNK, workers)
-    if workers < 2 or len(chunks) < 3:
-        yield from layer_works(slicer, settings, todo, process=False)
-        return
-    pool = None
-
-    def here(layers: range) -> list:
-        return list(layer_works(slicer, settings, layers, process=False))
-
-    try:
-        for item in layer_works(slicer, settings, chunks[0], process=False):
-            yield item
-            if pool is None:  # after the first layer: the workers start while task 0 goes on
-                pool = _start_pool(chunks, workers - 1, model, settings, AHEAD * workers)
-        for j in range(1, len(chunks)):
-            yield from pool.result(j, here)
-    finally:
-        if pool is not None:
-            pool.close()

@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-from lipro_core.errors import SettingsError
-from lipro_core.settings import Schema, Setting, Settings
+from typing import Any
+
+from lipro_core.plugin import MACHINE, Schema, Setting, Settings, SettingsError
 
 DEFAULT_START_GCODE = """\
 M140 S{bed_temperature}
@@ -31,10 +32,53 @@ def _s(name, type_, default, unit="", help_="", lo=None, hi=None, choices=None) 
     return Setting(name, type_, default, unit, help_, lo, hi, choices)
 
 
+def _machine(name: str, default: Any, lo: Any, hi: Any, help_: str) -> Setting:
+    """A machine setting of the core (``lipro_core.machine``) with fff's default and range."""
+    return MACHINE.tuned(name, default=default, minimum=lo, maximum=hi, help=help_)
+
+
+def line_width(settings: Settings) -> float:
+    """The extrusion width in mm: ``line_width``, or 1.125 × nozzle when it is 0 (auto)."""
+    w = float(settings["line_width"])
+    return w if w > 0 else 1.125 * float(settings["nozzle_diameter"])
+
+
+def check(settings: Settings) -> None:
+    """Raise SettingsError for combinations the ranges alone cannot catch (run once, by
+    ``Schema.resolve``)."""
+    w = line_width(settings)
+    for key in ("layer_height", "first_layer_height"):
+        if settings[key] >= w:
+            raise SettingsError(
+                f"setting {key!r}: {settings[key]} mm must be smaller than the line width "
+                f"{w:.3f} mm (set line_width or nozzle_diameter)"
+            )
+    if len(settings["bed_size"]) != 2:
+        raise SettingsError(
+            f"setting 'bed_size': {settings['bed_size']!r} must be two numbers [x, y] in mm"
+        )
+    speeds = ("print_speed", "first_layer_speed", "external_perimeter_speed", "infill_speed")
+    for key in (*speeds, "travel_speed", "retract_speed"):
+        if settings[key] > settings["max_speed"]:
+            raise SettingsError(
+                f"setting {key!r}: {settings[key]} mm/s is above max_speed "
+                f"{settings['max_speed']} mm/s"
+            )
+    for key, limit in (
+        ("nozzle_temperature", "max_nozzle_temperature"),
+        ("first_layer_nozzle_temperature", "max_nozzle_temperature"),
+        ("bed_temperature", "max_bed_temperature"),
+    ):
+        if settings[key] > settings[limit]:
+            raise SettingsError(
+                f"setting {key!r}: {settings[key]} °C is above {limit} {settings[limit]} °C"
+            )
+
+
 SCHEMA = Schema(
     [
-        _s("layer_height", "float", 0.1, "mm", "layer thickness (paper: Δz)", 0.01, 1.0),
-        _s("first_layer_height", "float", 0.2, "mm", "thickness of the first layer", 0.01, 1.0),
+        _machine("layer_height", 0.1, 0.01, 1.0, "layer thickness (paper: Δz)"),
+        _machine("first_layer_height", 0.2, 0.01, 1.0, "thickness of the first layer"),
         _s(
             "line_width",
             "float",
@@ -141,26 +185,14 @@ SCHEMA = Schema(
         _s("filament_diameter", "float", 1.75, "mm", "filament diameter", 0.5, 5.0),
         _s("filament_density", "float", 1.24, "g/cm³", "for the mass estimate (PLA 1.24)", 0.1, 25),
         _s("bed_size", "list", [220.0, 220.0], "mm", "bed size [x, y]", 1, 10000),
-        _s("max_height", "float", 250.0, "mm", "highest reachable z", 1, 10000),
+        _machine("max_height", 250.0, 1, 10000, "highest reachable z"),
         _s("acceleration", "float", 1000.0, "mm/s²", "for the time estimate", 1, 100000),
-        _s("max_speed", "float", 300.0, "mm/s", "the printer guard refuses faster moves", 1, 10000),
-        _s(
-            "max_nozzle_temperature",
-            "float",
-            260.0,
-            "°C",
-            "the printer guard refuses hotter M104/M109",
-            0,
-            500,
+        _machine("max_speed", 300.0, 1, 10000, "the printer guard refuses faster moves"),
+        _machine(
+            "max_nozzle_temperature", 260.0, 0, 500, "the printer guard refuses hotter M104/M109"
         ),
-        _s(
-            "max_bed_temperature",
-            "float",
-            110.0,
-            "°C",
-            "the printer guard refuses hotter M140/M190",
-            0,
-            200,
+        _machine(
+            "max_bed_temperature", 110.0, 0, 200, "the printer guard refuses hotter M140/M190"
         ),
         _s(
             "workers",
@@ -172,51 +204,15 @@ SCHEMA = Schema(
             0,
             64,
         ),
-        _s("baudrate", "int", 115200, "baud", "serial speed with --port", 300, 4000000),
-        _s(
+        _machine("baudrate", 115200, 300, 4000000, "serial speed with --port"),
+        _machine(
             "start_gcode",
-            "str",
             DEFAULT_START_GCODE,
-            "",
+            None,
+            None,
             "sent before layer 0; {placeholders} are settings (see docs/fff.md)",
         ),
-        _s("end_gcode", "str", DEFAULT_END_GCODE, "", "sent after the last layer"),
-    ]
+        _machine("end_gcode", DEFAULT_END_GCODE, None, None, "sent after the last layer"),
+    ],
+    checks=(check,),
 )
-
-
-def line_width(settings: Settings) -> float:
-    """The extrusion width in mm: ``line_width``, or 1.125 × nozzle when it is 0 (auto)."""
-    w = float(settings["line_width"])
-    return w if w > 0 else 1.125 * float(settings["nozzle_diameter"])
-
-
-def check(settings: Settings) -> None:
-    """Raise SettingsError for combinations the ranges alone cannot catch."""
-    w = line_width(settings)
-    for key in ("layer_height", "first_layer_height"):
-        if settings[key] >= w:
-            raise SettingsError(
-                f"setting {key!r}: {settings[key]} mm must be smaller than the line width "
-                f"{w:.3f} mm (set line_width or nozzle_diameter)"
-            )
-    if len(settings["bed_size"]) != 2:
-        raise SettingsError(
-            f"setting 'bed_size': {settings['bed_size']!r} must be two numbers [x, y] in mm"
-        )
-    speeds = ("print_speed", "first_layer_speed", "external_perimeter_speed", "infill_speed")
-    for key in (*speeds, "travel_speed", "retract_speed"):
-        if settings[key] > settings["max_speed"]:
-            raise SettingsError(
-                f"setting {key!r}: {settings[key]} mm/s is above max_speed "
-                f"{settings['max_speed']} mm/s"
-            )
-    for key, limit in (
-        ("nozzle_temperature", "max_nozzle_temperature"),
-        ("first_layer_nozzle_temperature", "max_nozzle_temperature"),
-        ("bed_temperature", "max_bed_temperature"),
-    ):
-        if settings[key] > settings[limit]:
-            raise SettingsError(
-                f"setting {key!r}: {settings[key]} °C is above {limit} {settings[limit]} °C"
-            )

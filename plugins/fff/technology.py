@@ -2,19 +2,17 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from lipro_fff.settings import SCHEMA, check
+from lipro_fff.settings import SCHEMA
 
-from lipro_core.errors import SettingsError
-from lipro_core.settings import Settings
-from lipro_core.technology import Technology
+from lipro_core.plugin import Settings, SettingsError, Technology, render
 
 if TYPE_CHECKING:
     from lipro_core.model import Model
-    from lipro_core.toolpath import LayerPlan
+    from lipro_core.plugin import Job, LayerPlan
 
 #: abort() lifts the nozzle this far (mm); a resumed job assumes it is still there.
 ABORT_LIFT = 5.0
@@ -35,63 +33,6 @@ def check_components(model: Model) -> None:
             )
 
 
-class ComponentCut:
-    """One component's own cross-section at any height, as a clipper region."""
-
-    def __init__(self, mesh: Any, resolution: float):
-        self.resolution = resolution
-        self.vertices = np.asarray(mesh.vertices, dtype=np.float64)
-        faces = np.asarray(mesh.faces, dtype=np.int64).reshape(-1, 3)
-        tz = self.vertices[:, 2][faces]
-        self.faces, self.zmin, self.zmax = faces, tz.min(axis=1), tz.max(axis=1)
-
-    def region(self, z: float) -> list:
-        from lipro_fff.clip import to_region
-
-        from lipro_core.section import EPS, cut
-
-        hit = (self.zmin < z - EPS) & (self.zmax >= z - EPS)
-        rings, _ = cut(self.vertices, self.faces[hit], z) if hit.any() else ([], 0)
-        return to_region(rings, self.resolution)
-
-
-class ZonedSlicer:
-    """A Slicer whose ``zones(k)`` are the components' own regions and settings at layer k.
-
-    A zone is (the component's own cut at the layer's cut plane, its SL settings),
-    in PL order; ``lipro_fff.infill.region_lines`` intersects it with the layer's
-    fill regions and lets the later component win where zones overlap.
-    """
-
-    def __init__(self, slicer: Any, model: Model, resolution: float):
-        self.slicer = slicer
-        self._cuts = [
-            (ComponentCut(c.mesh, resolution), dict(c.settings))
-            for c in model.components
-            if c.settings
-        ]
-
-    def __len__(self) -> int:
-        return len(self.slicer)
-
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self.slicer, name)
-
-    def zones(self, k: int) -> list[tuple[list, Mapping[str, Any]]]:
-        z = self.slicer.cut_z(k)
-        return [(r, own) for cut_, own in self._cuts if (r := cut_.region(z))]
-
-
-def _slicer(model: Model, settings: Settings):
-    from lipro_core.slicing import Slicer
-
-    slicer = Slicer(model, settings["layer_height"], settings["first_layer_height"])
-    if any(c.settings for c in model.components):
-        check_components(model)
-        return ZonedSlicer(slicer, model, settings["resolution"])
-    return slicer
-
-
 #: settings of the host, not the print: left out of the G-code header (same file either way)
 HOST_ONLY = ("workers",)
 
@@ -108,11 +49,6 @@ def _model_top(model: Model) -> float:
     return max((float(c.mesh.vertices[:, 2].max()) for c in model.components), default=0.0)
 
 
-def _layer_top(settings: Settings, k: int) -> float:
-    """Top of layer k, as the slicer defines it (first_layer_height + k·layer_height)."""
-    return settings["first_layer_height"] + k * settings["layer_height"]
-
-
 class FFFTechnology(Technology):
     """Shells, infill and skins from each Section, written as Marlin G-code."""
 
@@ -124,39 +60,36 @@ class FFFTechnology(Technology):
     port_sink = "printer"
     default_profile = "generic-marlin"
 
+    fixed_settings = ("nozzle_diameter", "filament_diameter")
+
     def build_volume(self, settings: Settings) -> np.ndarray:
-        check(settings)  # bed_size must be two numbers before it is unpacked
         bx, by = settings["bed_size"]
         return np.array([[0.0, 0.0, 0.0], [bx, by, settings["max_height"]]])
 
-    def layer_count(self, model: Model, settings: Settings) -> int:
-        check(settings)
-        return len(_slicer(model, settings))
+    def check(self, job: Job) -> None:
+        """Refuse a component setting fff cannot vary, and a skirt that would leave the bed."""
+        check_components(job.model)
+        self._check_skirt(job)
 
-    def plan(
-        self, model: Model, settings: Settings, layers: range | None = None
-    ) -> Iterator[LayerPlan]:
-        from lipro_fff.planner import plan_layers
+    def plan(self, job: Job, layers: range | None = None) -> Iterator[LayerPlan]:
+        from lipro_fff.planner import plan
 
-        volume = self.build_volume(settings)
-        slicer = _slicer(model, settings)
-        yield from plan_layers(slicer, settings, layers, self, volume, model=model)
+        yield from plan(job, layers, self)
 
-    def prologue(self, model: Model, settings: Settings) -> list[str]:
+    def prologue(self, job: Job) -> list[str]:
         """The settings header, the start template, then G90 / M83 / G92 E0 and the fan."""
         from lipro_fff import gcode
 
-        check(settings)
-        self._check_skirt(model, settings)
-        values = gcode.template_values(settings, park_z=self._park_z(model, settings))
+        settings = job.settings
+        values = gcode.template_values(settings, park_z=self._park_z(job))
         lines = gcode.header(_recorded(settings))
-        lines += gcode.render("start_gcode", settings["start_gcode"], values)
+        lines += render("start_gcode", settings["start_gcode"], values)
         lines += ["G90", "M83", "G92 E0"]
         fan_now = settings["fan_speed"] > 0 and settings["fan_from_layer"] == 0
         lines.append(f"M106 S{gcode.fan_pwm(settings)}" if fan_now else "M107")
         return lines
 
-    def resume_prologue(self, model: Model, settings: Settings, layer: int) -> list[str]:
+    def resume_prologue(self, job: Job, layer: int) -> list[str]:
         """Restart at ``layer``: heat, declare Z and E, home X and Y only, fan as it was.
 
         The nozzle is taken to be where ``abort()`` left it: ABORT_LIFT above
@@ -165,14 +98,14 @@ class FFFTechnology(Technology):
         """
         from lipro_fff import gcode
 
-        f = gcode._fmt
+        settings, f = job.settings, gcode.number
         temp = (
             settings["nozzle_temperature"]
             if layer > 0
             else settings["first_layer_nozzle_temperature"]
         )
         bed = settings["bed_temperature"]
-        z = min(_layer_top(settings, layer) + ABORT_LIFT, settings["max_height"])
+        z = min(job.layers.top(layer) + ABORT_LIFT, settings["max_height"])
         lines = [*gcode.header(_recorded(settings)), f";RESUME_FROM_LAYER:{layer}"]
         lines += [f"M140 S{f(bed)}"] if bed > 0 else []
         lines.append(f"M104 S{f(temp)}")
@@ -182,14 +115,15 @@ class FFFTechnology(Technology):
         lines.append(f"M106 S{gcode.fan_pwm(settings)}" if fan_on else "M107")
         return lines
 
-    def _check_skirt(self, model: Model, settings: Settings) -> None:
+    def _check_skirt(self, job: Job) -> None:
         """Refuse, before anything is sent, a skirt that would leave the bed."""
         from lipro_fff import flow, skirt
         from lipro_fff.settings import line_width
 
+        settings = job.settings
         if settings["skirts"] <= 0:
             return
-        first = _slicer(model, settings).section(0)
+        first = job.slicer.section(0)
         if first.is_empty:
             return
         w = line_width(settings)
@@ -197,20 +131,21 @@ class FFFTechnology(Technology):
         margin = skirt.reach(settings["skirts"], settings["skirt_distance"], w, sp)
         skirt.check_fits(first.bounds, margin, settings["bed_size"])
 
-    def _park_z(self, model: Model, settings: Settings) -> float:
-        return round(min(_model_top(model) + 10.0, settings["max_height"]), 3)
+    def _park_z(self, job: Job) -> float:
+        return round(min(_model_top(job.model) + 10.0, job.settings["max_height"]), 3)
 
-    def epilogue(self, model: Model, settings: Settings) -> list[str]:
+    def epilogue(self, job: Job) -> list[str]:
         from lipro_fff import gcode
 
-        values = gcode.template_values(settings, park_z=self._park_z(model, settings))
+        settings = job.settings
+        values = gcode.template_values(settings, park_z=self._park_z(job))
         lines = [";END"]
         if settings["retract_length"] > 0:
             lines.append(
                 f"G1 E{-settings['retract_length']:.5f} "
                 f"F{int(round(settings['retract_speed'] * 60))}"
             )
-        return lines + gcode.render("end_gcode", settings["end_gcode"], values)
+        return lines + render("end_gcode", settings["end_gcode"], values)
 
     def abort(self, settings: Settings) -> list[str]:
         return ["M104 S0", "M140 S0", "M107", "G91", f"G1 Z{ABORT_LIFT:g} F600", "G90", "M84"]

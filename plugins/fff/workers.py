@@ -4,7 +4,7 @@ A worker is a fresh interpreter started on this module, not a multiprocessing ch
 never imports the caller's main module, so a plain script or a notebook that plans needs
 no ``if __name__ == "__main__":`` guard, and no resource tracker runs beside it. The parent
 sends ``(model, settings)`` once, then tasks (ranges of layer indices); the worker answers
-each task, in order, with its ``planner.layer_works`` list or the exception it raised.
+each task, in order, with its ``planner.layer_features`` list or the exception it raised.
 Warnings a worker raises (an open mesh) come back with the result and are issued again here,
 in the thread that takes the result.
 It runs with ``-P``: a module file in the current folder (a ``pyclipper.py``) is not imported.
@@ -27,7 +27,7 @@ import warnings
 from collections.abc import Callable
 from typing import Any, BinaryIO
 
-from lipro_core.errors import LiproError
+from lipro_core.plugin import LiproError
 
 _HEAD = struct.Struct("<Q")  # the length of the pickle that follows
 
@@ -71,7 +71,7 @@ class Worker:
         self.job: tuple | None = (model, settings)  # sent with the first task
 
     def plan(self, layers: range) -> tuple[list, list]:
-        """The layer works of ``layers`` and the worker's warnings as (message, category)
+        """The layer features of ``layers`` and the worker's warnings as (message, category)
         pairs, for the caller to issue; the worker's exception re-raised."""
         try:
             if self.job is not None:
@@ -108,7 +108,7 @@ class Shared:
     Each worker has a feeder thread that takes the lowest untaken task as soon as its
     worker is free, while fewer than ``ahead`` tasks are taken beyond the one this process
     needs next (that bounds the answers held in memory). ``result(j, here)`` gives task
-    j's layer works: this process plans tasks itself with ``here`` whenever the one it
+    j's layer features: this process plans tasks itself with ``here`` whenever the one it
     needs is still with a worker and one is left to take, so no core waits. A task's
     exception is raised, and a worker's warnings are issued, by ``result`` for that task,
     in the caller's thread, as planning in this process would.
@@ -152,7 +152,7 @@ class Shared:
                 return
 
     def result(self, j: int, here: Callable[[range], list]) -> list:
-        """Task j's layer works (see the class doc); ``here(layers)`` plans in this process."""
+        """Task j's layer features (see the class doc); ``here(layers)`` plans in this process."""
         with self.cond:
             self.wanted = j
             self.cond.notify_all()
@@ -194,19 +194,21 @@ class Shared:
 
 
 def _answer(job: dict, layers: range) -> tuple:
-    """("ok", layer works, warnings) or ("error", exception, warnings) for one task.
+    """("ok", layer features, warnings) or ("error", exception, warnings) for one task.
 
-    ``job`` holds the model and settings; its slicer is made by the first task.
+    ``job`` holds the model and settings; this process's Job (its Slicer) is started by
+    the first task.
     """
-    from lipro_fff.planner import layer_works
-    from lipro_fff.technology import _slicer
+    from lipro_fff.planner import layer_features
+    from lipro_fff.technology import FFFTechnology
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
-            if "slicer" not in job:
-                job["slicer"] = _slicer(job["model"], job["settings"])
-            works = list(layer_works(job["slicer"], job["settings"], layers, process=False))
+            if "job" not in job:
+                job["job"] = FFFTechnology().start(job["model"], job["settings"])
+            slicer = job["job"].slicer
+            works = list(layer_features(slicer, job["settings"], layers, process=False))
             result: tuple = ("ok", works)
         except Exception as exc:  # sent to the parent, which raises it
             try:

@@ -5,7 +5,7 @@ The hooks import their modules lazily, so ``lipro plugins`` stays fast.
 
 from __future__ import annotations
 
-from lipro_core import hookimpl
+from lipro_core.plugin import hookimpl
 
 
 def _is_sim(target: str) -> bool:
@@ -14,14 +14,14 @@ def _is_sim(target: str) -> bool:
 
 @hookimpl
 def lipro_technologies():
-    from lipro_sim.deposition import SimTechnology
+    from lipro_sim.technology import SimTechnology
 
     return [SimTechnology()]
 
 
 @hookimpl
 def lipro_sinks():
-    from lipro_sim.deposition import ReportSink
+    from lipro_sim.report import ReportSink
 
     return [ReportSink]
 

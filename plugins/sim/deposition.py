@@ -24,43 +24,22 @@ passes of one path (strokes split at turns sharper than ``SPLIT_ANGLE``), count 
 
 from __future__ import annotations
 
-import json
 import math
-from collections.abc import Iterator, Sequence
-from dataclasses import dataclass, replace
+from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from lipro_core.errors import LiproError
-from lipro_core.settings import Schema, Setting, Settings
-from lipro_core.technology import Sink, Technology
-from lipro_core.toolpath import LayerPlan, Path
+from lipro_core.toolpath import Path
 
 if TYPE_CHECKING:
-    from lipro_core.model import Model
     from lipro_core.section import Section
-    from lipro_core.slicing import Slicer
 
 #: A path is split into passes (strokes) at vertices turning more than this (degrees).
 SPLIT_ANGLE = 30.0
 #: Segments per quarter circle of a band's rounded ends (error r·(1 - cos(π/16)) ≈ 0.02 r).
 QUAD_SEGS = 8
-
-SIM_SETTINGS = Schema(
-    [
-        Setting(
-            "raster",
-            "float",
-            0.025,
-            "mm",
-            "pixel size of the deposition check's raster",
-            minimum=0.01,
-            maximum=0.1,
-        ),
-    ]
-)
-
 
 # --------------------------------------------------------------------------- the grid
 
@@ -356,163 +335,3 @@ def bead_volume(paths: Sequence[Path]) -> float:
             w, h = p.width, p.height
             vol += ((w - h) * h + math.pi * h * h / 4.0) * p.length
     return vol
-
-
-# --------------------------------------------------------------------------- technology
-
-
-def slicer_for(model: Model, settings: Settings) -> Slicer:
-    """The core's Slicer at the settings' layer heights, for plans without ``info["section"]``."""
-    from lipro_core.slicing import Slicer
-
-    return Slicer(model, settings["layer_height"], settings.get("first_layer_height") or None)
-
-
-class SimTechnology(Technology):
-    """``sim``: plans with the FFF technology, then checks each layer's deposit on a raster."""
-
-    name = "sim"
-    description = (
-        "deposition check of the FFF tool paths (coverage, overlap, outside) -> report.json"
-    )
-    outputs = frozenset({"paths", "deposition"})
-    default_suffix = ".json"
-    port_sink = None
-    default_profile = "generic-marlin"
-
-    @staticmethod
-    def fff() -> Technology:
-        from lipro_core.plugins import technology
-
-        return technology("fff")
-
-    @property
-    def settings(self) -> Schema:  # type: ignore[override]
-        return self.fff().settings + SIM_SETTINGS
-
-    def build_volume(self, settings: Settings) -> np.ndarray:
-        return self.fff().build_volume(settings)
-
-    def layer_count(self, model: Model, settings: Settings) -> int:
-        return self.fff().layer_count(model, settings)
-
-    def plan(
-        self, model: Model, settings: Settings, layers: range | None = None
-    ) -> Iterator[LayerPlan]:
-        """The FFF LayerPlans, each with ``info["deposition"]`` holding its metrics and
-        ``info["section"]`` the Section checked (the FFF plan's own when it carries one)."""
-        slicer = None
-        for plan in self.fff().plan(model, settings, layers):
-            section = plan.info.get("section")
-            if section is None:
-                slicer = slicer or slicer_for(model, settings)
-                section = slicer.section(plan.index)
-            deposition = self.check(plan, section, settings)
-            yield replace(plan, info={**plan.info, "section": section, "deposition": deposition})
-
-    def check(self, plan: LayerPlan, section: Section, settings: Settings) -> dict:
-        """One layer's report entry: metrics, travel, time and filament."""
-        metrics = deposition_metrics(section, plan.paths, settings["raster"])
-        extruded, travel = path_lengths(plan.paths)
-        volume = plan.material if plan.material > 0 else bead_volume(plan.paths)
-        d = float(settings.get("filament_diameter", 1.75))
-        return {
-            "index": plan.index,
-            "z": round(plan.z, 6),
-            **metrics,
-            "extruded_mm": extruded,
-            "travel_mm": travel,
-            "time_s": plan.time,
-            "material_mm3": volume,
-            "filament_mm": volume / (math.pi * d * d / 4.0),
-        }
-
-
-# --------------------------------------------------------------------------- report sink
-
-
-def summarise(layers: Sequence[dict]) -> dict:
-    """Totals over the layers: area-weighted fractions, summed lengths, times and volumes."""
-
-    def total(key: str) -> float:
-        return float(sum(entry[key] for entry in layers))
-
-    section, deposit = total("section_mm2"), total("deposit_mm2")
-    covered = section - total("uncovered_mm2")
-    band, twice = total("band_mm2"), total("overlap_mm2")
-    outside = sum(e["outside"] * e["deposit_mm2"] for e in layers)
-    worst = min(layers, key=lambda e: e["coverage"], default=None)
-    return {
-        "layers_checked": len(layers),
-        "coverage": covered / section if section else 1.0,
-        "overlap": twice / band if band else 0.0,
-        "outside": outside / deposit if deposit else 0.0,
-        "worst_coverage": worst["coverage"] if worst else 1.0,
-        "worst_layer": worst["index"] if worst else None,
-        "travel_mm": total("travel_mm"),
-        "time_s": total("time_s"),
-        "filament_mm": total("filament_mm"),
-        "material_mm3": total("material_mm3"),
-    }
-
-
-#: Layers listed in the terminal's table, the lowest coverage first.
-WORST_SHOWN = 5
-
-
-def summary_table(summary: dict, layers: Sequence[dict], worst: int = WORST_SHOWN) -> str:
-    """The check's short table for the terminal: the totals, then the ``worst`` layers of
-    lowest coverage (layer, z, coverage, overlap, outside), one row each."""
-    rows = [("all", "", summary["coverage"], summary["overlap"], summary["outside"])]
-    ranked = sorted(layers, key=lambda e: (e["coverage"], e["index"]))[:worst]
-    rows += [
-        (str(e["index"]), f"{e['z']:.2f}", e["coverage"], e["overlap"], e["outside"])
-        for e in ranked
-    ]
-    head = ("layer", "z mm", "coverage", "overlap", "outside")
-    cells = [head] + [(a, b, *(f"{v:.4f}" for v in nums)) for a, b, *nums in rows]
-    widths = [max(len(r[i]) for r in cells) for i in range(len(head))]
-    lines = ["  ".join(c.rjust(w) for c, w in zip(r, widths, strict=True)) for r in cells]
-    if len(layers) > 1:
-        lines.insert(2, f"worst {len(ranked)} of {len(layers)} layers by coverage:")
-    return "\n" + "\n".join("  " + line for line in lines)
-
-
-class ReportSink(Sink):
-    """``report``: collects each layer's deposition metrics and writes them as JSON."""
-
-    name = "report"
-    description = "deposition report (coverage, overlap, outside per layer) as JSON"
-    suffixes = (".json",)
-    needs = frozenset({"deposition"})
-
-    def open(self, prologue: list[str]) -> None:
-        self.layers: list[dict] = []
-
-    def write(self, layer: LayerPlan) -> None:
-        entry = layer.info.get("deposition")
-        if entry is None:
-            raise LiproError(
-                f"the report sink needs the sim technology's layers (layer {layer.index} has no "
-                "deposition metrics); run with --tech sim"
-            )
-        self.layers.append(entry)
-
-    def close(self, epilogue: list[str]) -> dict:
-        summary = summarise(self.layers)
-        report = {
-            **summary,
-            "raster_mm": self.settings.get("raster"),
-            "layers": self.layers,
-        }
-        with open(self.target, "w", encoding="utf-8") as f:
-            json.dump(report, f, indent=1)
-            f.write("\n")
-        # the runner prints a str value after its key: the table goes under "deposition:"
-        return {
-            "travel_mm": round(summary["travel_mm"], 1),
-            "deposition": summary_table(summary, self.layers),
-        }
-
-    def abort(self, reason: str) -> None:
-        self.layers = []

@@ -27,8 +27,9 @@ from operator import xor
 from typing import Any
 from urllib.parse import parse_qsl, urlsplit
 
-from lipro_core.errors import SettingsError
+from lipro_core.plugin import SettingsError
 from lipro_core.printer.gcode import GcodeError, parse
+from lipro_core.settings import parse_bool
 
 Spec = int | tuple[int, ...]
 
@@ -83,7 +84,7 @@ class Faults:
                 if isinstance(default, str):
                     values[name] = text
                 elif isinstance(default, bool):
-                    values[name] = text.lower() in ("1", "true", "yes", "on")
+                    values[name] = parse_bool(text)
                 elif isinstance(default, float):
                     values[name] = float(text)
                 elif name in _SPEC_FIELDS and "," in text:

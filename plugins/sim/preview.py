@@ -17,8 +17,7 @@ import numpy as np
 if TYPE_CHECKING:
     from PIL import Image as PILImage
 
-    from lipro_core.section import Section
-    from lipro_core.toolpath import Path
+    from lipro_core.plugin import Path, Section
 
 BACKGROUND = (255, 255, 255)
 INK = (30, 30, 30)

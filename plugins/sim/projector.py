@@ -16,7 +16,8 @@ from urllib.parse import parse_qsl, urlsplit
 
 import numpy as np
 
-from lipro_core.errors import MachineError, SettingsError
+from lipro_core.plugin import MachineError, SettingsError
+from lipro_core.settings import parse_bool
 
 _last: list[VirtualProjector] = []
 
@@ -31,9 +32,12 @@ def realtime_option(target: str) -> bool:
     query = urlsplit(target).query if "?" in target else ""
     for key, text in parse_qsl(query, keep_blank_values=True):
         if key == "realtime":
-            if text.lower() not in ("0", "1", "true", "false", "yes", "no", "on", "off"):
-                raise SettingsError(f"port {target!r}: realtime={text!r}; use realtime=1 or 0")
-            return text.lower() in ("1", "true", "yes", "on")
+            try:
+                return parse_bool(text)
+            except ValueError:
+                raise SettingsError(
+                    f"port {target!r}: realtime={text!r}; use realtime=1 or 0"
+                ) from None
     return False
 
 

@@ -15,15 +15,12 @@ from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 from lipro_core.display import init_video, shows_nothing
-from lipro_core.errors import LiproError, SettingsError
+from lipro_core.plugin import LiproError, SettingsError
 
 if TYPE_CHECKING:
     from PIL import Image as PILImage
 
-    from lipro_core.section import Section
-    from lipro_core.settings import Settings
-    from lipro_core.technology import Technology
-    from lipro_core.toolpath import LayerPlan
+    from lipro_core.plugin import Job, LayerPlan, Section
 
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")  # no banner when pygame is imported
 
@@ -34,17 +31,15 @@ CACHE = 32
 class LayerSource:
     """One model's layers for one technology, planned one at a time and cached."""
 
-    def __init__(
-        self, technology: Technology, settings: Settings, model: Any, count: int, name: str = ""
-    ):
-        self.technology = technology
-        self.settings = settings
-        self.model = model
-        self.count = count
+    def __init__(self, job: Job, name: str = ""):
+        self.job = job
+        self.technology = job.technology
+        self.settings = job.settings
+        self.model = job.model
+        self.count = job.layer_count
         self.name = name
         self._plans: OrderedDict[int, LayerPlan] = OrderedDict()
-        self._slicer = None
-        bounds = getattr(model, "bounds", None)
+        bounds = getattr(job.model, "bounds", None)
         self.bounds = None
         if bounds is not None:
             (x0, y0), (x1, y1) = bounds[0][:2], bounds[1][:2]
@@ -64,9 +59,8 @@ class LayerSource:
 
         from lipro_core import runner
 
-        work = runner.setup(model_path, tech, params, profile, overrides)
         return cls(
-            work.technology, work.settings, work.model, work.layer_count, Path(model_path).name
+            runner.setup(model_path, tech, params, profile, overrides).job, Path(model_path).name
         )
 
     def check_index(self, k: int) -> int:
@@ -79,9 +73,9 @@ class LayerSource:
     def layer_at(self, z: float) -> int:
         """The layer whose slab [bottom, top] holds height ``z``; outside the layers
         (below 0 or above the last layer's top) is a SettingsError naming the z range."""
-        first = float(self.settings.get("first_layer_height") or self.settings["layer_height"])
-        step = float(self.settings["layer_height"])
-        top = first + (self.count - 1) * step
+        layers = self.job.layers
+        first, step = layers.first_layer_height, layers.layer_height
+        top = layers.top(self.count - 1)
         if not -1e-9 <= z <= top + 1e-9:
             raise SettingsError(
                 f"--z {z:g}: the model's {self.count} layers span z = 0 to {top:g} mm"
@@ -93,7 +87,7 @@ class LayerSource:
         if k in self._plans:
             self._plans.move_to_end(k)
             return self._plans[k]
-        plans = self.technology.plan(self.model, self.settings, range(k, k + 1))
+        plans = self.job.plan(range(k, k + 1))
         try:
             layer = next(iter(plans))
         finally:
@@ -104,15 +98,12 @@ class LayerSource:
         return layer
 
     def section(self, k: int) -> Section | None:
-        """The layer's Section: the one the plan carries (``info["section"]``), else sliced."""
+        """The layer's Section: the one the plan carries (``info["section"]``), else the
+        Job's Slicer's."""
         found = self.plan(k).info.get("section")
         if found is not None:
             return found
-        if self._slicer is None:
-            from lipro_sim.deposition import slicer_for
-
-            self._slicer = slicer_for(self.model, self.settings)
-        return self._slicer.section(k)
+        return self.job.slicer.section(k)
 
     def picture(self, k: int, size: int = 800) -> PILImage.Image:
         """The preview of layer ``k``: the bitmap for DLP, the deposition map for sim,

@@ -5,7 +5,7 @@ paths) and the sink ``outline`` that writes them to a text file. LIPRO finds
 this module through the ``lipro`` entry point in pyproject.toml.
 """
 
-from lipro_core import hookimpl
+from lipro_core.plugin import hookimpl
 
 
 @hookimpl

@@ -6,11 +6,17 @@ from collections.abc import Iterator
 
 import numpy as np
 
-from lipro_core import plugins
-from lipro_core.settings import Schema, Setting, Settings
-from lipro_core.slicing import Slicer
-from lipro_core.technology import Sink, Technology
-from lipro_core.toolpath import LayerPlan, Path
+from lipro_core.plugin import (
+    Job,
+    LayerPlan,
+    Path,
+    Setting,
+    Settings,
+    Sink,
+    Technology,
+    machine_schema,
+    process_section,
+)
 
 
 class OutlineTechnology(Technology):
@@ -18,15 +24,16 @@ class OutlineTechnology(Technology):
 
     name = "hello"
     description = "each layer's outline (contours and holes) as text; the plugin-guide example"
-    settings = Schema(
+    # the core's machine settings (layer heights, max_height, the guard's limits...), with
+    # this technology's own defaults where they differ, then its own settings
+    settings = machine_schema(
         [
-            Setting("layer_height", "float", 0.5, "mm", "layer thickness", 0.01, 10.0),
             Setting(
                 "bed_size", "list", [200.0, 200.0], "mm", "width and depth of the bed", 1, 2000
             ),
-            Setting("max_height", "float", 200.0, "mm", "tallest part the machine makes", 1, 2000),
             Setting("decimals", "int", 3, "", "digits after the point in the text", 0, 6),
-        ]
+        ],
+        tuning={"layer_height": {"default": 0.5}, "max_height": {"maximum": 2000.0}},
     )
     outputs = frozenset({"paths"})
     default_suffix = ".txt"
@@ -37,13 +44,10 @@ class OutlineTechnology(Technology):
         width, depth = settings.bed_size[:2]
         return np.array([[0.0, 0.0, 0.0], [width, depth, settings.max_height]])
 
-    def layer_count(self, model, settings: Settings) -> int:
-        return len(Slicer(model, settings.layer_height))
-
-    def plan(self, model, settings: Settings, layers: range | None = None) -> Iterator[LayerPlan]:
-        slicer = Slicer(model, settings.layer_height)
+    def plan(self, job: Job, layers: range | None = None) -> Iterator[LayerPlan]:
+        slicer = job.slicer  # the job's one Slicer, at the settings' layer heights
         for k in range(len(slicer)) if layers is None else layers:
-            section = plugins.process_section(slicer.section(k), self, settings)
+            section = process_section(slicer.section(k), self, job.settings)
             paths = []
             for ex in section.expolygons:
                 paths.append(Path("external_perimeter", ex.contour, closed=True))
