@@ -104,7 +104,7 @@ def test_every_line_passes_the_guard():
 def test_bad_placeholder_in_start_gcode_is_one_clear_error():
     s = settings(start_gcode="G1 Z{lift_hieght}")
     with pytest.raises(SettingsError, match="start_gcode.*lift_hieght"):
-        DlpTechnology().prologue(None, s)
+        DlpTechnology().start(None, s).prologue()
 
 
 class _Blank:

@@ -9,8 +9,9 @@ from lipro_fff import flow
 from lipro_fff.clip import to_region
 from lipro_fff.gcode import Head
 from lipro_fff.perimeters import shells
-from lipro_fff.planner import layer_paths, plan_layer
+from lipro_fff.planner import features, layer_plan
 from meshes import box
+from planning import layer_paths
 
 from lipro_core import plugins, profiles
 from lipro_core.model import Component, Model
@@ -42,7 +43,8 @@ def test_square_has_no_gaps_and_costs_no_gap_booleans():
 def test_wall_of_1_2_mm_gets_one_loop_and_a_centre_line():
     s = settings()
     region = to_region([wall(1.2)])
-    plan = plan_layer(3, 0.8, H, region, [region] * 6, [region] * 4, s, Head(), VOLUME)
+    work = features(region, [region] * 6, [region] * 4, 3, H, s)
+    plan = layer_plan(work, 3, 0.8, H, s, Head(), VOLUME)
     paths = extrusions(plan.paths)
     assert [p.kind for p in paths] == ["external_perimeter", "gap_fill"]
     loop, gap = paths

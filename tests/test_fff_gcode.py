@@ -126,11 +126,9 @@ def test_trapezoid_time():
     assert t == pytest.approx(2 * math.sqrt(1000) / 1000)
 
 
-def test_too_thick_layers_are_refused(fff):
-    s = profiles.resolve(fff, overrides=["layer_height=0.5"])
-    model = Model((Component(box(100, 100, 0, 110, 110, 2)),))
-    with pytest.raises(SettingsError, match="layer_height"):
-        next(iter(fff.start(model, s).plan()))
+def test_too_thick_layers_are_refused_when_the_settings_resolve(fff):
+    with pytest.raises(SettingsError, match="'layer_height': 0.5 mm must be smaller than the line"):
+        profiles.resolve(fff, overrides=["layer_height=0.5"])
 
 
 def test_impeller_gcode_stays_inside_the_build_volume(fff):

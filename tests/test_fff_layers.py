@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 import shapely
 from lipro_fff.clip import area, intersect_all, to_region
-from lipro_fff.planner import layer_paths
 from lipro_fff.settings import check
 from lipro_fff.skins import Window
 from meshes import box
+from planning import layer_paths
 
 from lipro_core import plugins, profiles
 from lipro_core.errors import SettingsError
@@ -143,11 +143,10 @@ def test_islands_are_visited_nearest_neighbour_from_the_previous_end(settings):
 
 
 @pytest.mark.parametrize("bed", ["bed_size=100", "bed_size=100,100,100"])
-def test_build_volume_refuses_a_bed_size_that_is_not_two_numbers(bed):
+def test_a_bed_size_that_is_not_two_numbers_is_refused_when_resolved(bed):
     fff = plugins.technology("fff")
-    s = profiles.resolve(fff, overrides=[bed])
     with pytest.raises(SettingsError, match=r"'bed_size': \[100\.0.*\] must be two numbers"):
-        fff.build_volume(s)
+        profiles.resolve(fff, overrides=[bed])
 
 
 def test_external_perimeter_and_infill_speeds_apply_above_layer_0(settings):

@@ -5,8 +5,8 @@ import pytest
 from lipro_fff import flow
 from lipro_fff.clip import area, to_region
 from lipro_fff.infill import region_lines, zoned
+from lipro_fff.planner import fill_zones
 from lipro_fff.settings import line_width
-from lipro_fff.technology import ZonedSlicer
 from meshes import box
 
 from lipro_core import plugins, profiles, runner
@@ -71,14 +71,16 @@ def test_zone_infill_uses_the_zone_density_and_angle(settings):
 def test_zones_are_each_components_own_cut(settings):
     left = Component(box(100, 100, 0, 120, 120, 10), 1, {"infill_density": 0})
     right = Component(box(120, 100, 0, 140, 120, 5), 1, {"infill_density": 100})
-    zs = ZonedSlicer(Slicer(Model((left, right)), 0.2, 0.2), Model((left, right)), 0.0125)
-    assert len(zs) == 50 and zs.top(3) == pytest.approx(0.8)
-    low = zs.zones(10)
+    slicer = Slicer(Model((left, right)), 0.2, 0.2)
+    assert len(slicer) == 50 and slicer.top(3) == pytest.approx(0.8)
+    low = fill_zones(slicer, 10, 0.0125)
     assert [(round(area(r), 6), own) for r, own in low] == [
         (400.0, {"infill_density": 0}),
         (400.0, {"infill_density": 100}),
     ]
-    assert [own for _, own in zs.zones(40)] == [{"infill_density": 0}]  # above the right box
+    assert [z.component for z in slicer.zones(10)] == [0, 1]
+    assert [own for _, own in fill_zones(slicer, 40, 0.0125)] == [{"infill_density": 0}]
+    assert Slicer(Model((Component(left.mesh),)), 0.2).zones(10) == []  # no settings: no zone
 
 
 def infill_e_by_side(plan, inner, x_split):

@@ -5,8 +5,8 @@ import pytest
 import shapely
 from lipro_fff import flow
 from lipro_fff.clip import to_region
-from lipro_fff.planner import layer_paths
 from meshes import box
+from planning import layer_paths
 
 from lipro_core import plugins, profiles
 from lipro_core.errors import MachineError
@@ -51,8 +51,8 @@ def test_a_skirt_that_leaves_the_bed_is_refused_before_anything_is_sent(fff):
     model = Model((Component(box(50, 50, 0, 70, 70, 1)),))  # 20 mm wide, centred on 120 mm
     # the outer bead edge: 50 - (50 + 0.45) = -0.45 mm
     with pytest.raises(MachineError, match=r"reach x -0\.5\.\.120\.5 mm.*outside the 120 x 120"):
-        fff.start(model, s).prologue()
-    fff.start(model, s.replace(skirt_distance=49.5)).prologue()  # 50 - 49.95 > 0: fits
+        fff.start(model, s).check()
+    fff.start(model, s.replace(skirt_distance=49.5)).check()  # 50 - 49.95 > 0: fits
 
 
 def test_the_deposition_check_leaves_the_skirt_out(fff):

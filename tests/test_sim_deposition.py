@@ -7,19 +7,19 @@ import math
 
 import numpy as np
 import pytest
-from lipro_sim import deposition as dep
 from lipro_sim.deposition import (
-    SIM_SETTINGS,
     Grid,
-    ReportSink,
-    SimTechnology,
     band_width,
     deposit_counts,
     deposition_metrics,
     section_mask,
     strokes,
 )
+from lipro_sim.report import ReportSink, summary_table
+from lipro_sim.technology import SIM_SETTINGS, SimTechnology
 
+from lipro_core.errors import LiproError
+from lipro_core.job import Job
 from lipro_core.section import ExPolygon, Section
 from lipro_core.settings import Schema, Setting
 from lipro_core.technology import Technology
@@ -265,7 +265,7 @@ def test_the_terminal_table_lists_totals_and_the_worst_layers():
 
     layers = [entry(0, 0.999), entry(1, 0.9), entry(2, 0.95, 0.0125, 0.5), entry(3, 1.0)]
     totals = {"coverage": 0.96225, "overlap": 0.003, "outside": 0.125}
-    assert dep.summary_table(totals, layers, worst=2) == "\n".join(
+    assert summary_table(totals, layers, worst=2) == "\n".join(
         [
             "",
             "  layer  z mm  coverage  overlap  outside",
@@ -280,7 +280,7 @@ def test_the_terminal_table_lists_totals_and_the_worst_layers():
     from lipro_core.cli import print_summary
 
     out = io.StringIO()
-    print_summary({"deposition": dep.summary_table(totals, layers[:1])}, out)
+    print_summary({"deposition": summary_table(totals, layers[:1])}, out)
     assert out.getvalue().splitlines()[1:] == [
         "  layer  z mm  coverage  overlap  outside",
         "    all          0.9623   0.0030   0.1250",
@@ -291,7 +291,7 @@ def test_the_terminal_table_lists_totals_and_the_worst_layers():
 def test_report_sink_refuses_layers_without_metrics(sim, tmp_path):
     sink = ReportSink(str(tmp_path / "r.json"), sim, SIM_SETTINGS.resolve(), None)
     sink.open([])
-    with pytest.raises(dep.LiproError, match="--tech sim"):
+    with pytest.raises(LiproError, match="--tech sim"):
         sink.write(LayerPlan(3, 0.6, 0.2))
 
 
@@ -329,19 +329,19 @@ def test_plan_uses_the_sections_the_fff_plans_carry(monkeypatch):
                 yielded.append(p)
                 yield p
 
-    def no_slicing(model, settings):
-        raise AssertionError("sliced again although the plan carries its Section")
+    class NoSlicing:
+        def section(self, k):
+            raise AssertionError("sliced again although the plan carries its Section")
 
     monkeypatch.setattr(SimTechnology, "fff", staticmethod(lambda: Spy()))
-    monkeypatch.setattr(dep, "slicer_for", no_slicing)
     sim = SimTechnology()
-    plans = list(sim.start(None, sim.settings.resolve()).plan())
+    plans = list(Job(sim, None, sim.settings.resolve(), slicer=NoSlicing()).plan())
     assert len(plans) == len(yielded) == 2
     assert all(a.info["section"] is b.info["section"] for a, b in zip(plans, yielded, strict=True))
     assert plans[0].info["deposition"]["section_mm2"] == pytest.approx(400.0)
 
 
-def test_plan_slices_once_when_the_fff_plans_carry_no_section(monkeypatch):
+def test_plan_uses_the_jobs_slicer_when_the_fff_plans_carry_no_section(monkeypatch):
     class Bare(FakeFFF):
         def plan(self, job, layers=None):
             for p in super().plan(job, layers):
@@ -349,9 +349,8 @@ def test_plan_slices_once_when_the_fff_plans_carry_no_section(monkeypatch):
 
     made = []
     monkeypatch.setattr(SimTechnology, "fff", staticmethod(lambda: Bare()))
-    monkeypatch.setattr(dep, "slicer_for", lambda model, settings: _Slicer(made))
     sim = SimTechnology()
-    plans = list(sim.start(None, sim.settings.resolve()).plan())
+    plans = list(Job(sim, None, sim.settings.resolve(), slicer=_Slicer(made)).plan())
     (slicer,) = made
     assert slicer.asked == [0, 1]
     assert all(p.info["section"].area == pytest.approx(400.0) for p in plans)

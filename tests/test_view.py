@@ -17,6 +17,7 @@ from test_sim_deposition import FakeFFF, section, solid_square_paths, square
 
 from lipro_core.display import ALLOW_ENV
 from lipro_core.errors import LiproError, SettingsError
+from lipro_core.job import Job
 from lipro_core.section import ExPolygon
 from lipro_core.settings import Schema, Setting
 from lipro_core.technology import Technology
@@ -43,6 +44,9 @@ class CountingFFF(FakeFFF):
     def __init__(self):
         self.planned = []
 
+    def layer_count(self, job):
+        return COUNT
+
     def plan(self, job, layers=None):
         for k in layers:
             self.planned.append(k)
@@ -58,6 +62,9 @@ class FakeDLP(Technology):
         [Setting("layer_height", "float", 0.05, "mm"), Setting("pixel_size", "float", 0.05, "mm")]
     )
 
+    def layer_count(self, job):
+        return 4
+
     def plan(self, job, layers=None):
         for k in layers:
             img = np.zeros((60, 80), np.uint8)
@@ -68,7 +75,12 @@ class FakeDLP(Technology):
 @pytest.fixture
 def source():
     tech = CountingFFF()
-    return LayerSource(tech, tech.settings.resolve(), None, COUNT, "cube.stl")
+    return LayerSource(Job(tech, None, tech.settings.resolve(), slicer=NoSlicing()), "cube.stl")
+
+
+class NoSlicing:
+    def section(self, k):
+        raise AssertionError("sliced again although the plan carries its Section")
 
 
 def post_keys(*keys):
@@ -138,7 +150,7 @@ def test_z_outside_the_layers_is_one_clear_error(source, z):
 
 def test_dlp_layers_show_their_bitmap():
     tech = FakeDLP()
-    src = LayerSource(tech, tech.settings.resolve(), None, 4, "part.p3d")
+    src = LayerSource(Job(tech, None, tech.settings.resolve()), "part.p3d")
     img = src.picture(2, 400)
     from lipro_sim.preview import MARGIN
 
@@ -279,15 +291,11 @@ def test_lipro_view_with_no_display_exits_at_once_with_one_line(no_display_env):
     assert line.endswith("use --png FILE or --sheet FILE to write pictures instead")
 
 
-def test_the_section_comes_from_the_plan_without_slicing(source, monkeypatch):
-    def no_slicing(model, settings):
-        raise AssertionError("sliced again although the plan carries its Section")
-
-    monkeypatch.setattr("lipro_sim.deposition.slicer_for", no_slicing)
+def test_the_section_comes_from_the_plan_without_slicing(source):
     assert source.section(3) is source.plan(3).info["section"]
 
 
-def test_a_plan_without_a_section_is_sliced_once_for_the_viewer(monkeypatch):
+def test_a_plan_without_a_section_comes_from_the_jobs_slicer():
     class Bare(CountingFFF):
         def plan(self, job, layers=None):
             for p in super().plan(job, layers):
@@ -300,13 +308,9 @@ def test_a_plan_without_a_section_is_sliced_once_for_the_viewer(monkeypatch):
             asked.append(k)
             return section(ExPolygon(square(0, 0, 10, 10)))
 
-    built = []
-    monkeypatch.setattr(
-        "lipro_sim.deposition.slicer_for", lambda model, settings: built.append(1) or Slicer()
-    )
     tech = Bare()
-    bare = LayerSource(tech, tech.settings.resolve(), None, COUNT, "cube.stl")
+    bare = LayerSource(Job(tech, None, tech.settings.resolve(), slicer=Slicer()), "cube.stl")
     assert bare.section(2).area == pytest.approx(100.0)
     assert bare.section(5).area == pytest.approx(100.0)
     bare.picture(5, 200)
-    assert (built, asked) == ([1], [2, 5, 5])  # one slicer, kept for the source's life
+    assert asked == [2, 5, 5]  # the Job's one Slicer, kept for the source's life
