@@ -157,6 +157,7 @@ def job_options(args: argparse.Namespace) -> dict[str, Any]:
 
 def cmd_run(args: argparse.Namespace) -> int:
     from lipro_core import runner
+    from lipro_core.progress import auto_progress
 
     quiet, verbose = getattr(args, "quiet", False), getattr(args, "verbose", False)
     summary = runner.run(
@@ -166,7 +167,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         port=args.port,
         output=args.output,
         layers=args.layers,
-        progress=runner.auto_progress(quiet, verbose),
+        progress=auto_progress(quiet, verbose),
         resume_from=args.resume_from,
     )
     if not quiet:

@@ -4,7 +4,8 @@ The paper's library: profiles (``polygon``, ``circle``, ``rectangle``, ``load``/
 solids (``sweep``, ``revolve``, ``transform``, ``Mesh``, ``load_stl``), cross-sections
 (``dissect``, ``modify``, ``xsect``, ``Section``, ``ExPolygon``), the operations of ``OL``
 (``UNION``, ``DIFFERENCE``, ``INTERSECTION``), ``param()`` for command-line parameters,
-the data model (``Model``, ``Component``), ``np`` and a few math names (pi, sqrt, sin,
+the data model (``Model``, ``Component``), ``ModelError`` (raise it for a clear
+one-line error), ``np`` and a few math names (pi, sqrt, sin,
 cos, ...). A script may also write ``LIPRO.sweep(...)``: ``LIPRO`` is this module.
 The list is documented in docs/p3d-geometry.md; a plugin's names are in
 ``lipro_core.plugin`` instead.
@@ -14,6 +15,7 @@ from math import acos, asin, atan, atan2, cos, degrees, hypot, pi, radians, sin,
 
 import numpy as np
 
+from lipro_core.errors import ModelError
 from lipro_core.geometry import (
     Load,
     Mesh,
@@ -39,6 +41,7 @@ from lipro_core.section import (
 )
 
 __all__ = [
+    "ModelError",
     "DIFFERENCE",
     "INTERSECTION",
     "UNION",

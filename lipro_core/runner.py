@@ -14,9 +14,7 @@ import contextlib
 import gc
 import logging
 import queue
-import sys
 import threading
-import time
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,6 +25,8 @@ import numpy as np
 from lipro_core import plugins, profiles
 from lipro_core.errors import Cancelled, LiproError, ModelError, SettingsError
 from lipro_core.job import Job
+from lipro_core.placement import place
+from lipro_core.progress import Progress
 from lipro_core.settings import Settings
 from lipro_core.technology import Sink, Technology, Totals
 from lipro_core.toolpath import LayerPlan
@@ -72,45 +72,6 @@ class Run(Setup):
     prologue: list[str] = field(default_factory=list)
     epilogue: list[str] = field(default_factory=list)
     machine: bool = False  # True when the sink drives a machine (--port)
-
-
-# -- placement ---------------------------------------------------------------
-
-
-def _size_text(v: Sequence[float]) -> str:
-    return " x ".join(f"{x:g}" for x in np.round(np.asarray(v, dtype=float), 3)) + " mm"
-
-
-def place(model: Any, volume: np.ndarray, center: bool = True) -> Any:
-    """The model moved so its lowest point is on z = 0 and, if ``center``, its XY
-    bounding box is centred in the build volume's; refused when it does not fit."""
-    if not getattr(model, "components", ()):
-        raise ModelError(f"{model.source or 'the model'}: the model has no components to make")
-    bounds = np.asarray(model.bounds, dtype=float)
-    vol = np.asarray(volume, dtype=float)
-    size, room = bounds[1] - bounds[0], vol[1] - vol[0]
-    if np.any(size > room + 1e-9):
-        raise ModelError(
-            f"{model.source or 'the part'}: the part is {_size_text(size)} but the build volume is "
-            f"{_size_text(room)}; scale the part down or choose a bigger printer profile"
-        )
-    shift = np.array([0.0, 0.0, -bounds[0, 2]])
-    if center:
-        shift[:2] = (vol[0, :2] + vol[1, :2]) / 2 - (bounds[0, :2] + bounds[1, :2]) / 2
-    placed = bounds + shift
-    lo, hi = placed[0] < vol[0] - 1e-9, placed[1] > vol[1] + 1e-9
-    if np.any(lo | hi):
-        axis = "xyz"[int(np.argmax(lo | hi))]
-        i = "xyz".index(axis)
-        raise ModelError(
-            f"{model.source or 'the part'}: the part spans {axis} "
-            f"{placed[0, i]:g}..{placed[1, i]:g} mm, outside the build volume's {axis} "
-            f"{vol[0, i]:g}..{vol[1, i]:g} mm"
-            + ("" if center else " (remove --set center=false to centre it)")
-        )
-    if not np.any(shift):
-        return model
-    return model.translated(*shift)
 
 
 # -- layer ranges ------------------------------------------------------------
@@ -275,67 +236,6 @@ def prepare(
         job.epilogue(),
         machine=port is not None,
     )
-
-
-# -- progress ----------------------------------------------------------------
-
-
-class Progress:
-    """Progress reporting; this base class is silent (not a terminal, or --quiet)."""
-
-    def start(self, run: Run) -> None:
-        self.total = len(run.layers)
-        self.t0 = time.monotonic()
-
-    def layer(self, done: int, index: int, ahead: int) -> None:
-        """``done`` layers of the job are finished, the last being ``index``."""
-
-    def finish(self) -> None:
-        pass
-
-    def _status(self, done: int, ahead: int) -> str:
-        elapsed = max(time.monotonic() - self.t0, 1e-9)
-        rate = done / elapsed
-        left = (self.total - done) / rate if rate > 0 else 0.0
-        m, s = divmod(int(left + 0.5), 60)
-        return (
-            f"layer {done} of {self.total}  {rate:.1f} layers/s  ETA {m}:{s:02d}"
-            f"  {ahead} planned ahead"
-        )
-
-
-class TerminalProgress(Progress):
-    """A single updating line on a terminal (at most ten updates a second)."""
-
-    def __init__(self, stream: Any = None):
-        self.stream = stream or sys.stderr
-        self._last = 0.0
-
-    def layer(self, done: int, index: int, ahead: int) -> None:
-        now = time.monotonic()
-        if now - self._last >= 0.1 or done == self.total:
-            self._last = now
-            self.stream.write("\r" + self._status(done, ahead) + "\033[K")
-            self.stream.flush()
-
-    def finish(self) -> None:
-        self.stream.write("\r\033[K")
-        self.stream.flush()
-
-
-class LogProgress(Progress):
-    """One log line per layer (--verbose when not on a terminal)."""
-
-    def layer(self, done: int, index: int, ahead: int) -> None:
-        log.info("layer %d done; %s", index, self._status(done, ahead))
-
-
-def auto_progress(quiet: bool = False, verbose: bool = False) -> Progress:
-    if quiet:
-        return Progress()
-    if sys.stderr.isatty():
-        return TerminalProgress()
-    return LogProgress() if verbose else Progress()
 
 
 # -- the pipeline ------------------------------------------------------------

@@ -172,7 +172,7 @@ def run_in_child(
     """
     ctx = mp.get_context(method or start_method())
     if ctx.get_start_method() == "forkserver":
-        ctx.set_forkserver_preload(["lipro_core.model"])  # children start with it imported
+        ctx.set_forkserver_preload(["lipro_core.script"])  # children start with it imported
     reader, writer = ctx.Pipe(duplex=False)
     proc = ctx.Process(target=_child_main, args=(writer, fn, args, memory_mb), name="lipro-p3d")
     proc.start()

@@ -14,6 +14,7 @@ from meshes import box, cylinder, ngon_area
 from lipro_core import sandbox
 from lipro_core.errors import ModelError, SettingsError
 from lipro_core.model import Component, Model, Param, ParamError, describe_params, load, param
+from lipro_core.runner import check_components
 from lipro_core.settings import Schema, Setting
 
 
@@ -90,20 +91,22 @@ def test_sl_gives_per_component_settings(tmp_path):
     )
     m = load(path)
     assert [c.settings for c in m.components] == [{}, {"infill_density": 80, "perimeters": 3}]
-    m.check_settings({"infill_density", "perimeters", "layer_height"})
+    known = Schema([Setting(k, "float", 1.0) for k in ("infill_density", "perimeters")])
+    check_components(m, known.resolve())
+    other = Schema([Setting(k, "float", 1.0) for k in ("infill_density", "perimeter_count")])
     with pytest.raises(SettingsError) as info:
-        m.check_settings({"infill_density", "perimeter_count"})
+        check_components(m, other.resolve())
     assert str(info.value) == (
-        f"{path}: component 1 has the unknown setting 'perimeters'; did you mean "
+        f"unknown setting 'perimeters' in component 1 of {path}; did you mean "
         f"'perimeter_count'? (see `lipro settings`)"
     )
 
 
-def test_check_settings_with_a_schema_also_checks_values():
+def test_component_settings_are_checked_against_the_schema_values_too():
     schema = Schema([Setting("infill_density", "float", 20.0, "%", minimum=0, maximum=100)])
     m = Model([Component(box(0, 0, 0, 1, 1, 1), 1, {"infill_density": 150})], source="a.p3d")
-    with pytest.raises(SettingsError, match=r"'infill_density' \(from a.p3d: component 0\): 150"):
-        m.check_settings(schema)
+    with pytest.raises(SettingsError, match=r"'infill_density' \(from component 0 of a.p3d\): 150"):
+        check_components(m, schema.resolve())
 
 
 def test_exit_ends_the_script_early_and_keeps_what_it_built(tmp_path):

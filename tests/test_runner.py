@@ -9,7 +9,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from lipro_core import plugins, runner
+from lipro_core import plugins, progress, runner
 from lipro_core.errors import Cancelled, LiproError, ModelError, SettingsError
 from lipro_core.hookspecs import hookimpl
 from lipro_core.model import Component, Model
@@ -360,7 +360,7 @@ def test_an_internal_error_in_a_technology_is_raised_unchanged(box):
 def test_progress_on_a_terminal_shows_layer_rate_eta_and_lookahead(box):
     out = SimpleNamespace(text="")
     stream = SimpleNamespace(write=lambda s: setattr(out, "text", out.text + s), flush=lambda: None)
-    runner.execute(_job(box, RecordingSink), runner.TerminalProgress(stream))
+    runner.execute(_job(box, RecordingSink), progress.TerminalProgress(stream))
     last = out.text.split("\r")[-2]
     assert last.startswith("layer 20 of 20  ") and "layers/s  ETA 0:00  0 planned ahead" in last
     assert out.text.endswith("\r\033[K")
@@ -383,8 +383,8 @@ def test_progress_is_quiet_unless_asked(monkeypatch):
     import sys
 
     monkeypatch.setattr(sys.stderr, "isatty", lambda: False, raising=False)
-    assert type(runner.auto_progress()) is runner.Progress
-    assert type(runner.auto_progress(verbose=True)) is runner.LogProgress
+    assert type(progress.auto_progress()) is progress.Progress
+    assert type(progress.auto_progress(verbose=True)) is progress.LogProgress
     monkeypatch.setattr(sys.stderr, "isatty", lambda: True, raising=False)
-    assert type(runner.auto_progress()) is runner.TerminalProgress
-    assert type(runner.auto_progress(quiet=True)) is runner.Progress
+    assert type(progress.auto_progress()) is progress.TerminalProgress
+    assert type(progress.auto_progress(quiet=True)) is progress.Progress

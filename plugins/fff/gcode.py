@@ -130,6 +130,60 @@ def extrusion_lines(xy: np.ndarray, e: np.ndarray) -> list[str]:
     return rows.tobytes().translate(None, b"\0").decode("ascii").split("\n")[:-1]
 
 
+@dataclass
+class _Joined:
+    """A layer's paths as one point array: a loop's first point repeated at its end."""
+
+    points: np.ndarray  # every path's points, in order
+    first: np.ndarray  # each path's first point in ``points``
+    counts: np.ndarray  # each path's points (a loop's closing point included)
+    attrs: np.ndarray  # per path: point count, closed, width, height, speed
+
+    @classmethod
+    def of(cls, paths: Sequence[Path]) -> _Joined:
+        attrs = np.array([(len(p.points), p.closed, p.width, p.height, p.speed) for p in paths])
+        sizes, closed = attrs[:, 0].astype(np.int64), attrs[:, 1].astype(bool)
+        counts = sizes + closed
+        first = np.cumsum(counts) - counts
+        raw = np.cumsum(sizes) - sizes  # each path's first point among the raw points
+        take = np.arange(counts.sum()) - np.repeat(first - raw, counts)
+        take[(first + sizes)[closed]] = raw[closed]
+        points = np.concatenate([p.points for p in paths])[take]
+        return cls(points, first, counts, attrs)
+
+    @property
+    def starts(self) -> np.ndarray:
+        return self.points[self.first]
+
+    @property
+    def ends(self) -> np.ndarray:
+        return self.points[self.first + self.counts - 1]
+
+
+def retracts(
+    travels: np.ndarray, length: np.ndarray, settings: Settings, part: shapely.Geometry | None
+) -> np.ndarray:
+    """Which travels retract: those longer than ``retract_before_travel``, the layer change
+    (the first), and short ones that leave ``part``; none when ``retract_length`` is 0."""
+    retract = length > settings["retract_before_travel"]
+    retract[0] = True  # the layer change
+    short = np.nonzero(~retract & (length > 1e-6))[0]
+    if part is not None and len(short):
+        shapely.prepare(part)  # one section, many travels to test against it
+        retract[short] = ~shapely.covers(part, shapely.linestrings(travels[short]))
+    return retract & (settings["retract_length"] > 0)
+
+
+def _layer_start(index: int, s: Settings) -> list[str]:
+    """The layer's first lines: its comment, the nozzle temperature after layer 0, the fan."""
+    lines = [f";LAYER:{index}"]
+    if index == 1 and s["nozzle_temperature"] != s["first_layer_nozzle_temperature"]:
+        lines.append(f"M104 S{number(float(s['nozzle_temperature']))}")
+    if index == s["fan_from_layer"] and s["fan_speed"] > 0:
+        lines.append(f"M106 S{fan_pwm(s)}")
+    return lines
+
+
 def write_layer(
     index: int,
     z: float,
@@ -146,54 +200,56 @@ def write_layer(
     ``head`` is updated to where the layer ends; ``part`` is prepared (``shapely.prepare``).
     """
     s = settings
-    fa = flow.filament_area(s["filament_diameter"])
-    rlen, hop = s["retract_length"], s["z_hop"]
-    f_travel, f_retract = _feed(s["travel_speed"]), _feed(s["retract_speed"])
-    accel = s["acceleration"]
-    lines = [f";LAYER:{index}"]
-    if index == 1 and s["nozzle_temperature"] != s["first_layer_nozzle_temperature"]:
-        lines.append(f"M104 S{number(float(s['nozzle_temperature']))}")
-    if index == s["fan_from_layer"] and s["fan_speed"] > 0:
-        lines.append(f"M106 S{fan_pwm(s)}")
-
+    lines = _layer_start(index, s)
     if not paths:
         return LayerMoves(lines, [], 0.0, 0.0)
-
-    # every path's points, a loop's first point repeated at its end
-    attrs = np.array([(len(p.points), p.closed, p.width, p.height, p.speed) for p in paths])
-    sizes, closed = attrs[:, 0].astype(np.int64), attrs[:, 1].astype(bool)
-    counts = sizes + closed
-    first = np.cumsum(counts) - counts
-    raw = np.cumsum(sizes) - sizes  # each path's first point among the raw points
-    take = np.arange(counts.sum()) - np.repeat(first - raw, counts)
-    take[(first + sizes)[closed]] = raw[closed]
-    allp = np.concatenate([p.points for p in paths])[take]
-    starts, ends = allp[first], allp[first + counts - 1]
-
+    joined = _Joined.of(paths)
+    starts, ends = joined.starts, joined.ends
     # travels: from the previous end to each path's start
     prev = np.vstack([[head.x if head.x is not None else 0.0, head.y or 0.0], ends[:-1]])
     travels = np.stack([prev, starts], axis=1)  # (n, 2, 2)
     tlen = np.linalg.norm(starts - prev, axis=1)
-    retract = tlen > s["retract_before_travel"]
-    retract[0] = True  # the layer change
-    short = np.nonzero(~retract & (tlen > 1e-6))[0]
-    if part is not None and len(short):
-        shapely.prepare(part)  # one section, many travels to test against it
-        retract[short] = ~shapely.covers(part, shapely.linestrings(travels[short]))
-    retract &= rlen > 0
-
+    retract = retracts(travels, tlen, s, part)
     # every extrusion of the layer at once: segment lengths, E, junction speeds
-    owner = np.repeat(np.arange(len(paths)), counts)[1:]  # path of each segment's end
-    vec = np.diff(allp, axis=0)
+    owner = np.repeat(np.arange(len(paths)), joined.counts)[1:]  # path of each segment's end
+    vec = np.diff(joined.points, axis=0)
     seg = np.hypot(vec[:, 0], vec[:, 1])
     real = np.ones(len(seg), bool)
-    real[first[1:] - 1] = False  # the jump from one path's end to the next path's start
+    real[joined.first[1:] - 1] = False  # the jump from one path's end to the next's start
+    attrs = joined.attrs
     per_mm = flow.e_per_mm(attrs[:, 2], attrs[:, 3], s["filament_diameter"])  # arrays work too
     speed = attrs[owner, 4]
     e = np.where(real, seg * per_mm[owner], 0.0)
     v_in, v_out = estimate.junction_speeds(vec, speed, real)
-    body = extrusion_lines(allp[1:], e)
-    feeds = np.rint(attrs[:, 4] * 60).astype(np.int64).tolist()  # as _feed rounds
+    seq = _moves(lines, paths, joined, travels, tlen, retract.tolist(), e, z, s, head)
+    head.x, head.y = float(ends[-1][0]), float(ends[-1][1])
+    moving = tlen[(tlen > 1e-6) | (np.arange(len(tlen)) == 0)]
+    time = sum(retract.tolist()) * 2 * s["retract_length"] / s["retract_speed"]
+    for part_time in _layer_time(moving, seg[real], speed[real], v_in[real], v_out[real], s):
+        time += part_time  # travels, then extrusions (the sum's order is the estimate's)
+    return LayerMoves(lines, seq, time, float(e.sum()) * flow.filament_area(s["filament_diameter"]))
+
+
+def _moves(
+    lines: list[str],
+    paths: Sequence[Path],
+    joined: _Joined,
+    travels: np.ndarray,
+    tlen: np.ndarray,
+    back_at: list[bool],
+    e: np.ndarray,
+    z: float,
+    s: Settings,
+    head: Head,
+) -> list[Path]:
+    """Append the layer's text to ``lines``: each travel (retract, lift, move, lower,
+    unretract), then its extrusion, with F only where the feed rate changes; return the
+    paths in the order made, travels included. ``head`` is where the layer starts."""
+    rlen, hop = s["retract_length"], s["z_hop"]
+    f_travel, f_retract = _feed(s["travel_speed"]), _feed(s["retract_speed"])
+    starts = joined.starts
+    body = extrusion_lines(joined.points[1:], e)
+    feeds = np.rint(joined.attrs[:, 4] * 60).astype(np.int64).tolist()  # as _feed rounds
     xys = (("G0 X%.3f Y%.3f\n" * len(starts)) % tuple(starts.ravel().tolist())).split("\n")[:-1]
     seq: list[Path] = []
     feed = 0
@@ -201,8 +257,9 @@ def write_layer(
     retract_line, unretract_line = f"G1 E{-rlen:.5f} F{f_retract}", f"G1 E{rlen:.5f} F{f_retract}"
     down = f"G0 Z{z:.3f}"
     lift, hopping = f"G0 Z{z + hop:.3f} F{f_travel}", hop > 0 and z + hop != z
-    moved, back_at = (tlen > 1e-6).tolist(), retract.tolist()
-    todo = zip(paths, xys, back_at, moved, first.tolist(), counts.tolist(), feeds, strict=True)
+    moved = (tlen > 1e-6).tolist()
+    first, counts = joined.first.tolist(), joined.counts.tolist()
+    todo = zip(paths, xys, back_at, moved, first, counts, feeds, strict=True)
     for k, (path, xy, back, move, a, count, f) in enumerate(todo):
         if back:
             lines.append(retract_line)
@@ -229,18 +286,25 @@ def write_layer(
             chunk[0] += f" F{f}"
             feed = f
         lines.extend(chunk)
-    time = sum(back_at) * 2 * rlen / s["retract_speed"]
-    head.x, head.y = float(ends[-1][0]), float(ends[-1][1])
-    # the travels (from rest to rest) and the extrusions, timed at once and summed apart
-    hops = tlen[(tlen > 1e-6) | (np.arange(len(tlen)) == 0)]
-    rest = np.zeros(len(hops))
+    return seq
+
+
+def _layer_time(
+    travels: np.ndarray,
+    segments: np.ndarray,
+    speed: np.ndarray,
+    v_in: np.ndarray,
+    v_out: np.ndarray,
+    s: Settings,
+) -> tuple[float, float]:
+    """Seconds of the layer's travels (from rest to rest) and of its extrusions (at their
+    junction speeds), timed at once with ``acceleration``."""
+    rest = np.zeros(len(travels))
     times = estimate.move_times(
-        np.concatenate([hops, seg[real]]),
-        np.concatenate([np.full(len(hops), v_travel), speed[real]]),
-        np.concatenate([rest, v_in[real]]),
-        np.concatenate([rest, v_out[real]]),
-        accel,
+        np.concatenate([travels, segments]),
+        np.concatenate([np.full(len(travels), s["travel_speed"]), speed]),
+        np.concatenate([rest, v_in]),
+        np.concatenate([rest, v_out]),
+        s["acceleration"],
     )
-    time += float(times[: len(hops)].sum())
-    time += float(times[len(hops) :].sum())
-    return LayerMoves(lines, seq, time, float(e.sum()) * fa)
+    return float(times[: len(travels)].sum()), float(times[len(travels) :].sum())
