@@ -30,16 +30,17 @@ def main() -> None:
         tech = BoxTechnology()
         settings = profiles.resolve(tech, None, ["layer_height=0.01"])
         model = runner.place(cube_model((10, 10, 100)), tech.build_volume(settings))
-        n = tech.start(model, settings).layer_count
+        job = tech.start(model, settings)
+        n = job.layer_count
 
         def plan_only():
-            for _ in tech.start(model, settings).plan():
+            for _ in job.plan():
                 pass
 
         def pipeline():
             RecordingSink.instances.clear()
             sink = RecordingSink("bench", tech, settings, model)
-            runner.execute(runner.Job(tech, settings, model, sink, range(n), n))
+            runner.execute(runner.Run(job, range(n), sink))
 
         t_plan, t_run = median_time(plan_only), median_time(pipeline)
     print(f"layers: {n}")

@@ -180,25 +180,25 @@ def stage_fff(spec: dict) -> dict:
     from lipro_core import runner
 
     t0 = time.perf_counter()
-    job = runner.prepare(spec["model"], "fff", spec.get("params"), FFF_PROFILE, FFF_SET,
+    run = runner.prepare(spec["model"], "fff", spec.get("params"), FFF_PROFILE, FFF_SET,
                          output=spec["output"])  # fmt: skip
     t1 = time.perf_counter()
     comp, printer = [], []
     first = None
-    job.sink.open(job.prologue)
-    it = iter(job.technology.start(job.model, job.settings).plan(job.layers))
+    run.sink.open(run.prologue)
+    it = iter(run.job.plan(run.layers))
     while True:
         a = time.perf_counter()
         plan = next(it, None)
         if plan is None:
             break
-        job.sink.write(plan)
+        run.sink.write(plan)
         b = time.perf_counter()
         if first is None:
             first = b - t1
         comp.append(b - a)
         printer.append(float(plan.time))
-    summary = job.sink.close(job.epilogue) or {}
+    summary = run.sink.close(run.epilogue) or {}
     t2 = time.perf_counter()
     worst = max(range(len(comp)), key=comp.__getitem__)
     ratios = [p / c for p, c in zip(printer, comp, strict=True) if c > 0]
