@@ -96,7 +96,8 @@ class Job:
         """
         schema = self.settings.schema
         new = schema.resolve(
-            ("the job", dict(self.settings)), ("the changes", dict(changes or {})),
+            ("the job", dict(self.settings)),
+            ("the changes", dict(changes or {})),
             overrides=overrides,
         )
         for key in (*FIXED, *self.technology.fixed_settings):

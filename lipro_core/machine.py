@@ -70,6 +70,11 @@ MACHINE = Schema(
 )
 
 
+def machine_setting(name: str, default: Any, minimum: Any, maximum: Any, help: str) -> Setting:  # noqa: A002
+    """The machine setting ``name`` with a technology's own default, range and help line."""
+    return MACHINE.tuned(name, default=default, minimum=minimum, maximum=maximum, help=help)
+
+
 def machine_schema(
     own: Iterable[Setting] = (),
     tuning: Mapping[str, Mapping[str, Any]] | None = None,
@@ -84,7 +89,7 @@ def machine_schema(
     return Schema([*fragment, *own], checks)
 
 
-def completed(schema: Schema) -> Schema:
+def with_machine_settings(schema: Schema) -> Schema:
     """``schema`` with every machine setting it lacks appended (at the core's defaults)."""
     missing = [s for name, s in MACHINE.items() if name not in schema]
     return schema + missing if missing else schema

@@ -15,7 +15,7 @@ from __future__ import annotations
 from lipro_core.errors import Cancelled, LiproError, MachineError, ModelError, SettingsError
 from lipro_core.hookspecs import hookimpl
 from lipro_core.job import Job
-from lipro_core.machine import MACHINE, machine_schema
+from lipro_core.machine import MACHINE, machine_schema, machine_setting, with_machine_settings
 from lipro_core.plugins import has_hook, process_section, technology
 from lipro_core.section import ExPolygon, Section
 from lipro_core.settings import Schema, Setting, Settings
@@ -48,7 +48,9 @@ __all__ = [
     "has_hook",
     "hookimpl",
     "machine_schema",
+    "machine_setting",
     "process_section",
     "render",
     "technology",
+    "with_machine_settings",
 ]

@@ -120,9 +120,9 @@ def bundled() -> list[Profile]:
 def schema_for(tech: Technology) -> Schema:
     """The technology's settings, any machine setting it lacks (``lipro_core.machine``),
     then the core's COMMON settings."""
-    from lipro_core.machine import completed
+    from lipro_core.machine import with_machine_settings
 
-    schema = completed(tech.settings)
+    schema = with_machine_settings(tech.settings)
     extra = [s for name, s in COMMON.items() if name not in schema]
     return schema + extra
 

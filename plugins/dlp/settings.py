@@ -2,26 +2,20 @@
 
 from __future__ import annotations
 
-from typing import Any
-
-from lipro_core.machine import completed
-from lipro_core.plugin import MACHINE, Schema, Setting
+from lipro_core.plugin import Schema, Setting, machine_setting, with_machine_settings
 
 _START = "G21\nG90\nG28 Z\nM400"
 _END = "G1 Z{max_height} F{lift_feed}\nM400\nM84"
 
 
-def _machine(name: str, default: Any, lo: Any, hi: Any, help_: str) -> Setting:
-    """A machine setting of the core (``lipro_core.machine``) with dlp's default and range."""
-    return MACHINE.tuned(name, default=default, minimum=lo, maximum=hi, help=help_)
-
-
-SCHEMA = completed(
+SCHEMA = with_machine_settings(
     Schema(
         [
             # Layers
-            _machine("layer_height", 0.05, 0.005, 0.5, "thickness of every layer after the first"),
-            _machine("first_layer_height", 0.05, 0.005, 0.5, "thickness of the first layer"),
+            machine_setting(
+                "layer_height", 0.05, 0.005, 0.5, "thickness of every layer after the first"
+            ),
+            machine_setting("first_layer_height", 0.05, 0.005, 0.5, "thickness of the first layer"),
             # Projector geometry
             Setting(
                 "resolution_x",
@@ -132,10 +126,12 @@ SCHEMA = completed(
                 0.0,
                 600.0,
             ),
-            _machine("max_height", 150.0, 1.0, 2000.0, "highest build-plate position"),
-            _machine("max_speed", 20.0, 0.01, 200.0, "fastest Z move the guard lets through"),
-            _machine("baudrate", 115200, 300, 4000000, "serial speed of the Z-stage board"),
-            _machine(
+            machine_setting("max_height", 150.0, 1.0, 2000.0, "highest build-plate position"),
+            machine_setting(
+                "max_speed", 20.0, 0.01, 200.0, "fastest Z move the guard lets through"
+            ),
+            machine_setting("baudrate", 115200, 300, 4000000, "serial speed of the Z-stage board"),
+            machine_setting(
                 "start_gcode",
                 _START,
                 None,
@@ -143,7 +139,7 @@ SCHEMA = completed(
                 "sent once before the first layer ({setting} "
                 "placeholders, plus {lift_feed} and {retract_feed} in mm/min)",
             ),
-            _machine(
+            machine_setting(
                 "end_gcode", _END, None, None, "sent once after the last layer (same placeholders)"
             ),
             # Display

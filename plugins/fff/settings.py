@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any
-
-from lipro_core.plugin import MACHINE, Schema, Setting, Settings, SettingsError
+from lipro_core.plugin import Schema, Setting, Settings, SettingsError, machine_setting
 
 DEFAULT_START_GCODE = """\
 M140 S{bed_temperature}
@@ -30,11 +28,6 @@ M84
 
 def _s(name, type_, default, unit="", help_="", lo=None, hi=None, choices=None) -> Setting:
     return Setting(name, type_, default, unit, help_, lo, hi, choices)
-
-
-def _machine(name: str, default: Any, lo: Any, hi: Any, help_: str) -> Setting:
-    """A machine setting of the core (``lipro_core.machine``) with fff's default and range."""
-    return MACHINE.tuned(name, default=default, minimum=lo, maximum=hi, help=help_)
 
 
 def line_width(settings: Settings) -> float:
@@ -77,8 +70,8 @@ def check(settings: Settings) -> None:
 
 SCHEMA = Schema(
     [
-        _machine("layer_height", 0.1, 0.01, 1.0, "layer thickness (paper: Δz)"),
-        _machine("first_layer_height", 0.2, 0.01, 1.0, "thickness of the first layer"),
+        machine_setting("layer_height", 0.1, 0.01, 1.0, "layer thickness (paper: Δz)"),
+        machine_setting("first_layer_height", 0.2, 0.01, 1.0, "thickness of the first layer"),
         _s(
             "line_width",
             "float",
@@ -185,13 +178,13 @@ SCHEMA = Schema(
         _s("filament_diameter", "float", 1.75, "mm", "filament diameter", 0.5, 5.0),
         _s("filament_density", "float", 1.24, "g/cm³", "for the mass estimate (PLA 1.24)", 0.1, 25),
         _s("bed_size", "list", [220.0, 220.0], "mm", "bed size [x, y]", 1, 10000),
-        _machine("max_height", 250.0, 1, 10000, "highest reachable z"),
+        machine_setting("max_height", 250.0, 1, 10000, "highest reachable z"),
         _s("acceleration", "float", 1000.0, "mm/s²", "for the time estimate", 1, 100000),
-        _machine("max_speed", 300.0, 1, 10000, "the printer guard refuses faster moves"),
-        _machine(
+        machine_setting("max_speed", 300.0, 1, 10000, "the printer guard refuses faster moves"),
+        machine_setting(
             "max_nozzle_temperature", 260.0, 0, 500, "the printer guard refuses hotter M104/M109"
         ),
-        _machine(
+        machine_setting(
             "max_bed_temperature", 110.0, 0, 200, "the printer guard refuses hotter M140/M190"
         ),
         _s(
@@ -204,15 +197,15 @@ SCHEMA = Schema(
             0,
             64,
         ),
-        _machine("baudrate", 115200, 300, 4000000, "serial speed with --port"),
-        _machine(
+        machine_setting("baudrate", 115200, 300, 4000000, "serial speed with --port"),
+        machine_setting(
             "start_gcode",
             DEFAULT_START_GCODE,
             None,
             None,
             "sent before layer 0; {placeholders} are settings (see docs/fff.md)",
         ),
-        _machine("end_gcode", DEFAULT_END_GCODE, None, None, "sent after the last layer"),
+        machine_setting("end_gcode", DEFAULT_END_GCODE, None, None, "sent after the last layer"),
     ],
     checks=(check,),
 )
