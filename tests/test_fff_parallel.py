@@ -7,10 +7,11 @@ import threading
 import time
 from multiprocessing import resource_tracker
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from lipro_fff import planner
+from lipro_fff import planner, schedule
 from meshes import box
 
 from lipro_core import model as model_mod
@@ -28,20 +29,20 @@ def fff():
 
 @pytest.fixture
 def small_chunks(monkeypatch):
-    monkeypatch.setattr(planner, "CHUNK", 5)  # many tasks, even on a small model
+    monkeypatch.setattr(schedule, "CHUNK", 5)  # many tasks, even on a small model
 
 
 @pytest.fixture
 def pools(monkeypatch):
     """How many times plan() went to worker processes."""
     calls = []
-    real = planner.parallel_works
+    real = schedule.parallel_features
 
     def spy(*args, **kwargs):
         calls.append(args[-1])
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(planner, "parallel_works", spy)
+    monkeypatch.setattr(schedule, "parallel_features", spy)
     return calls
 
 
@@ -142,19 +143,19 @@ def test_closing_early_from_a_thread_leaves_no_processes(fff, small_chunks):
 
 
 def test_workers_setting(fff):
-    assert planner.worker_count(profiles.resolve(fff, overrides=["workers=1"])) == 1
+    assert schedule.worker_count(profiles.resolve(fff, overrides=["workers=1"])) == 1
     cpus = os.cpu_count() or 1
-    assert planner.worker_count(profiles.resolve(fff, overrides=["workers=3"])) == min(3, cpus)
-    assert planner.worker_count(profiles.resolve(fff, overrides=["workers=64"])) == cpus
-    assert planner.worker_count(profiles.resolve(fff)) == min(2, cpus)  # the default
-    auto = planner.worker_count(profiles.resolve(fff, overrides=["workers=0"]))
+    assert schedule.worker_count(profiles.resolve(fff, overrides=["workers=3"])) == min(3, cpus)
+    assert schedule.worker_count(profiles.resolve(fff, overrides=["workers=64"])) == cpus
+    assert schedule.worker_count(profiles.resolve(fff)) == min(2, cpus)  # the default
+    auto = schedule.worker_count(profiles.resolve(fff, overrides=["workers=0"]))
     assert auto == min(os.cpu_count() or 1, 4)
     with pytest.raises(SettingsError, match="workers"):
         profiles.resolve(fff, overrides=["workers=-1"])
 
 
 def test_a_section_hook_keeps_planning_in_process(fff, small_chunks, pools, monkeypatch):
-    monkeypatch.setattr(planner, "_hooked", lambda: True)
+    monkeypatch.setattr(planner, "has_hook", lambda name: True)
     s = profiles.resolve(fff, overrides=["perimeters=2", "workers=2"])
     before = children()
     gen = fff.start(Model((Component(box(100, 100, 0, 120, 120, 10)),)), s).plan()
@@ -180,13 +181,14 @@ def test_this_process_plans_tasks_while_the_workers_are_busy(fff, small_chunks, 
 
     class SlowWorker:  # plans in this process, but only once this process has moved on
         def __init__(self, model, settings):
-            from lipro_fff.technology import _slicer
+            from lipro_fff.technology import FFFTechnology
 
-            self.slicer, self.settings = _slicer(model, settings), settings
+            self.slicer = FFFTechnology().start(model, settings).slicer
+            self.settings = settings
 
         def plan(self, layers):
             taken.append((layers.start, layers.stop))
-            works = list(planner.layer_works(self.slicer, self.settings, layers))
+            works = list(planner.layer_features(self.slicer, self.settings, layers))
             time.sleep(0.5)
             return works, []
 
@@ -207,9 +209,9 @@ def test_this_process_plans_tasks_while_the_workers_are_busy(fff, small_chunks, 
 
 
 def test_tasks_get_smaller_towards_the_end_and_cover_every_layer():
-    sizes = [len(t) for t in planner.tasks(range(399), 40, 2)]
+    sizes = [len(t) for t in schedule.tasks(range(399), 40, 2)]
     assert sizes == [40] * 6 + [39, 30, 22, 17, 12, 10, 10, 10, 9]
-    odd = planner.tasks(range(3, 50, 2), 5, 2)
+    odd = schedule.tasks(range(3, 50, 2), 5, 2)
     assert [k for t in odd for k in t] == list(range(3, 50, 2))
 
 
@@ -320,7 +322,7 @@ def test_a_workers_warning_is_issued_in_the_consumers_thread_with_its_layers(
     from lipro_core.section import OpenMeshWarning
 
     s = profiles.resolve(fff, overrides=["perimeters=2", "workers=2"])
-    first = [len(t) for t in planner.tasks(range(30), 5, 2)][0]  # task 0's layers, here
+    first = [len(t) for t in schedule.tasks(range(30), 5, 2)][0]  # task 0's layers, here
     got, seen = [], []
 
     def show(message, category, *args, **kwargs):
@@ -341,7 +343,7 @@ def test_a_workers_warning_is_issued_in_the_consumers_thread_with_its_layers(
 def test_an_error_in_a_later_task_comes_after_the_layers_before_it(fff, small_chunks, monkeypatch):
     from lipro_fff import workers
 
-    real = planner.layer_works
+    real = planner.layer_features
 
     def failing(slicer, settings, todo, *args, **kwargs):
         if 17 in todo:
@@ -350,9 +352,10 @@ def test_an_error_in_a_later_task_comes_after_the_layers_before_it(fff, small_ch
 
     class SlowWorker:  # in this process, slowly: this process plans the later tasks
         def __init__(self, model, settings):
-            from lipro_fff.technology import _slicer
+            from lipro_fff.technology import FFFTechnology
 
-            self.slicer, self.settings = _slicer(model, settings), settings
+            self.slicer = FFFTechnology().start(model, settings).slicer
+            self.settings = settings
 
         def plan(self, layers):
             works = list(failing(self.slicer, self.settings, layers))
@@ -363,9 +366,9 @@ def test_an_error_in_a_later_task_comes_after_the_layers_before_it(fff, small_ch
             pass
 
     monkeypatch.setattr(workers, "Worker", SlowWorker)
-    monkeypatch.setattr(planner, "layer_works", failing)
+    monkeypatch.setattr(planner, "layer_features", failing)
     s = profiles.resolve(fff, overrides=["perimeters=2", "workers=2"])
-    failed = next(t for t in planner.tasks(range(30), 5, 2) if 17 in t)
+    failed = next(t for t in schedule.tasks(range(30), 5, 2) if 17 in t)
     seen = []
     with pytest.raises(ValueError, match="layer 17"):
         for plan in fff.start(stepped_wall(), s).plan():
@@ -386,8 +389,12 @@ def test_an_exception_that_does_not_unpickle_comes_back_as_a_lipro_error(monkeyp
     def raising(*args, **kwargs):
         raise TwoArgs(1, 2)
 
-    monkeypatch.setattr(planner, "layer_works", raising)
-    answer = pickle.loads(pickle.dumps(workers._answer({"slicer": None, "settings": {}}, range(3))))
+    monkeypatch.setattr(planner, "layer_features", raising)
+    answer = pickle.loads(
+        pickle.dumps(
+            workers._answer({"job": SimpleNamespace(slicer=None), "settings": {}}, range(3))
+        )
+    )
     kind, exc, caught = answer
     assert kind == "error" and caught == []
     assert isinstance(exc, LiproError)

@@ -29,7 +29,7 @@ MOVES = frozenset({"G0", "G1", "G2", "G3"})
 NOZZLE = frozenset({"M104", "M109"})
 BED = frozenset({"M140", "M190"})
 #: Tolerance on the build volume, mm (rounding in printed coordinates).
-EPS = 1e-4
+TOLERANCE = 1e-4
 
 #: A run of plain moves as the planner writes them ("G1 X1.5 Y2 E0.03 F1800"), each line
 #: ending in a newline: nothing that ``parse`` could read differently (no comment, no '*').
@@ -108,7 +108,8 @@ class Limits:
             return False
         feed = values[letters == ord("F")]
         if len(feed) and (
-            feed.min() <= 0 or (self.max_feed is not None and feed.max() > self.max_feed + EPS)
+            feed.min() <= 0
+            or (self.max_feed is not None and feed.max() > self.max_feed + TOLERANCE)
         ):
             return False
         last: dict[str, float] = {}
@@ -116,7 +117,7 @@ class Limits:
             v = values[letters == ord(axis)] + self.offset[axis]
             if not len(v):
                 continue
-            if v.min() < self.volume[0, i] - EPS or v.max() > self.volume[1, i] + EPS:
+            if v.min() < self.volume[0, i] - TOLERANCE or v.max() > self.volume[1, i] + TOLERANCE:
                 return False
             last[axis] = float(v[-1])
         self.position.update(last)
@@ -159,7 +160,7 @@ class Limits:
         feed = p.get("F")
         if feed is not None and (math.isnan(feed) or feed <= 0):
             raise MachineError(f"{at}refused {line.strip()!r}: F needs a positive feed rate")
-        if feed is not None and self.max_feed is not None and feed > self.max_feed + EPS:
+        if feed is not None and self.max_feed is not None and feed > self.max_feed + TOLERANCE:
             raise MachineError(
                 f"{at}refused {line.strip()!r}: feed rate F{feed:g} mm/min is above max_speed "
                 f"{self.max_feed / 60:g} mm/s (F{self.max_feed:g})"
@@ -180,7 +181,7 @@ class Limits:
             if target is None:
                 continue
             lo, hi = self.volume[0, i], self.volume[1, i]
-            if target < lo - EPS or target > hi + EPS:
+            if target < lo - TOLERANCE or target > hi + TOLERANCE:
                 raise MachineError(
                     f"{at}refused {line.strip()!r}: {axis} would go to {target:g} mm, outside the "
                     f"build volume {axis} {lo:g}..{hi:g} mm"

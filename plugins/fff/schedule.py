@@ -11,7 +11,8 @@ import os
 from collections.abc import Iterator
 from typing import Any
 
-from lipro_fff.planner import LayerFeatures, layer_features
+from lipro_fff import planner
+from lipro_fff.planner import LayerFeatures
 
 from lipro_core.plugin import Section, Settings
 
@@ -62,15 +63,15 @@ def parallel_features(
     """
     chunks = tasks(todo, chunk or CHUNK, workers)
     if workers < 2 or len(chunks) < 3:
-        yield from layer_features(slicer, settings, todo, process=False)
+        yield from planner.layer_features(slicer, settings, todo, process=False)
         return
     pool = None
 
     def here(layers: range) -> list:
-        return list(layer_features(slicer, settings, layers, process=False))
+        return list(planner.layer_features(slicer, settings, layers, process=False))
 
     try:
-        for item in layer_features(slicer, settings, chunks[0], process=False):
+        for item in planner.layer_features(slicer, settings, chunks[0], process=False):
             yield item
             if pool is None:  # after the first layer: the workers start while task 0 goes on
                 pool = _start_pool(chunks, workers - 1, model, settings, AHEAD * workers)
