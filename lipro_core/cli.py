@@ -9,16 +9,22 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import dataclasses
-import json
 import logging
 import os
 import sys
 import traceback
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from typing import Any
 
 from lipro_core import __version__
+from lipro_core.commands import (
+    cmd_params,
+    cmd_plugins,
+    cmd_profiles,
+    cmd_run,
+    cmd_settings,
+    cmd_stop,
+)
 from lipro_core.errors import LiproError, SettingsError
 
 
@@ -81,48 +87,6 @@ def _layers_arg(text: str) -> slice:
         raise argparse.ArgumentTypeError(str(exc).removeprefix(f"--layers {text!r}: ")) from None
 
 
-def table(rows: Sequence[Sequence[Any]], headers: Sequence[str], out: Any = None) -> None:
-    """Print rows as aligned columns (the last column is not padded)."""
-    out = out or sys.stdout
-    cells = [list(map(str, headers))] + [[("" if c is None else str(c)) for c in r] for r in rows]
-    widths = [max(len(r[i]) for r in cells) for i in range(len(headers))]
-    for r in cells:
-        line = "  ".join(c.ljust(w) for c, w in zip(r[:-1], widths[:-1], strict=True))
-        print((line + "  " + r[-1]).rstrip() if len(r) > 1 else r[0], file=out)
-
-
-def _fmt_value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, str):
-        one = v.replace("\n", "\\n")
-        return one if len(one) <= 40 else one[:37] + "..."
-    return str(v)
-
-
-def _fmt_seconds(s: float) -> str:
-    m, sec = divmod(int(round(s)), 60)
-    h, m = divmod(m, 60)
-    return f"{h} h {m:02d} min {sec:02d} s" if h else f"{m} min {sec:02d} s"
-
-
-def print_summary(summary: Mapping[str, Any], out: Any = None) -> None:
-    """``key: value`` lines; a key's unit suffix (``_s``, ``_mm3``, ...) becomes its unit."""
-    out = out or sys.stdout
-    for key, value in summary.items():
-        label, text = key, value if isinstance(value, str) else _fmt_value(value)
-        if key.endswith("_s") and isinstance(value, (int, float)):
-            label, text = key[:-2], _fmt_seconds(value)
-        else:
-            from lipro_core.technology import UNITS
-
-            for suffix, unit in UNITS.items():
-                if key.endswith(suffix) and isinstance(value, (int, float)):
-                    label, text = key[: -len(suffix)], f"{value:g} {unit}"
-                    break
-        print(f"{label.replace('_', ' ')}: {text}", file=out)
-
-
 # -- options shared with plugin commands ------------------------------------
 
 
@@ -150,138 +114,6 @@ def job_options(args: argparse.Namespace) -> dict[str, Any]:
     """The ``params``, ``profile`` and ``overrides`` of ``add_job_options``, for the runner."""
     params = dict(parse_define(d) for d in args.define)
     return {"params": params, "profile": args.profile, "overrides": args.set}
-
-
-# -- commands ----------------------------------------------------------------
-
-
-def cmd_run(args: argparse.Namespace) -> int:
-    from lipro_core import runner
-    from lipro_core.progress import auto_progress
-
-    quiet, verbose = getattr(args, "quiet", False), getattr(args, "verbose", False)
-    summary = runner.run(
-        args.model,
-        args.tech,
-        **job_options(args),
-        port=args.port,
-        output=args.output,
-        layers=args.layers,
-        progress=auto_progress(quiet, verbose),
-        resume_from=args.resume_from,
-    )
-    if not quiet:
-        print_summary(summary)
-    return 0
-
-
-def cmd_plugins(args: argparse.Namespace) -> int:
-    from lipro_core import plugins
-
-    regs = plugins.registrations()
-    rows = [
-        (
-            r.technology.name,
-            r.origin.plugin,
-            r.origin.version,
-            r.origin.distribution,
-            r.technology.description,
-        )
-        for r in regs
-    ]
-    table(rows, ("technology", "plugin", "version", "origin", "description"))
-    sinks = plugins.sinks()
-    origins = plugins.sink_origins()
-    print()
-    table(
-        [
-            (name, " ".join(s.suffixes) or "(--port)", origins[name].plugin, s.description)
-            for name, s in sinks.items()
-        ],
-        ("sink", "suffixes", "plugin", "description"),
-    )
-    broken = plugins.problems()
-    if broken:
-        print()
-        for name, why in sorted(broken.items()):
-            print(f"broken plugin {name}: {why}")
-    return 0
-
-
-def _as_dict(item: Any) -> dict:
-    if hasattr(item, "to_dict"):
-        return dict(item.to_dict())
-    if dataclasses.is_dataclass(item) and not isinstance(item, type):
-        return dataclasses.asdict(item)
-    return dict(item) if isinstance(item, Mapping) else dict(vars(item))
-
-
-def cmd_params(args: argparse.Namespace) -> int:
-    from lipro_core import model
-
-    found = list(model.describe_params(args.model))
-    if args.json:
-        print(json.dumps([_as_dict(p) for p in found], indent=2, default=str))
-        return 0
-    if not found:
-        print(f"{args.model} has no parameters")
-        return 0
-    rows = []
-    for p in found:
-        d = _as_dict(p)
-        valid = p.range_text() if hasattr(p, "range_text") else ""
-        rows.append(
-            (d.get("name"), d.get("type"), _fmt_value(d.get("default")), valid, d.get("help", ""))
-        )
-    table(rows, ("name", "type", "default", "valid", "help"))
-    return 0
-
-
-def cmd_profiles(args: argparse.Namespace) -> int:
-    from lipro_core import plugins, profiles
-
-    if args.tech is not None:
-        plugins.technology(args.tech)  # an unknown name is an error, not an empty table
-    rows = [
-        (p.name, p.technology, p.description)
-        for p in profiles.bundled()
-        if args.tech is None or p.technology == args.tech
-    ]
-    table(rows, ("profile", "technology", "description"))
-    return 0
-
-
-def cmd_settings(args: argparse.Namespace) -> int:
-    from lipro_core import plugins, profiles
-
-    tech = plugins.technology(args.tech)
-    schema = profiles.schema_for(tech)
-    values = profiles.resolve(tech, args.profile, args.set) if (args.profile or args.set) else None
-    if args.json:
-        data = [dict(dataclasses.asdict(s), range=s.range_text()) for s in schema.values()]
-        if values is not None:
-            for d in data:
-                d["value"] = values[d["name"]]
-        print(json.dumps(data, indent=2, default=str))
-        return 0
-    rows = []
-    for s in schema.values():
-        row = [s.name, s.type, s.unit, _fmt_value(s.default)]
-        if values is not None:
-            row.append(_fmt_value(values[s.name]))
-        rows.append((*row, s.range_text(), s.help))
-    head = ["name", "type", "unit", "default"] + (["value"] if values is not None else [])
-    table(rows, (*head, "range", "help"))
-    return 0
-
-
-def cmd_stop(args: argparse.Namespace) -> int:
-    from lipro_core.printer import emergency_stop
-
-    emergency_stop(args.port)
-    if not getattr(args, "quiet", False):
-        print(f"sent M112 (emergency stop) to {args.port}")
-    return 0
 
 
 # -- the parser --------------------------------------------------------------

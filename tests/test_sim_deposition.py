@@ -277,7 +277,7 @@ def test_the_terminal_table_lists_totals_and_the_worst_layers():
     )
     import io
 
-    from lipro_core.cli import print_summary
+    from lipro_core.output import print_summary
 
     out = io.StringIO()
     print_summary({"deposition": summary_table(totals, layers[:1])}, out)
