@@ -6,12 +6,12 @@ from pathlib import Path
 
 import pytest
 
-from lipro_core import cli, plugins, profiles, slicing
+from lipro_core import cli, plugins, profiles
 from lipro_core.errors import SettingsError
 from lipro_core.model import Component, Model
 from lipro_core.placement import place
 from lipro_core.slicing import Layers
-from lipro_core.testing import box_mesh
+from lipro_core.testing import box_mesh, count_slicers
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 
@@ -19,15 +19,7 @@ EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 @pytest.fixture
 def slicers(monkeypatch):
     """Every Slicer built in this process while the test runs."""
-    built = []
-    original = slicing.Slicer.__init__
-
-    def counting(self, *args, **kwargs):
-        built.append(self)
-        original(self, *args, **kwargs)
-
-    monkeypatch.setattr(slicing.Slicer, "__init__", counting)
-    return built
+    return count_slicers(monkeypatch)
 
 
 @pytest.mark.parametrize(

@@ -10,12 +10,27 @@ A third-party package runs the whole contract against its technology with::
 Helpers: ``cube_model()`` (a small real Model), ``installed()`` (make a plugin
 object appear as an installed ``lipro`` entry point, for tests), and
 ``RecordingSink`` (a sink that keeps everything it is given), ``HookSet`` (a plugin of
-hook functions given as keywords).
+hook functions given as keywords), ``count_slicers(monkeypatch)`` (the Slicers a run builds).
 """
 
-from lipro_core.testing.helpers import HookSet, RecordingSink, box_mesh, cube_model, installed
+from lipro_core.testing.helpers import (
+    HookSet,
+    RecordingSink,
+    box_mesh,
+    count_slicers,
+    cube_model,
+    installed,
+)
 
-__all__ = ["HookSet", "RecordingSink", "TechnologyContract", "box_mesh", "cube_model", "installed"]
+__all__ = [
+    "HookSet",
+    "RecordingSink",
+    "TechnologyContract",
+    "box_mesh",
+    "count_slicers",
+    "cube_model",
+    "installed",
+]
 
 
 def __getattr__(name: str):

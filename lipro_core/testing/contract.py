@@ -292,16 +292,10 @@ class TechnologyContract:
     def test_one_slicer_per_run(self, technology, tmp_path, monkeypatch):
         """``lipro run`` slices through the Job's one Slicer (none for a technology that
         does not slice): the layer count, the checks and the plan share it."""
-        from lipro_core import cli, slicing
+        from lipro_core import cli
+        from lipro_core.testing.helpers import count_slicers
 
-        built = []
-        original = slicing.Slicer.__init__
-
-        def counting(slicer, *args, **kwargs):
-            built.append(1)
-            original(slicer, *args, **kwargs)
-
-        monkeypatch.setattr(slicing.Slicer, "__init__", counting)
+        built = count_slicers(monkeypatch)
         part = tmp_path / "cube.stl"
         self.make_model().components[0].mesh.save_stl(part)
         out = tmp_path / ("part" + technology.default_suffix)

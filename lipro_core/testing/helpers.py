@@ -67,6 +67,21 @@ class _EntryPoint:
         return importlib.import_module(self.plugin) if isinstance(self.plugin, str) else self.plugin
 
 
+def count_slicers(monkeypatch: Any) -> list:
+    """The Slicers built in this process from now on (pytest's ``monkeypatch`` undoes it)."""
+    from lipro_core import slicing
+
+    built: list = []
+    original = slicing.Slicer.__init__
+
+    def counting(slicer: Any, *args: Any, **kwargs: Any) -> None:
+        built.append(slicer)
+        original(slicer, *args, **kwargs)
+
+    monkeypatch.setattr(slicing.Slicer, "__init__", counting)
+    return built
+
+
 class HookSet(SimpleNamespace):
     """A plugin made of hook implementations given as keywords, for tests:
     ``HookSet(lipro_technologies=hookimpl(f))``. Hashable by identity, as pluggy needs."""

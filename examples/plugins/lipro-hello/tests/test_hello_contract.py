@@ -9,17 +9,10 @@ class TestHello(TechnologyContract):
 
 def test_a_run_builds_exactly_one_slicer(tmp_path, monkeypatch):
     """The layer count and the plan of ``lipro run --tech hello`` share the Job's Slicer."""
-    from lipro_core import cli, slicing
-    from lipro_core.testing import box_mesh
+    from lipro_core import cli
+    from lipro_core.testing import box_mesh, count_slicers
 
-    built = []
-    original = slicing.Slicer.__init__
-
-    def counting(slicer, *args, **kwargs):
-        built.append(slicer)
-        original(slicer, *args, **kwargs)
-
-    monkeypatch.setattr(slicing.Slicer, "__init__", counting)
+    built = count_slicers(monkeypatch)
     part, out = tmp_path / "cube.stl", tmp_path / "cube.txt"
     box_mesh((10, 10, 4)).save_stl(part)
     assert cli.main(["-q", "run", "--tech", "hello", str(part), "-o", str(out)]) == 0
