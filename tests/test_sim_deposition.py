@@ -7,17 +7,17 @@ import math
 
 import numpy as np
 import pytest
-from lipro_sim import deposition as dep
 from lipro_sim.deposition import (
-    SIM_SETTINGS,
-    ReportSink,
-    SimTechnology,
     band_width,
     deposit_counts,
     deposition_metrics,
     strokes,
 )
+from lipro_sim.report import ReportSink, summary_table
+from lipro_sim.technology import SIM_SETTINGS, SimTechnology
 
+from lipro_core.errors import LiproError
+from lipro_core.job import Job
 from lipro_core.raster import Grid, section_mask
 from lipro_core.section import ExPolygon, Section
 from lipro_core.settings import Schema, Setting
@@ -201,7 +201,7 @@ class FakeFFF(Technology):
     )
     default_profile = "generic-marlin"
 
-    def plan(self, model, settings, layers=None):
+    def plan(self, job, layers=None):
         sec = section(ExPolygon(square(0, 0, 20, 20)))
         for k in layers or range(2):
             paths = tuple(solid_square_paths(drop=(1,) if k == 1 else ()))
@@ -226,7 +226,7 @@ def test_sim_schema_is_fff_plus_raster(sim):
 
 def test_plan_enriches_the_fff_layers_and_the_report_is_written(sim, tmp_path):
     settings = sim.settings.resolve()
-    plans = list(sim.plan(None, settings))
+    plans = list(sim.start(None, settings).plan())
     assert [p.index for p in plans] == [0, 1]
     first = plans[0].info["deposition"]
     assert first["coverage"] >= 0.99 and first["time_s"] == 12.5
@@ -264,7 +264,7 @@ def test_the_terminal_table_lists_totals_and_the_worst_layers():
 
     layers = [entry(0, 0.999), entry(1, 0.9), entry(2, 0.95, 0.0125, 0.5), entry(3, 1.0)]
     totals = {"coverage": 0.96225, "overlap": 0.003, "outside": 0.125}
-    assert dep.summary_table(totals, layers, worst=2) == "\n".join(
+    assert summary_table(totals, layers, worst=2) == "\n".join(
         [
             "",
             "  layer  z mm  coverage  overlap  outside",
@@ -276,10 +276,10 @@ def test_the_terminal_table_lists_totals_and_the_worst_layers():
     )
     import io
 
-    from lipro_core.cli import print_summary
+    from lipro_core.output import print_summary
 
     out = io.StringIO()
-    print_summary({"deposition": dep.summary_table(totals, layers[:1])}, out)
+    print_summary({"deposition": summary_table(totals, layers[:1])}, out)
     assert out.getvalue().splitlines()[1:] == [
         "  layer  z mm  coverage  overlap  outside",
         "    all          0.9623   0.0030   0.1250",
@@ -290,7 +290,7 @@ def test_the_terminal_table_lists_totals_and_the_worst_layers():
 def test_report_sink_refuses_layers_without_metrics(sim, tmp_path):
     sink = ReportSink(str(tmp_path / "r.json"), sim, SIM_SETTINGS.resolve(), None)
     sink.open([])
-    with pytest.raises(dep.LiproError, match="--tech sim"):
+    with pytest.raises(LiproError, match="--tech sim"):
         sink.write(LayerPlan(3, 0.6, 0.2))
 
 
@@ -323,34 +323,33 @@ def test_plan_uses_the_sections_the_fff_plans_carry(monkeypatch):
     yielded = []
 
     class Spy(FakeFFF):
-        def plan(self, model, settings, layers=None):
-            for p in super().plan(model, settings, layers):
+        def plan(self, job, layers=None):
+            for p in super().plan(job, layers):
                 yielded.append(p)
                 yield p
 
-    def no_slicing(model, settings):
-        raise AssertionError("sliced again although the plan carries its Section")
+    class NoSlicing:
+        def section(self, k):
+            raise AssertionError("sliced again although the plan carries its Section")
 
     monkeypatch.setattr(SimTechnology, "fff", staticmethod(lambda: Spy()))
-    monkeypatch.setattr(dep, "slicer_for", no_slicing)
     sim = SimTechnology()
-    plans = list(sim.plan(None, sim.settings.resolve()))
+    plans = list(Job(sim, None, sim.settings.resolve(), slicer=NoSlicing()).plan())
     assert len(plans) == len(yielded) == 2
     assert all(a.info["section"] is b.info["section"] for a, b in zip(plans, yielded, strict=True))
     assert plans[0].info["deposition"]["section_mm2"] == pytest.approx(400.0)
 
 
-def test_plan_slices_once_when_the_fff_plans_carry_no_section(monkeypatch):
+def test_plan_uses_the_jobs_slicer_when_the_fff_plans_carry_no_section(monkeypatch):
     class Bare(FakeFFF):
-        def plan(self, model, settings, layers=None):
-            for p in super().plan(model, settings, layers):
+        def plan(self, job, layers=None):
+            for p in super().plan(job, layers):
                 yield LayerPlan(p.index, p.z, p.height, paths=p.paths, material=p.material)
 
     made = []
     monkeypatch.setattr(SimTechnology, "fff", staticmethod(lambda: Bare()))
-    monkeypatch.setattr(dep, "slicer_for", lambda model, settings: _Slicer(made))
     sim = SimTechnology()
-    plans = list(sim.plan(None, sim.settings.resolve()))
+    plans = list(Job(sim, None, sim.settings.resolve(), slicer=_Slicer(made)).plan())
     (slicer,) = made
     assert slicer.asked == [0, 1]
     assert all(p.info["section"].area == pytest.approx(400.0) for p in plans)
