@@ -2,7 +2,8 @@
 
 ``Limits.from_settings(technology, settings)`` reads the build volume from the technology
 and ``max_nozzle_temperature``, ``max_bed_temperature`` and ``max_speed`` (mm/s) from the
-settings (a check is skipped when its setting is absent). ``check(line)`` follows the
+settings: keys of the core's machine fragment (``lipro_core.machine``), which every
+technology's settings have, so no check is skipped. ``check(line)`` follows the
 machine state (G90/G91, G92 offsets, G28) so absolute positions are known, and raises
 MachineError for a move outside the volume, a temperature or a feed rate above the limit.
 Arcs (G2/G3) are checked at their end point.
@@ -20,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from lipro_core.errors import MachineError
+from lipro_core.machine import limit
 from lipro_core.printer.gcode import parse, strip_comment
 
 AXES = ("X", "Y", "Z")
@@ -27,7 +29,7 @@ MOVES = frozenset({"G0", "G1", "G2", "G3"})
 NOZZLE = frozenset({"M104", "M109"})
 BED = frozenset({"M140", "M190"})
 #: Tolerance on the build volume, mm (rounding in printed coordinates).
-EPS = 1e-4
+TOLERANCE = 1e-4
 
 #: A run of plain moves as the planner writes them ("G1 X1.5 Y2 E0.03 F1800"), each line
 #: ending in a newline: nothing that ``parse`` could read differently (no comment, no '*').
@@ -58,13 +60,13 @@ class Limits:
 
     @classmethod
     def from_settings(cls, technology: Any, settings: Mapping[str, Any]) -> Limits:
+        """The limits of ``lipro_core.machine``'s keys (the core's defaults where absent)."""
         volume = np.asarray(technology.build_volume(settings), dtype=float).reshape(2, 3)
-        speed = settings.get("max_speed")
         return cls(
             volume=volume,
-            max_nozzle=settings.get("max_nozzle_temperature"),
-            max_bed=settings.get("max_bed_temperature"),
-            max_feed=None if speed is None else float(speed) * 60.0,
+            max_nozzle=float(limit(settings, "max_nozzle_temperature")),
+            max_bed=float(limit(settings, "max_bed_temperature")),
+            max_feed=float(limit(settings, "max_speed")) * 60.0,
         )
 
     def check_all(self, lines: Iterable[str], where: str = "") -> str:
@@ -106,7 +108,8 @@ class Limits:
             return False
         feed = values[letters == ord("F")]
         if len(feed) and (
-            feed.min() <= 0 or (self.max_feed is not None and feed.max() > self.max_feed + EPS)
+            feed.min() <= 0
+            or (self.max_feed is not None and feed.max() > self.max_feed + TOLERANCE)
         ):
             return False
         last: dict[str, float] = {}
@@ -114,7 +117,7 @@ class Limits:
             v = values[letters == ord(axis)] + self.offset[axis]
             if not len(v):
                 continue
-            if v.min() < self.volume[0, i] - EPS or v.max() > self.volume[1, i] + EPS:
+            if v.min() < self.volume[0, i] - TOLERANCE or v.max() > self.volume[1, i] + TOLERANCE:
                 return False
             last[axis] = float(v[-1])
         self.position.update(last)
@@ -157,7 +160,7 @@ class Limits:
         feed = p.get("F")
         if feed is not None and (math.isnan(feed) or feed <= 0):
             raise MachineError(f"{at}refused {line.strip()!r}: F needs a positive feed rate")
-        if feed is not None and self.max_feed is not None and feed > self.max_feed + EPS:
+        if feed is not None and self.max_feed is not None and feed > self.max_feed + TOLERANCE:
             raise MachineError(
                 f"{at}refused {line.strip()!r}: feed rate F{feed:g} mm/min is above max_speed "
                 f"{self.max_feed / 60:g} mm/s (F{self.max_feed:g})"
@@ -178,7 +181,7 @@ class Limits:
             if target is None:
                 continue
             lo, hi = self.volume[0, i], self.volume[1, i]
-            if target < lo - EPS or target > hi + EPS:
+            if target < lo - TOLERANCE or target > hi + TOLERANCE:
                 raise MachineError(
                     f"{at}refused {line.strip()!r}: {axis} would go to {target:g} mm, outside the "
                     f"build volume {axis} {lo:g}..{hi:g} mm"
@@ -231,6 +234,6 @@ def check_templates(technology, settings, model, prologue: Iterable[str]) -> Lim
     limits = Limits.from_settings(technology, settings)
     limits.check_all(prologue, "start G-code")
     if model is not None:
-        end = technology.epilogue(model, settings)
+        end = technology.start(model, settings).epilogue()  # templates only: nothing sliced
         Limits.from_settings(technology, settings).check_all(end, "end G-code")
     return limits
