@@ -36,7 +36,7 @@ def separate(density: float):
     """The job at one infill density, planned apart: (setup, layers' G-code by index)."""
     overrides = [f"{k}={v}" for k, v in MACHINE.items()] + [f"infill_density={density}"]
     work = runner.setup(EXAMPLES / "cube.p3d", "fff", {}, "generic-marlin", overrides, LAYERS)
-    plans = work.technology.plan(work.model, work.settings, work.layers)
+    plans = work.job.plan(work.layers)
     return work, {p.index: wire(p.gcode) for p in plans}
 
 
@@ -80,17 +80,14 @@ def test_pause_patch_infill_resume_continues_at_60_percent(fff):
 
     work20, at20 = separate(20)
     work60, at60 = separate(60)
-    tech = work20.technology
-    before = wire(tech.prologue(work20.model, work20.settings))
+    before = wire(work20.job.prologue())
     for k in range(PAUSE):
         before += at20[k]
     # the layers after the pause are planned from layer 5 on: the first travel of the job's
     # plan comes from nowhere, as in a resumed plan
-    resumed = [
-        line
-        for p in tech.plan(work60.model, work60.settings, range(PAUSE, 10))
-        for line in wire(p.gcode)
-    ] + wire(tech.epilogue(work60.model, work60.settings))
+    resumed = [line for p in work60.job.plan(range(PAUSE, 10)) for line in wire(p.gcode)] + wire(
+        work60.job.epilogue()
+    )
 
     got = executed(pty.printer)
     assert got[: len(before)] == before  # the layers up to the pause: 20 %, line for line
@@ -119,9 +116,9 @@ def test_pause_patch_infill_resume_continues_at_60_percent(fff):
     assert numbers == list(range(1, len(numbers) + 1))
 
     # extrusion per layer within 2 % of the separate runs (and 20 % and 60 % do differ)
-    end = wire(tech.epilogue(work60.model, work60.settings))
+    end = wire(work60.job.epilogue())
     assert got[len(got) - len(end) :] == end
-    start = len(wire(tech.prologue(work20.model, work20.settings)))
+    start = len(wire(work20.job.prologue()))
     e_got = extrusion_by_z(got[start : len(got) - len(end)])
     e20 = extrusion_by_z(line for k in range(10) for line in at20[k])
     e60 = extrusion_by_z(line for k in range(10) for line in at60[k])

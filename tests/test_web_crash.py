@@ -66,8 +66,7 @@ def _work():
 
 
 def _layers(work, which):
-    tech = work.technology
-    return [wire(p.gcode) for p in tech.plan(work.model, work.settings, which)]
+    return [wire(p.gcode) for p in work.job.plan(which)]
 
 
 def test_kill_9_mid_job_then_restart_resumes_from_the_interrupted_layer(setup):
@@ -94,9 +93,8 @@ def test_kill_9_mid_job_then_restart_resumes_from_the_interrupted_layer(setup):
 
     # before the kill: the start, layers 0..k-1 whole, then part of layer k
     work = _work()
-    tech = work.technology
     layers = _layers(work, work.layers)
-    head = wire(tech.prologue(work.model, work.settings)) + sum(layers[:k], [])
+    head = wire(work.job.prologue()) + sum(layers[:k], [])
     assert before_restart[: len(head)] == head
     rest = before_restart[len(head) :]
     assert rest == layers[k][: len(rest)] and len(rest) <= len(layers[k])
@@ -109,12 +107,12 @@ def test_kill_9_mid_job_then_restart_resumes_from_the_interrupted_layer(setup):
     # after the restart: the resume sequence at layer k, then layers k..7 and the end
     z = 0.2 + 0.2 * k
     resume = []
-    for line in wire(tech.resume_prologue(work.model, work.settings, k)):
+    for line in wire(work.job.resume_prologue(k)):
         if line.startswith("G92 Z"):
             resume += [f"G92 Z{z:.3f} E0", f"G0 Z{z + 5:.3f} F600"]  # where the head stood
         else:
             resume.append(line)
-    tail = sum(_layers(work, range(k, 8)), []) + wire(tech.epilogue(work.model, work.settings))
+    tail = sum(_layers(work, range(k, 8)), []) + wire(work.job.epilogue())
     after = [cmd for n, cmd in pty.printer.log[n_log:] if n is not None and cmd != "M105"]
     assert after[0].startswith("M110")
     assert after[1:] == resume + tail

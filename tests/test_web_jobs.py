@@ -45,15 +45,15 @@ def job_lines(layers: str, pause: int | None = None) -> tuple[list[str], list[st
     layers from ``pause`` planned again and the epilogue); all in the first without a pause."""
     overrides = [f"{k}={v}" for k, v in MACHINE.items()]
     work = runner.setup(EXAMPLES / "cube.p3d", "fff", {}, "generic-marlin", overrides, layers)
-    tech, todo = work.technology, work.layers
+    _tech, todo = work.technology, work.layers
     cut = todo.stop if pause is None else pause
 
     def lines(which):
-        return [x for p in tech.plan(work.model, work.settings, which) for x in wire(p.gcode)]
+        return [x for p in work.job.plan(which) for x in wire(p.gcode)]
 
-    before = wire(tech.prologue(work.model, work.settings)) + lines(range(todo.start, cut))
+    before = wire(work.job.prologue()) + lines(range(todo.start, cut))
     after = lines(range(cut, todo.stop)) if cut < todo.stop else []
-    after += wire(tech.epilogue(work.model, work.settings))
+    after += wire(work.job.epilogue())
     return before, after
 
 

@@ -27,11 +27,10 @@ def live(tmp_path, monkeypatch):
 def cube_gcode() -> list[str]:
     """A LIPRO G-code file of the cube's first 6 layers, with its comments."""
     work = runner.setup(EXAMPLES / "cube.p3d", "fff", {}, "generic-marlin", [], "0:6")
-    tech = work.technology
-    lines = list(tech.prologue(work.model, work.settings))
-    for plan in tech.plan(work.model, work.settings, work.layers):
+    lines = list(work.job.prologue())
+    for plan in work.job.plan(work.layers):
         lines += plan.gcode
-    return lines + list(tech.epilogue(work.model, work.settings))
+    return lines + list(work.job.epilogue())
 
 
 def prusaslicer_upload(live, name: str, data: bytes, start: bool):

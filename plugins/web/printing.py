@@ -2,12 +2,14 @@
 continue it with changed settings or parameters.
 
 ``Plan.validate(request)`` does everything ``lipro run`` does before it opens a port (model in
-the sandbox, settings resolved, placement, fit, start/end templates through the guard) and
-raises the same one-sentence LiproErrors. ``plan.layers_from(k)`` plans layers k.. on a worker
-thread a few layers ahead; ``plan.changed(settings, params, at)`` is the plan that continues
-the print at layer ``at`` with new values, or a LiproError saying why it cannot. A ``.gcode``
-file is a ``GcodePlan``: its layers are the file's own (``;LAYER`` comments), every line
-checked by the guard at validation.
+the sandbox, settings resolved, placement, fit, the core Job's checks, start/end templates
+through the guard) and raises the same one-sentence LiproErrors. A Plan wraps the core's
+``Job`` (``technology.start(model, settings)``): ``plan.layers_from(k)`` plans layers k.. on a
+worker thread a few layers ahead; ``plan.changed(settings, params, at)`` is the plan that
+continues the print at layer ``at`` with new values (``job.with_settings``: the same Slicer;
+a params change starts a Job on the new model), or a LiproError saying why it cannot. A
+``.gcode`` file is a ``GcodePlan``: its layers are the file's own (``;LAYER`` comments),
+every line checked by the guard at validation.
 """
 
 from __future__ import annotations
@@ -22,18 +24,17 @@ import numpy as np
 
 from lipro_core import plugins, profiles, runner
 from lipro_core.errors import LiproError, ModelError, SettingsError
+from lipro_core.job import Job
+from lipro_core.placement import place
 from lipro_core.printer.guard import Limits, check_templates
 from lipro_core.settings import Settings
 from lipro_core.technology import Technology
 from lipro_core.toolpath import LayerPlan
 
-#: Settings that a print cannot change half-way: the layers made fix them (or the machine's
-#: geometry, or where the part is).
+#: Settings that a print cannot change half-way besides those the core's Job refuses (layer
+#: heights, and each technology's ``fixed_settings``: FFF's nozzle and filament diameters):
+#: the machine's geometry, or where the part is.
 FIXED = {
-    "layer_height": "the layers already made fix the layer height",
-    "first_layer_height": "the layers already made fix the first layer height",
-    "filament_diameter": "the extrusion of the layers already made depends on it",
-    "nozzle_diameter": "the nozzle cannot change in the middle of a print",
     "bed_size": "it is the machine's size, not a print setting",
     "max_height": "it is the machine's size, not a print setting",
     "center": "it would move the part away from the layers already made",
@@ -75,27 +76,21 @@ def resolve_settings(request: Request) -> tuple[Technology, Settings]:
 
 
 class Plan:
-    """A validated model job: placed model, resolved settings, the layers to make."""
+    """A validated model job: the core's Job (placed model, resolved settings, its Slicer)
+    and the layers to make."""
 
     kind = "model"
 
-    def __init__(
-        self,
-        request: Request,
-        technology: Technology,
-        settings: Settings,
-        model: Any,
-        shift: np.ndarray,
-        layer_count: int,
-        layers: range,
-    ):
+    def __init__(self, request: Request, job: Job, shift: np.ndarray, layers: range):
         self.request = request
-        self.technology = technology
-        self.settings = settings
-        self.model = model
+        self.job = job
         self.shift = shift  # how the placement moved the model
-        self.layer_count = layer_count
         self.layers = layers
+
+    technology = property(lambda self: self.job.technology)
+    settings = property(lambda self: self.job.settings)
+    model = property(lambda self: self.job.model)
+    layer_count = property(lambda self: self.job.layer_count)
 
     @classmethod
     def validate(cls, request: Request, shift: np.ndarray | None = None) -> Plan:
@@ -113,15 +108,15 @@ class Plan:
         runner.check_components(raw, settings)
         volume = np.asarray(technology.build_volume(settings), dtype=float)
         if shift is None:
-            placed = runner.place(raw, volume, bool(settings.get("center", True)))
+            placed = place(raw, volume, bool(settings.get("center", True)))
             shift = np.asarray(placed.bounds, float)[0] - np.asarray(raw.bounds, float)[0]
         else:
             placed = _placed_at(raw, shift, volume)
-        count = int(technology.layer_count(placed, settings))
-        if count <= 0:
+        job = technology.start(placed, settings)
+        if job.layer_count <= 0:
             raise ModelError(f"{request.path.name}: the model has no layers at these settings")
-        layers = runner.layer_range(request.layers, count)
-        plan = cls(request, technology, settings, placed, shift, count, layers)
+        job.check()
+        plan = cls(request, job, shift, runner.layer_range(request.layers, job.layer_count))
         plan.limits()  # the start and end templates through the guard
         return plan
 
@@ -135,12 +130,12 @@ class Plan:
         return check_templates(self.technology, self.settings, self.model, self.prologue())
 
     def prologue(self) -> list[str]:
-        return list(self.technology.prologue(self.model, self.settings))
+        return self.job.prologue()
 
     def resume_prologue(self, layer: int, z: float | None) -> list[str]:
         """The technology's restart at ``layer``; ``z`` (where the server left the head, when
         known) replaces its assumed height, and the head is lifted before X/Y are homed."""
-        lines = list(self.technology.resume_prologue(self.model, self.settings, layer))
+        lines = self.job.resume_prologue(layer)
         if z is None:
             return lines
         out = []
@@ -155,7 +150,7 @@ class Plan:
         return out
 
     def epilogue(self) -> list[str]:
-        return list(self.technology.epilogue(self.model, self.settings))
+        return self.job.epilogue()
 
     def abort(self) -> list[str]:
         return list(self.technology.abort(self.settings))
@@ -164,8 +159,7 @@ class Plan:
         return runner.choose_sink(self.technology, port="machine")
 
     def layer_top(self, k: int) -> float:
-        s = self.settings
-        return float(s["first_layer_height"]) + k * float(s["layer_height"])
+        return float(self.job.layers.top(k))
 
     # -- planning --------------------------------------------------------------------------
 
@@ -174,8 +168,7 @@ class Plan:
         todo = range(start, self.layers.stop)
         if not todo:
             return
-        job = runner.Job(self.technology, self.settings, self.model, None, todo, self.layer_count)
-        planner = runner.Planner(job)
+        planner = runner.Planner(runner.Run(self.job, todo))
         planner.start()
         try:
             yield from planner.layers()
@@ -192,12 +185,15 @@ class Plan:
         for key, value in settings.items():
             if key in FIXED and self.settings.get(key) != value:
                 raise SettingsError(f"setting {key!r} cannot change during a print: {FIXED[key]}")
+        job = self.job.with_settings(settings)  # the core refuses what the layers made fix
         request = replace(
             self.request,
             settings={**self.request.settings, **settings},
             params={**self.request.params, **params},
-            layers=None,
         )
+        if not params:
+            return Plan(request, job, self.shift, self.layers), []
+        request = replace(request, layers=None)
         new = Plan.validate(request, shift=self.shift)
         # a job to the top goes to the new top; one that stops below it stops there still
         whole = self.layers.stop == self.layer_count
@@ -243,12 +239,8 @@ def _placed_at(model: Any, shift: np.ndarray, volume: np.ndarray) -> Any:
 
 def _first_difference(old: Plan, new: Plan, layers: range) -> int | None:
     """The first of ``layers`` whose section differs between the two plans' models."""
-    from lipro_core.slicing import Slicer
-
-    s = old.settings
-    a = Slicer(old.model, s["layer_height"], s["first_layer_height"])
-    b = Slicer(new.model, s["layer_height"], s["first_layer_height"])
-    for sa, sb in zip(a.sections(layers), b.sections(layers), strict=True):
+    pairs = zip(old.job.slicer.sections(layers), new.job.slicer.sections(layers), strict=True)
+    for sa, sb in pairs:
         if abs(sa.area - sb.area) > 1e-6 * max(1.0, sa.area) or (
             not sa.is_empty and not np.allclose(sa.bounds, sb.bounds, atol=1e-6)
         ):
@@ -285,10 +277,19 @@ class GcodePlan(Plan):
         guard = Limits.from_settings(technology, settings)
         for k, chunk in enumerate(chunks):
             guard.check_all(chunk, f"{request.path.name} part {k}")
-        plan = cls(request, technology, settings, None, np.zeros(3), len(chunks), range(0))
-        plan.layers = range(len(chunks))
-        plan.chunks = chunks
-        return plan
+        return cls(request, technology, settings, chunks)
+
+    def __init__(self, request: Request, technology: Technology, settings: Settings, chunks):
+        self.request = request
+        self.chunks = chunks
+        self.shift = np.zeros(3)
+        self.layers = range(len(chunks))
+        self._technology, self._settings = technology, settings
+
+    technology = property(lambda self: self._technology)
+    settings = property(lambda self: self._settings)
+    model = property(lambda self: None)
+    layer_count = property(lambda self: len(self.chunks))
 
     def limits(self, resumed: bool = False) -> Limits:
         return Limits.from_settings(self.technology, self.settings)
