@@ -5,7 +5,7 @@ The hook imports the command module only; the server and its web stack load when
 
 from __future__ import annotations
 
-from lipro_core.hookspecs import hookimpl
+from lipro_core.plugin import hookimpl
 
 
 @hookimpl
