@@ -151,43 +151,40 @@ def test_two_printers_print_two_jobs_at_once(printers):
         assert got[: len(before)] == before and got[len(got) - len(after) :] == after
 
 
-def test_dlp_pause_blanks_and_lifts_then_exposes_every_layer(tmp_path):
+@pytest.fixture
+def dlp_paused(tmp_path):
+    """A DLP job of 6 layers on the virtual projector, paused before layer 3: (live, job)."""
+    live = Live(tmp_path, {"d": Printer("d", "dlp", "generic-dlp", "sim", {})})
+    job = live.post(
+        "/api/v1/jobs", {"file": "cube.p3d", "printer": "d", "layers": "0:6", "pause_at": 3}
+    ).json
+    yield live, live.wait(job["id"], ("paused",))
+    live.close()
+
+
+def test_dlp_pause_blanks_and_lifts_then_exposes_every_layer(dlp_paused):
     from lipro_sim.marlin import last_printer
     from lipro_sim.projector import last_projector
 
-    live = Live(tmp_path, {"d": Printer("d", "dlp", "generic-dlp", "sim", {})})
-    try:
-        job = live.post(
-            "/api/v1/jobs", {"file": "cube.p3d", "printer": "d", "layers": "0:6", "pause_at": 3}
-        ).json
-        paused = live.wait(job["id"], ("paused",))
-        projector, stage = last_projector(), last_printer()
-        assert paused["layer"] == 3 and len(projector.frames) == 3
-        assert projector._lit is None  # dark
-        top2 = 0.05 * 3  # generic-dlp: 0.05 mm layers; layer 2's top
-        assert stage.state.z == pytest.approx(top2 + 5.0)  # lifted by max(lift_distance, 5)
-        assert live.post(f"/api/v1/jobs/{job['id']}/resume").status == 200
-        assert live.wait(job["id"], ("done",))["layer"] == 6
-        assert len(projector.frames) == 6
-    finally:
-        live.close()
+    live, paused = dlp_paused
+    projector, stage = last_projector(), last_printer()
+    assert paused["layer"] == 3 and len(projector.frames) == 3
+    assert projector._lit is None  # dark
+    top2 = 0.05 * 3  # generic-dlp: 0.05 mm layers; layer 2's top
+    assert stage.state.z == pytest.approx(top2 + 5.0)  # lifted by max(lift_distance, 5)
+    assert live.post(f"/api/v1/jobs/{paused['id']}/resume").status == 200
+    assert live.wait(paused["id"], ("done",))["layer"] == 6
+    assert len(projector.frames) == 6
 
 
-def test_dlp_emergency_stop_darkens_the_projector_and_halts_the_stage(tmp_path):
+def test_dlp_emergency_stop_darkens_the_projector_and_halts_the_stage(dlp_paused):
     from lipro_sim.marlin import last_printer
     from lipro_sim.projector import last_projector
 
-    live = Live(tmp_path, {"d": Printer("d", "dlp", "generic-dlp", "sim", {})})
-    try:
-        job = live.post(
-            "/api/v1/jobs", {"file": "cube.p3d", "printer": "d", "layers": "0:4", "pause_at": 2}
-        ).json
-        live.wait(job["id"], ("paused",))
-        assert live.post("/api/v1/printers/d/emergency-stop").status == 200
-        failed = live.wait(job["id"], ("failed",))
-        assert failed["error"] == "stopped by an emergency stop (M112)"
-        stage = last_printer()
-        assert stage.state.halted and "M112" in [cmd for _, cmd in stage.log]
-        assert last_projector()._lit is None and len(last_projector().frames) == 2
-    finally:
-        live.close()
+    live, paused = dlp_paused
+    assert live.post("/api/v1/printers/d/emergency-stop").status == 200
+    failed = live.wait(paused["id"], ("failed",))
+    assert failed["error"] == "stopped by an emergency stop (M112)"
+    stage = last_printer()
+    assert stage.state.halted and "M112" in [cmd for _, cmd in stage.log]
+    assert last_projector()._lit is None and len(last_projector().frames) == 3
