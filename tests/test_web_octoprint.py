@@ -86,6 +86,8 @@ def test_prusaslicer_upload_with_print_true_starts_the_print(live):
             seen.add("printer " + state["text"])
         if job["state"] == "Operational" and "Printing" in seen:
             break
+    ours = live.get("/api/v1/jobs").json
+    assert [(j["state"], j["error"]) for j in ours] == [("done", None)]
     assert job["progress"]["completion"] == 100.0
     assert "printer Printing" in seen
     assert job["job"]["file"] == {

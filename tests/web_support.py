@@ -21,8 +21,9 @@ from lipro_web.server import Server
 from lipro_core.printer.gcode import parse, strip_comment
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
-#: LineSender options for virtual printers: no half-second boot wait per job.
-FAST = dict(timeout=2.0, poll=0.02, boot_quiet=0.05, resend_grace=0.05, connect_timeout=3.0)
+#: LineSender options for virtual printers: no half-second boot wait per job (the timeouts
+#: stay long: a loaded machine may starve the pseudo-terminal thread for seconds).
+FAST = dict(timeout=10.0, poll=0.02, boot_quiet=0.05, resend_grace=0.05, connect_timeout=8.0)
 
 
 def free_port() -> int:
