@@ -373,7 +373,9 @@ def build_parser() -> Parser:
     )
     p.add_argument("--port", required=True, metavar="PORT")
 
-    from lipro_core import plugins
+    from lipro_core import export, plugins
+
+    export.add_command(command)
 
     before = set(sub.choices)
     plugins.call_each("lipro_add_commands", subparsers=sub)
