@@ -1,0 +1,231 @@
+// The LIPRO workshop page: wires the files list, editor, mask, previews and print panel.
+import { adoptKeyFromUrl, onKeyNeeded, setKey, api, getJSON, sendJSON, enc, modelQuery }
+  from "./api.js";
+import { state, on } from "./store.js";
+import { Files, saveBlob } from "./files.js";
+import { Editor } from "./editor.js";
+import { Mask } from "./mask.js";
+import { View3D, readMeshPack } from "./view3d.js";
+import { LayerView, legend } from "./layers.js";
+import { PrintPanel } from "./print.js";
+
+const $ = (id) => document.getElementById(id);
+const MODEL = /\.(p3d|stl)$/i;
+
+// -- the key -----------------------------------------------------------------------------
+adoptKeyFromUrl();
+let keyWaiters = [];
+function askKey() {
+  const dlg = $("key-dialog");
+  if (!dlg.open) { $("key-input").value = ""; dlg.showModal(); }
+  return new Promise((resolve) => keyWaiters.push(resolve));
+}
+$("key-form").addEventListener("submit", () => {
+  setKey($("key-input").value.trim());
+  const w = keyWaiters; keyWaiters = [];
+  w.forEach((f) => f());
+});
+$("key-button").addEventListener("click", () => askKey().then(() => location.reload()));
+onKeyNeeded(askKey);
+
+// -- script errors -----------------------------------------------------------------------
+function showScriptError(msg) {
+  const box = $("script-error");
+  if (!msg) { box.hidden = true; box.textContent = ""; editor.markLine(null); return; }
+  box.textContent = msg;
+  box.hidden = false;
+  const m = /, line (\d+)/.exec(msg);
+  box.dataset.line = m ? m[1] : "";
+  editor.markLine(m ? Number(m[1]) : null);
+}
+
+// -- the parts ---------------------------------------------------------------------------
+const files = new Files($("file-list"), { onOpen: (f) => openFile(f.path), onError: showScriptError });
+const editor = new Editor($("editor"), {
+  onSave: () => saveFile(),
+  onDirty: (d) => { $("dirty").textContent = d ? "unsaved" : ""; $("save").disabled = !d; },
+});
+const mask = new Mask($("mask"), { onChange: (values) => { state.values = values; renderAll(); } });
+const view = new View3D($("preview-3d"));
+const layers = new LayerView($("layer-view"));
+const print = new PrintPanel({ onError: showScriptError });
+
+$("save").addEventListener("click", () => saveFile());
+$("show-components").addEventListener("change", () => render3d());
+$("view-fit").addEventListener("click", () => view.fit(lastBounds));
+$("show-travel").addEventListener("change", (e) => { layers.travel = e.target.checked; layers.draw(); });
+$("mask-reset").addEventListener("click", () => mask.apply({}));
+$("upload").addEventListener("change", (e) => files.upload([...e.target.files]));
+$("example-new").addEventListener("click", async () => {
+  try {
+    const f = await files.fromExample($("example-select").value);
+    await openFile(f.path);
+  } catch (e) { showScriptError(e.message); }
+});
+for (const fmt of ["stl", "3mf"]) {
+  $(`export-${fmt}`).addEventListener("click", async (e) => {
+    e.preventDefault();
+    if (!state.file) return;
+    try {
+      const q = modelQuery(state.values, state.printer);
+      const blob = await (await api(`/api/v1/files/${enc(state.file)}/export.${fmt}?${q}`)).blob();
+      saveBlob(blob, state.file.split("/").pop().replace(/\.[^.]+$/, "") + "." + fmt);
+    } catch (err) { showScriptError(err.message); }
+  });
+}
+
+// -- files -------------------------------------------------------------------------------
+async function openFile(path) {
+  state.file = path;
+  files.current = path;
+  files.render();
+  localStorage.setItem("lipro-file", path);
+  $("current-file").textContent = path;
+  const text = await (await api(`/api/v1/files/${enc(path)}`)).text();
+  editor.open(path, text);
+  showScriptError(null);
+  await loadParams();
+}
+
+async function saveFile() {
+  if (!state.file) return;
+  await api(`/api/v1/files/${enc(state.file)}`, { method: "PUT", body: editor.text });
+  editor.markSaved();
+  files.refresh();
+  await loadParams();
+}
+
+async function loadParams() {
+  if (!MODEL.test(state.file)) { mask.show(state.file, []); return; }
+  try {
+    const params = /\.p3d$/i.test(state.file)
+      ? await getJSON(`/api/v1/preview/params/${enc(state.file)}`) : [];
+    state.params = params;
+    mask.show(state.file, params);
+    state.values = { ...mask.values };
+    await loadPresets();
+    showScriptError(null);
+    renderAll();
+  } catch (e) {
+    mask.show(state.file, []);
+    showScriptError(e.message);
+    failed(e.message);
+  }
+}
+
+// -- presets (NAME.p3d.json, OpenSCAD Customizer format) ----------------------------------
+let presets = {};
+async function loadPresets() {
+  const sel = $("preset-select");
+  sel.replaceChildren(new Option("preset…", ""));
+  if (!/\.p3d$/i.test(state.file)) return;
+  presets = (await getJSON(`/api/v1/preview/presets/${enc(state.file)}`)).parameterSets || {};
+  for (const name of Object.keys(presets)) sel.append(new Option(name, name));
+}
+$("preset-select").addEventListener("change", (e) => {
+  if (e.target.value && presets[e.target.value]) mask.apply(presets[e.target.value]);
+});
+$("preset-save").addEventListener("click", async () => {
+  const name = prompt("Save these values as the preset named:", $("preset-select").value || "");
+  if (!name) return;
+  const all = Object.fromEntries(state.params.map((p) => [p.name, mask.value(p)]));
+  await sendJSON(`/api/v1/preview/presets/${enc(state.file)}`, "PUT", { name, values: all });
+  await loadPresets();
+  $("preset-select").value = name;
+});
+
+// -- rendering: a newer change supersedes a render in progress ---------------------------
+let seq3d = 0, ctl3d = null, lastBounds = null;
+const canvas3d = $("preview-3d");
+
+function failed(msg) {
+  canvas3d.dataset.state = "error";
+  $("preview-note").textContent = msg ? "script error" : "";
+}
+
+function renderAll() {
+  render3d();
+  renderLayer(true);
+  print.estimate();
+}
+
+async function render3d() {
+  if (!state.file || !MODEL.test(state.file)) return;
+  const seq = ++seq3d;
+  if (ctl3d) ctl3d.abort();
+  ctl3d = new AbortController();
+  canvas3d.dataset.state = "rendering";
+  $("preview-note").textContent = "rendering…";
+  const q = modelQuery(state.values, state.printer,
+    $("show-components").checked ? { view: "components" } : {});
+  try {
+    const res = await api(`/api/v1/preview/mesh/${enc(state.file)}?${q}`, { signal: ctl3d.signal });
+    const pack = readMeshPack(await res.arrayBuffer());
+    if (seq !== seq3d) return; // a newer change is on its way: never show a stale result
+    const triangles = view.show(pack, state.file);
+    lastBounds = pack.header.bounds;
+    const [lo, hi] = pack.header.bounds;
+    $("bbox").textContent = hi.map((v, i) => (v - lo[i]).toFixed(1)).join(" × ") + " mm"
+      + (pack.header.volume ? ` · ${(pack.header.volume / 1000).toFixed(1)} cm³` : "");
+    canvas3d.dataset.triangles = String(triangles);
+    canvas3d.dataset.state = "ready";
+    $("preview-note").textContent = "";
+    showScriptError(null);
+    setLayerCount(pack.header.layers);
+  } catch (e) {
+    if (e.name === "AbortError" || seq !== seq3d) return;
+    showScriptError(e.message);
+    failed(e.message);
+  }
+}
+
+let seqLayer = 0, layerTimer = null;
+const slider = $("layer-slider");
+function setLayerCount(n) {
+  if (!n) return;
+  const keep = Math.min(Number(slider.value), n - 1);
+  slider.max = String(n - 1);
+  slider.value = String(keep);
+}
+slider.addEventListener("input", () => {
+  clearTimeout(layerTimer);
+  layerTimer = setTimeout(() => renderLayer(false), 40);
+});
+
+async function renderLayer(reframe) {
+  if (!state.file || !MODEL.test(state.file) || !state.printer) return;
+  const seq = ++seqLayer;
+  const k = Number(slider.value);
+  const q = modelQuery(state.values, state.printer, { k });
+  try {
+    const L = await getJSON(`/api/v1/preview/layer/${enc(state.file)}?${q}`);
+    if (seq !== seqLayer) return;
+    setLayerCount(L.count);
+    let bitmap = null;
+    if (L.image) {
+      const blob = await (await api(`/api/v1/preview/bitmap/${enc(state.file)}?${q}`)).blob();
+      bitmap = await createImageBitmap(blob);
+      if (seq !== seqLayer) return;
+    }
+    layers.show(L, bitmap, reframe ? `${state.file}|${state.printer}|${Math.random()}`
+      : `${state.file}|${state.printer}`);
+    legend($("layer-legend"), L);
+    $("layer-label").textContent = `${L.index + 1} of ${L.count} · z = ${L.z} mm`;
+    $("layer-view").dataset.layer = String(L.index);
+  } catch (e) {
+    if (seq === seqLayer) $("layer-label").textContent = e.message;
+  }
+}
+
+on("printer", () => { if (state.file) renderAll(); });
+
+// -- start -------------------------------------------------------------------------------
+async function start() {
+  const list = await files.refresh();
+  const examples = await getJSON("/api/v1/preview/examples");
+  $("example-select").replaceChildren(...examples.map((x) => new Option(x.name, x.name)));
+  await print.init();
+  const kept = localStorage.getItem("lipro-file");
+  if (kept && list.some((f) => f.path === kept)) await openFile(kept);
+}
+start().catch((e) => showScriptError(e.message));
