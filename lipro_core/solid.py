@@ -50,22 +50,32 @@ def _mesh_of(solid) -> Mesh:
 
 
 def combine_meshes(meshes: Sequence[Mesh], ops: Sequence[int], source: str = "model") -> Mesh:
-    """The Boolean result of ``meshes`` under ``ops`` in order (the first must be a union)."""
-    result = None
+    """The Boolean result of ``meshes`` under ``ops`` in order (the first must be a union).
+
+    A run of operations of the same kind is one batch Boolean (faster than one at a time);
+    the order of the runs is kept, so a union after a difference still fills the hole.
+    """
+    import manifold3d as m3d
+
+    kinds = {
+        UNION: m3d.OpType.Add,
+        DIFFERENCE: m3d.OpType.Subtract,
+        INTERSECTION: m3d.OpType.Intersect,
+    }
+    runs: list[tuple[int, list]] = []
     for i, (mesh, op) in enumerate(zip(meshes, ops, strict=True)):
-        part = _manifold(mesh, f"{source}: component {i}")
-        if result is None:
-            result = part
-        elif op == UNION:
-            result = result + part
-        elif op == DIFFERENCE:
-            result = result - part
-        elif op == INTERSECTION:
-            result = result ^ part
-        else:
+        if op not in kinds:
             raise ModelError(f"{source}: component {i} has the unknown operation {op!r}")
-    if result is None:
+        part = _manifold(mesh, f"{source}: component {i}")
+        if runs and runs[-1][0] == op:
+            runs[-1][1].append(part)
+        else:
+            runs.append((op, [part]))
+    if not runs:
         raise ModelError(f"{source}: the model has no components")
+    result = m3d.Manifold.batch_boolean(runs[0][1], m3d.OpType.Add)
+    for op, parts in runs[1:]:
+        result = m3d.Manifold.batch_boolean([result, *parts], kinds[op])
     return _mesh_of(result)
 
 
