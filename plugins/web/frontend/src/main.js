@@ -67,7 +67,7 @@ for (const fmt of ["stl", "3mf"]) {
     e.preventDefault();
     if (!state.file) return;
     try {
-      const q = modelQuery(state.values, state.printer);
+      const q = query();
       const blob = await (await api(`/api/v1/files/${enc(state.file)}/export.${fmt}?${q}`)).blob();
       saveBlob(blob, state.file.split("/").pop().replace(/\.[^.]+$/, "") + "." + fmt);
     } catch (err) { showScriptError(err.message); }
@@ -135,6 +135,13 @@ $("preset-save").addEventListener("click", async () => {
 });
 
 // -- rendering: a newer change supersedes a render in progress ---------------------------
+/** The model query for the open file: its values, the printer, the changed settings. */
+function query(extra = {}) {
+  const q = new URLSearchParams(modelQuery(state.values, state.printer, extra));
+  for (const [k, v] of Object.entries(print.changed())) q.append("set", `${k}=${v}`);
+  return q.toString();
+}
+
 let seq3d = 0, ctl3d = null, lastBounds = null;
 const canvas3d = $("preview-3d");
 
@@ -156,8 +163,7 @@ async function render3d() {
   ctl3d = new AbortController();
   canvas3d.dataset.state = "rendering";
   $("preview-note").textContent = "rendering…";
-  const q = modelQuery(state.values, state.printer,
-    $("show-components").checked ? { view: "components" } : {});
+  const q = query($("show-components").checked ? { view: "components" } : {});
   try {
     const res = await api(`/api/v1/preview/mesh/${enc(state.file)}?${q}`, { signal: ctl3d.signal });
     const pack = readMeshPack(await res.arrayBuffer());
@@ -196,7 +202,7 @@ async function renderLayer(reframe) {
   if (!state.file || !MODEL.test(state.file) || !state.printer) return;
   const seq = ++seqLayer;
   const k = Number(slider.value);
-  const q = modelQuery(state.values, state.printer, { k });
+  const q = query({ k });
   try {
     const L = await getJSON(`/api/v1/preview/layer/${enc(state.file)}?${q}`);
     if (seq !== seqLayer) return;
@@ -218,6 +224,7 @@ async function renderLayer(reframe) {
 }
 
 on("printer", () => { if (state.file) renderAll(); });
+on("settings", () => { if (state.file) { render3d(); renderLayer(false); } });
 
 // -- start -------------------------------------------------------------------------------
 async function start() {

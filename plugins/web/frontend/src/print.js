@@ -29,7 +29,6 @@ export class PrintPanel {
     this.timer = null;
     this.estimateSeq = 0;
     $("printer-select").addEventListener("change", () => this.choosePrinter($("printer-select").value));
-    $("profile-select").addEventListener("change", () => this.loadSchema());
     $("print-start").addEventListener("click", () => this.run(() => this.start()));
     $("print-pause").addEventListener("click", () => this.run(() => this.action("pause")));
     $("print-resume").addEventListener("click", () => this.run(() => this.resume()));
@@ -101,12 +100,20 @@ export class PrintPanel {
       input = el("input", { id, type: "number", value: String(v), step: s.type === "int" ? "1" : "any" });
       if (s.minimum !== null) input.min = String(s.minimum);
       if (s.maximum !== null) input.max = String(s.maximum);
+    } else if (typeof v === "string" && v.includes("\n")) {
+      input = el("textarea", { id, rows: 3, value: v });
     } else {
       input = el("input", { id, type: "text", value: Array.isArray(v) ? v.join(",") : String(v ?? "") });
     }
     input.dataset.testid = id;
     input.name = s.name;
-    input.addEventListener("change", () => { this.markChanged(); this.estimate(); });
+    input.addEventListener("input", () => { input.dataset.touched = "1"; });
+    input.addEventListener("change", () => {
+      input.dataset.touched = "1";
+      this.markChanged();
+      this.estimate();
+      emit("settings");
+    });
     const unit = s.unit ? ` (${s.unit})` : "";
     const label = el("label", { htmlFor: id, textContent: s.name.replace(/_/g, " ") + unit,
       title: `${s.help}${s.range ? `; ${s.range}` : ""}; default ${s.default}` });
@@ -118,7 +125,7 @@ export class PrintPanel {
     const out = {};
     for (const s of this.schema) {
       const input = $(`setting-${s.name}`);
-      if (!input) continue;
+      if (!input || !input.dataset.touched) continue; // only what the user changed
       let v;
       if (s.type === "bool") v = input.checked;
       else if (s.type === "int" || s.type === "float") {
@@ -151,8 +158,7 @@ export class PrintPanel {
       return;
     }
     out.textContent = "estimating…";
-    const q = new URLSearchParams(modelQuery(state.values, state.printer, {
-      profile: $("profile-select").value }));
+    const q = new URLSearchParams(modelQuery(state.values, state.printer));
     for (const [k, v] of Object.entries(this.changed())) q.append("set", `${k}=${v}`);
     try {
       const e = await getJSON(`/api/v1/preview/estimate/${enc(state.file)}?${q}`);
@@ -171,8 +177,6 @@ export class PrintPanel {
     if (!state.file) throw new Error("open a file first");
     const body = { file: state.file, printer: state.printer, params: state.values,
       settings: this.changed() };
-    const profile = $("profile-select").value;
-    if (profile && profile !== (this.printer.profile || "")) body.profile = profile;
     this.job = await sendJSON("/api/v1/jobs", "POST", body);
     this.showJob();
     this.poll();
