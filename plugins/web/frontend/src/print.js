@@ -105,7 +105,6 @@ export class PrintPanel {
     } else {
       input = el("input", { id, type: "text", value: Array.isArray(v) ? v.join(",") : String(v ?? "") });
     }
-    input.dataset.testid = id;
     input.name = s.name;
     input.addEventListener("input", () => { input.dataset.touched = "1"; });
     input.addEventListener("change", () => {
