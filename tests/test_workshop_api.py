@@ -13,17 +13,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from lipro_web import workshop
+from lipro_web.app import create_app
+from lipro_web.config import load_printers
+from lipro_web.server import Server
+from starlette.testclient import TestClient
 
-pytest.importorskip("starlette")
-from starlette.testclient import TestClient  # noqa: E402
-
-from lipro_core import plugins, profiles, solid  # noqa: E402
-from lipro_core.model import load  # noqa: E402
-from lipro_core.slicing import Slicer  # noqa: E402
-from lipro_web import workshop  # noqa: E402
-from lipro_web.app import create_app  # noqa: E402
-from lipro_web.config import load_printers  # noqa: E402
-from lipro_web.server import Server  # noqa: E402
+from lipro_core import plugins, profiles, solid
+from lipro_core.model import load
+from lipro_core.slicing import Slicer
 
 REPO = Path(__file__).resolve().parent.parent
 EXAMPLES = REPO / "examples"
