@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.lipro-installed
 MODEL ?= examples/impeller.p3d
 
-.PHONY: venv demo test lint bench pictures clean
+.PHONY: venv demo test lint bench pictures clean chromium web
 
 ## venv: create the virtual environment and install LIPRO with its dev tools
 venv: $(STAMP)
@@ -40,6 +40,15 @@ bench: venv
 ## pictures: regenerate docs/img/*.png and docs/slicing_section.png
 pictures: venv
 	$(BIN)/python docs/pictures.py
+
+## chromium: Debian's chromium for the browser tests (tests/test_web_page.py), if missing
+SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
+chromium:
+	test -x /usr/bin/chromium || { $(SUDO) apt-get update && $(SUDO) apt-get install -y chromium; }
+
+## web: rebuild the workshop page (plugins/web/static) from plugins/web/frontend (needs npm)
+web:
+	cd plugins/web/frontend && npm ci --no-audit --no-fund && npm run build
 
 clean:
 	rm -rf out build dist .pytest_cache .ruff_cache

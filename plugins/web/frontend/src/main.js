@@ -81,6 +81,7 @@ async function openFile(path) {
   files.render();
   localStorage.setItem("lipro-file", path);
   $("current-file").textContent = path;
+  if (MODEL.test(path)) canvas3d.dataset.state = "rendering"; // a new part is on its way
   const text = await (await api(`/api/v1/files/${enc(path)}`)).text();
   editor.open(path, text);
   showScriptError(null);
@@ -153,7 +154,7 @@ function failed(msg) {
 function renderAll() {
   render3d();
   renderLayer(true);
-  print.estimate();
+  print.clearEstimate();
 }
 
 async function render3d() {

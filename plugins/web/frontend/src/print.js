@@ -29,6 +29,7 @@ export class PrintPanel {
     this.timer = null;
     this.estimateSeq = 0;
     $("printer-select").addEventListener("change", () => this.choosePrinter($("printer-select").value));
+    $("print-estimate").addEventListener("click", () => this.estimate());
     $("print-start").addEventListener("click", () => this.run(() => this.start()));
     $("print-pause").addEventListener("click", () => this.run(() => this.action("pause")));
     $("print-resume").addEventListener("click", () => this.run(() => this.resume()));
@@ -83,7 +84,7 @@ export class PrintPanel {
     const form = $("settings-form");
     form.replaceChildren(...this.schema.map((s) => this.field(s)));
     this.markChanged();
-    this.estimate();
+    this.clearEstimate();
   }
 
   field(s) {
@@ -110,7 +111,7 @@ export class PrintPanel {
     input.addEventListener("change", () => {
       input.dataset.touched = "1";
       this.markChanged();
-      this.estimate();
+      this.clearEstimate();
       emit("settings");
     });
     const unit = s.unit ? ` (${s.unit})` : "";
@@ -148,7 +149,14 @@ export class PrintPanel {
     $("settings-changed").textContent = n ? `${n} changed` : "";
   }
 
-  /** The whole job's time, material and layers for the open file (cached by the server). */
+  /** Forget the shown estimate (the file, its values or the settings changed). */
+  clearEstimate() {
+    this.estimateSeq++;
+    $("estimate").textContent = "";
+  }
+
+  /** The whole job's time, material and layers for the open file (cached by the server):
+   * on request, as it plans every layer. */
   async estimate() {
     const seq = ++this.estimateSeq;
     const out = $("estimate");

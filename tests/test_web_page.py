@@ -1,0 +1,286 @@
+"""End to end: the workshop page in a real headless Chromium (Debian's chromium, driven by
+Playwright for Python) against a real `lipro serve` on 127.0.0.1.
+
+The steps share one server and one browser and run in file order; each leaves a screenshot in
+out/web-tests/. Skipped only when /usr/bin/chromium is missing (`make chromium` installs it;
+.ci/run does so when it is absent).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+import pytest
+
+CHROMIUM = os.environ.get("LIPRO_CHROMIUM", "/usr/bin/chromium")
+if not Path(CHROMIUM).exists():
+    pytest.skip(f"{CHROMIUM} is missing (install it: make chromium)", allow_module_level=True)
+sync_api = pytest.importorskip("playwright.sync_api", reason="playwright is not installed")
+
+REPO = Path(__file__).resolve().parent.parent
+SHOTS = REPO / "out" / "web-tests"
+BAD = "from lipro_core import *\nsize = param('size', 10.0)\nPL = [cube(size)]\nOL = [1]\n"
+BAD_MESSAGE = "cube.p3d, line 3: NameError: name 'cube' is not defined"
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory):
+    """A real `lipro serve` (uvicorn) on a free port; yields (url, key)."""
+    base = tmp_path_factory.mktemp("serve")
+    log = (base / "serve.log").open("w")
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "lipro_core.cli", "serve", "--port", "0", "--root",
+         str(base / "root"), "--data", str(base / "data")],
+        stdout=log, stderr=subprocess.STDOUT, text=True,
+    )  # fmt: skip
+    try:
+        found, deadline = None, time.monotonic() + 30
+        while found is None and time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(0.1)
+            text = (base / "serve.log").read_text()
+            found = re.search(r"(http://127\.0\.0\.1:\d+)/\S*\s+API key: (\S+)", text)
+        assert found, (base / "serve.log").read_text()
+        url = found.group(1)
+        while time.monotonic() < deadline:  # the line may come before uvicorn listens
+            try:
+                urllib.request.urlopen(url + "/", timeout=2).close()
+                break
+            except OSError:
+                time.sleep(0.1)
+        yield url, found.group(2)
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(10)
+        log.close()
+
+
+def api(server, path, method="GET", body=None):
+    url, key = server
+    req = urllib.request.Request(url + path, method=method, headers={"X-Api-Key": key})
+    if body is not None:
+        req.data = body if isinstance(body, bytes) else json.dumps(body).encode()
+    with urllib.request.urlopen(req, timeout=30) as r:
+        data = r.read()
+    return json.loads(data) if data[:1] in (b"[", b"{") else data
+
+
+@pytest.fixture(scope="module")
+def browser():
+    SHOTS.mkdir(parents=True, exist_ok=True)
+    with sync_api.sync_playwright() as p:
+        b = p.chromium.launch(
+            executable_path=CHROMIUM,
+            args=["--no-sandbox", "--disable-background-networking", "--disable-gpu"],
+        )
+        yield b
+        b.close()
+
+
+@pytest.fixture(scope="module")
+def page(browser, server):
+    context = browser.new_context(viewport={"width": 1400, "height": 1000})
+    pg = context.new_page()
+    pg.set_default_timeout(30_000)
+    yield pg
+    context.close()
+
+
+def shot(pg, name, full=False):
+    pg.screenshot(path=str(SHOTS / f"{name}.png"), full_page=full)
+
+
+def preview(pg):
+    el = pg.locator("[data-testid=preview-3d]")
+    return el.get_attribute("data-state"), int(el.get_attribute("data-triangles"))
+
+
+def wait_ready(pg, below=None):
+    """Wait for the 3D preview to be ready (with fewer than ``below`` triangles)."""
+    pg.wait_for_function(
+        """(below) => { const c = document.querySelector('[data-testid=preview-3d]');
+            return c.dataset.state === 'ready' && Number(c.dataset.triangles) > 0
+              && (below === null || Number(c.dataset.triangles) < below); }""",
+        arg=below,
+    )
+
+
+def open_file(pg, path):
+    pg.locator(f'[data-testid=file-list] li[data-path="{path}"] .name').click()
+
+
+# --------------------------------------------------------------------------- the steps
+
+
+def test_open_with_the_key_in_the_address_stores_it_and_removes_it(page, server):
+    url, key = server
+    page.goto(f"{url}/?key={key}")
+    page.wait_for_selector('[data-testid=file-list] li[data-path="impeller.p3d"]')
+    assert page.url == f"{url}/"
+    assert page.evaluate("localStorage.getItem('lipro-key')") == key
+    assert not page.locator("#key-dialog").is_visible()
+
+
+def test_the_mask_turns_the_impeller_from_12_to_6_blades(page):
+    from lipro_core import solid
+    from lipro_core.model import load
+
+    open_file(page, "impeller.p3d")
+    wait_ready(page)
+    twelve = len(solid.solid(load(REPO / "examples/impeller.p3d")).faces)
+    assert preview(page) == ("ready", twelve)
+    blades = page.locator("[data-testid=param-blades]")
+    assert blades.input_value() == "12"
+    blades.fill("6")
+    page.wait_for_function(
+        "() => document.querySelector('[data-testid=preview-3d]').dataset.state === 'rendering'"
+    )
+    wait_ready(page, below=twelve)
+    six = len(solid.solid(load(REPO / "examples/impeller.p3d", {"blades": 6})).faces)
+    assert preview(page) == ("ready", six)
+    assert page.locator("#bbox").inner_text().startswith("76.0 × 76.0 × 40.0 mm")
+    # the value is kept for the file across a reload
+    page.reload()
+    page.wait_for_selector("[data-testid=param-blades]")
+    assert page.locator("[data-testid=param-blades]").input_value() == "6"
+    wait_ready(page)
+    assert preview(page) == ("ready", six)
+
+
+def test_a_newer_change_supersedes_a_stale_render(page):
+    blades = page.locator("[data-testid=param-blades]")
+    for n in ("9", "8", "7", "4"):  # faster than the renders: only the last may be shown
+        blades.fill(n)
+        page.wait_for_timeout(120)
+    from lipro_core import solid
+    from lipro_core.model import load
+
+    four = len(solid.solid(load(REPO / "examples/impeller.p3d", {"blades": 4})).faces)
+    page.wait_for_function(
+        "(n) => { const c = document.querySelector('[data-testid=preview-3d]');"
+        " return c.dataset.state === 'ready' && Number(c.dataset.triangles) === n; }",
+        arg=four,
+    )
+    page.wait_for_timeout(1500)  # any stale response would have landed by now
+    assert preview(page) == ("ready", four)
+    blades.fill("6")
+    wait_ready(page, below=four + 1)
+    page.wait_for_timeout(400)
+    wait_ready(page)
+
+
+def test_the_layer_slider_shows_layer_100(page):
+    slider = page.locator("[data-testid=layer-slider]")
+    assert slider.get_attribute("max") == "199"  # 40 mm at generic-marlin's 0.2 mm
+    slider.fill("100")
+    page.wait_for_selector('[data-testid=layer-view][data-layer="100"]')
+    assert page.locator("#layer-label").inner_text() == "101 of 200 · z = 20.2 mm"
+    legend = page.locator("#layer-legend").inner_text()
+    assert "external perimeter" in legend and "infill" in legend
+    shot(page, "01-impeller-six-blades-layer-100")
+
+
+def test_print_on_sim_fff_pause_change_infill_resume_done(page, server):
+    open_file(page, "cube.p3d")
+    wait_ready(page)
+    assert page.locator("[data-testid=printer-select]").input_value() == "sim-fff"
+    page.locator("#settings-box summary").click()
+    page.locator("#setting-layer_height").fill("0.3")
+    page.locator("#setting-layer_height").dispatch_event("change")
+    page.locator("#print-estimate").click()
+    page.wait_for_function(
+        "() => /^Estimate: 67 layers · about /.test(document.getElementById('estimate').textContent)"
+    )
+    page.locator("[data-testid=print-start]").click()
+    progress = page.locator("[data-testid=progress]")
+    page.wait_for_selector("[data-testid=progress][data-state=running]")
+    page.locator("[data-testid=print-pause]").click()
+    page.wait_for_selector("[data-testid=progress][data-state=paused]")
+    paused_at = int(progress.get_attribute("data-layer"))
+    shot(page, "02-print-paused", full=True)
+    page.locator("#setting-infill_density").fill("50")
+    page.locator("#setting-infill_density").dispatch_event("change")
+    page.locator("[data-testid=print-resume]").click()
+    page.wait_for_selector("[data-testid=progress][data-state=done]", timeout=90_000)
+    assert progress.get_attribute("data-layer") == "67"
+    assert "layer 67 of 67 · 100 %" in page.locator("#progress-text").inner_text()
+    job = api(server, "/api/v1/jobs?printer=sim-fff")[0]
+    assert job["state"] == "done"
+    assert job["settings"] == {"layer_height": 0.3, "infill_density": 50}
+    assert job["changes"][0]["layer"] == paused_at
+    assert job["changes"][0]["settings"] == {"infill_density": 50}
+    page.wait_for_selector("#history li .state-done")
+    shot(page, "03-print-done", full=True)
+
+
+def test_a_script_error_shows_the_message_and_marks_the_line(page):
+    page.locator("#editor .cm-content").click()
+    page.keyboard.press("Control+a")
+    page.keyboard.insert_text(BAD)
+    assert page.locator("#dirty").inner_text() == "unsaved"
+    # unsaved edits survive a reload
+    page.reload()
+    page.wait_for_selector("#editor .cm-content")
+    page.wait_for_function("() => document.getElementById('dirty').textContent === 'unsaved'")
+    assert "cube(size)" in page.locator("#editor .cm-content").inner_text()
+    page.locator("#editor .cm-content").click()
+    page.keyboard.press("Control+s")
+    error = page.locator("[data-testid=script-error]")
+    error.wait_for(state="visible")
+    assert error.inner_text() == BAD_MESSAGE
+    marked = page.locator("#editor .cm-error-line")
+    assert marked.count() == 1 and marked.inner_text() == "PL = [cube(size)]"
+    assert page.locator("[data-testid=preview-3d]").get_attribute("data-state") == "error"
+    assert page.locator("#dirty").inner_text() == ""
+    shot(page, "04-script-error")
+
+
+def test_the_key_is_asked_once_and_kept(browser, server):
+    url, key = server
+    context = browser.new_context(viewport={"width": 1200, "height": 900})
+    pg = context.new_page()
+    pg.goto(url + "/")
+    pg.wait_for_selector("#key-dialog[open]")
+    pg.locator("#key-input").fill(key)
+    pg.locator("#key-ok").click()
+    pg.wait_for_selector('[data-testid=file-list] li[data-path="impeller.p3d"]')
+    pg.reload()
+    pg.wait_for_selector('[data-testid=file-list] li[data-path="impeller.p3d"]')
+    assert not pg.locator("#key-dialog").is_visible()
+    context.close()
+
+
+def test_the_phone_layout_has_no_horizontal_scroll(browser, server):
+    url, key = server
+    context = browser.new_context(
+        viewport={"width": 390, "height": 844}, device_scale_factor=2, is_mobile=True,
+        has_touch=True,
+    )  # fmt: skip
+    pg = context.new_page()
+    pg.goto(f"{url}/?key={key}")
+    open_file(pg, "impeller.p3d")
+    wait_ready(pg)
+    pg.wait_for_timeout(300)
+    widths = pg.evaluate(
+        "() => [document.documentElement.scrollWidth, document.body.scrollWidth, innerWidth]"
+    )
+    assert widths == [390, 390, 390]
+    stop = pg.locator("[data-testid=emergency-stop]").bounding_box()
+    assert stop["x"] >= 0 and stop["x"] + stop["width"] <= 390 and stop["y"] < 100
+    start = pg.locator("[data-testid=print-start]")
+    start.scroll_into_view_if_needed()
+    box = start.bounding_box()
+    assert box["x"] >= 0 and box["x"] + box["width"] <= 390
+    pg.evaluate("window.scrollTo(0, 0)")
+    shot(pg, "05-phone")
+    context.close()
