@@ -185,8 +185,10 @@ def test_the_layer_slider_shows_layer_100(page):
     slider.fill("100")
     page.wait_for_selector('[data-testid=layer-view][data-layer="100"]')
     assert page.locator("#layer-label").inner_text() == "101 of 200 · z = 20.2 mm"
-    legend = page.locator("#layer-legend").inner_text()
-    assert "external perimeter" in legend and "infill" in legend
+    page.wait_for_function(  # the Section comes first, then the layer with its tool paths
+        "() => /external perimeter/.test(document.getElementById('layer-legend').textContent)"
+    )
+    assert "infill" in page.locator("#layer-legend").inner_text()
     shot(page, "01-impeller-six-blades-layer-100")
 
 
@@ -199,7 +201,7 @@ def test_print_on_sim_fff_pause_change_infill_resume_done(page, server):
     page.locator("#setting-layer_height").dispatch_event("change")
     page.locator("#print-estimate").click()
     page.wait_for_function(
-        "() => /^Estimate: 67 layers · about /.test(document.getElementById('estimate').textContent)"
+        "() => /^Estimate: 67 layers · about/.test(document.getElementById('estimate').innerText)"
     )
     page.locator("[data-testid=print-start]").click()
     progress = page.locator("[data-testid=progress]")

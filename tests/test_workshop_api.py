@@ -166,6 +166,9 @@ def test_an_fff_layer_is_the_slicers_section_with_tool_paths(client):
     assert len(got["section"]["rings"]) == len(section.rings())
     assert {"external_perimeter", "perimeter", "infill"} <= set(got["paths"])
     assert got["section"]["rings"][0][:2] == got["section"]["rings"][0][-2:]  # closed
+    alone = client.get("/api/v1/preview/layer/impeller.p3d?printer=sim-fff&k=100&paths=0").json()
+    assert alone["section"] == got["section"] and alone["paths"] is None
+    assert alone["z"] == got["z"]
 
 
 def test_a_dlp_layer_is_its_bitmap(client):

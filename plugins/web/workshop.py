@@ -6,7 +6,8 @@ data routes (all under ``/api``, so the server's key check covers them):
 - ``GET /api/v1/files/{path}/export.stl|.3mf`` the finished solid (lipro_core.solid);
 - ``GET /api/v1/preview/params/{path}`` the script's ``param()`` declarations;
 - ``GET /api/v1/preview/mesh/{path}`` the solid (or ``?view=components``) as a mesh pack;
-- ``GET /api/v1/preview/layer/{path}?k=K`` layer K: Section rings and tool paths (JSON);
+- ``GET /api/v1/preview/layer/{path}?k=K`` layer K: Section rings and tool paths (JSON;
+  ``&paths=0``: the Section alone, sliced without planning the layer, which is faster);
 - ``GET /api/v1/preview/bitmap/{path}?k=K`` a DLP layer's bitmap (PNG);
 - ``GET /api/v1/preview/estimate/{path}`` time, material and layers of the whole job;
 - ``GET /api/v1/preview/thumbnail/{path}`` a small picture of the part (PNG);
@@ -39,6 +40,7 @@ from typing import Any
 
 import numpy as np
 from starlette.concurrency import run_in_threadpool
+from starlette.middleware.gzip import GZipMiddleware
 from starlette.requests import Request
 from starlette.responses import FileResponse, JSONResponse, Response
 from starlette.routing import Mount, Route
@@ -138,7 +140,11 @@ class Work:
     settings: Any = None
     volume: Any = None
     layer_count: int = 0
-    lock: threading.Lock = field(default_factory=threading.Lock)
+    lock: threading.Lock = field(default_factory=threading.Lock)  # plans
+    solid_lock: threading.Lock = field(default_factory=threading.Lock)
+    slice_lock: threading.Lock = field(default_factory=threading.Lock)
+    loading: threading.Lock = field(default_factory=threading.Lock)
+    loaded: bool = False
     _solid: Any = None
     _plans: OrderedDict = field(default_factory=OrderedDict)
     _slicer: Any = None
@@ -170,18 +176,14 @@ class Work:
     def solid(self):
         from lipro_core import solid
 
-        with self.lock:
+        with self.solid_lock:
             if self._solid is None:
                 self._solid = solid.solid(self.model)
             return self._solid
 
     def layer(self, k: int):
-        if self.technology is None:
-            raise SettingsError("a layer preview needs a printer (printer=NAME) or tech=TECH")
-        if not 0 <= k < self.layer_count:
-            raise NotFound(
-                f"layer {k}: the model has {self.layer_count} layers (0 to {self.layer_count - 1})"
-            )
+        """Layer ``k`` planned alone by the technology (kept for the next requests)."""
+        self._check(k)
         with self.lock:
             if k in self._plans:
                 self._plans.move_to_end(k)
@@ -196,19 +198,39 @@ class Work:
                 self._plans.popitem(last=False)
             return layer
 
-    def section(self, k: int, layer):
-        found = layer.info.get("section")
-        if found is not None:
-            return found
+    def slicer(self):
         from lipro_core.slicing import Slicer
 
-        with self.lock:
+        with self.slice_lock:
             if self._slicer is None:
                 s = self.settings
                 self._slicer = Slicer(
                     self.model, s["layer_height"], s.get("first_layer_height") or None
                 )
-            return self._slicer.section(k)
+            return self._slicer
+
+    def top(self, k: int) -> float:
+        return float(self.slicer().top(k))
+
+    def section(self, k: int, layer):
+        """The Section layer ``k`` was planned from (the plan's own, else sliced)."""
+        found = layer.info.get("section")
+        return found if found is not None else self.section_only(k)
+
+    def section_only(self, k: int):
+        """Layer ``k``'s Section, sliced without planning the layer."""
+        self._check(k)
+        slicer = self.slicer()
+        with self.slice_lock:
+            return slicer.section(k)
+
+    def _check(self, k: int) -> None:
+        if self.technology is None:
+            raise SettingsError("a layer preview needs a printer (printer=NAME) or tech=TECH")
+        if not 0 <= k < self.layer_count:
+            raise NotFound(
+                f"layer {k}: the model has {self.layer_count} layers (0 to {self.layer_count - 1})"
+            )
 
     def estimate(self) -> dict:
         from lipro_core.technology import Totals
@@ -233,18 +255,27 @@ class Works:
         self._lock = threading.Lock()
 
     def get(self, path: Path, query: Query, label: str) -> Work:
+        """The Work for this file and query, loaded once: a request that comes while another
+        loads the same one waits for it instead of running the script a second time."""
         key = (str(path), path.stat().st_mtime_ns, query)
         with self._lock:
             work = self._items.get(key)
-            if work is not None:
+            if work is None:
+                work = self._items[key] = Work(path, query)
+                while len(self._items) > self.size:
+                    self._items.popitem(last=False)
+            else:
                 self._items.move_to_end(key)
-                return work
-        work = Work(path, query)
-        work.load(label)
-        with self._lock:
-            self._items[key] = work
-            while len(self._items) > self.size:
-                self._items.popitem(last=False)
+        with work.loading:
+            if not work.loaded:
+                try:
+                    work.load(label)
+                except BaseException:
+                    with self._lock:
+                        if self._items.get(key) is work:
+                            del self._items[key]
+                    raise
+                work.loaded = True
         return work
 
 
@@ -306,21 +337,43 @@ def _flat(points: np.ndarray, closed: bool = False) -> list[float]:
     return np.round(pts, 3).ravel().tolist()
 
 
-def layer_json(work: Work, k: int) -> dict:
-    """Layer ``k`` for the page: its Section's rings, its tool paths by kind, its bitmap."""
+def layer_json(work: Work, k: int, paths: bool = True) -> dict:
+    """Layer ``k`` for the page: its Section's rings, its tool paths by kind, its bitmap.
+
+    With ``paths=False`` only the Section (sliced alone, without planning the layer: what
+    the page draws first while the tool paths are planned).
+    """
+    if not paths and work.technology.outputs & {"paths"}:
+        section = work.section_only(k)
+        out = _layer_head(work, k, work.top(k))
+        out["section"] = _section_json(section)
+        out["paths"] = None
+        return out
     layer = work.layer(k)
-    out: dict[str, Any] = {
+    out = _layer_head(work, k, layer.z)
+    if layer.image is not None:
+        out["image"] = {"width": int(layer.image.shape[1]), "height": int(layer.image.shape[0])}
+        return out
+    out["section"] = _section_json(work.section(k, layer))
+    paths_by_kind: dict[str, list] = {}
+    for p in layer.paths or ():
+        paths_by_kind.setdefault(p.kind, []).append(_flat(p.points, bool(p.closed)))
+    out["paths"] = paths_by_kind
+    return out
+
+
+def _layer_head(work: Work, k: int, z: float) -> dict[str, Any]:
+    return {
         "index": k,
         "count": work.layer_count,
-        "z": round(float(layer.z), 4),
+        "z": round(float(z), 4),
         "technology": work.technology.name,
         "build_volume": np.asarray(work.volume).tolist(),
         "bounds": np.round(np.asarray(work.model.bounds), 3).tolist(),
     }
-    if layer.image is not None:
-        out["image"] = {"width": int(layer.image.shape[1]), "height": int(layer.image.shape[0])}
-        return out
-    section = work.section(k, layer)
+
+
+def _section_json(section) -> dict[str, Any]:
     rings, holes = [], []
     for ex in section.expolygons if section is not None else ():
         rings.append(_flat(ex.contour, True))
@@ -328,12 +381,8 @@ def layer_json(work: Work, k: int) -> dict:
         for h in ex.holes:
             rings.append(_flat(h, True))
             holes.append(True)
-    out["section"] = {"rings": rings, "holes": holes, "area": round(float(section.area), 3)}
-    paths: dict[str, list] = {}
-    for p in layer.paths or ():
-        paths.setdefault(p.kind, []).append(_flat(p.points, bool(p.closed)))
-    out["paths"] = paths
-    return out
+    area = 0.0 if section is None else round(float(section.area), 3)
+    return {"rings": rings, "holes": holes, "area": area}
 
 
 def png(image: np.ndarray) -> bytes:
@@ -429,7 +478,8 @@ def _layer_index(request: Request) -> int:
 async def layer(request: Request) -> Response:
     work = await _work(request, need_tech=True)
     k = _layer_index(request)
-    return JSONResponse(await run_in_threadpool(layer_json, work, k))
+    paths = request.query_params.get("paths", "1") not in ("0", "false", "no")
+    return JSONResponse(await run_in_threadpool(layer_json, work, k, paths))
 
 
 async def bitmap(request: Request) -> Response:
@@ -585,7 +635,11 @@ def _api(path: str, endpoint: Callable, methods: tuple[str, ...] = ("GET",)) -> 
 
 routes = [
     Route("/", page),
-    Mount("/static", app=StaticFiles(directory=STATIC, check_dir=False), name="static"),
+    Mount(
+        "/static",
+        app=GZipMiddleware(StaticFiles(directory=STATIC, check_dir=False), minimum_size=1024),
+        name="static",
+    ),
     Route("/api/v1/files/{path:path}/export.{fmt:str}", export, methods=["GET"]),
     _api("params/{path:path}", params),
     _api("mesh/{path:path}", mesh),

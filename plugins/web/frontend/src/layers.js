@@ -132,6 +132,7 @@ function trace(ctx, flat, close = true) {
 }
 
 export function legend(el, layer) {
+  if (layer.paths === null) return; // the Section alone: the paths are on their way
   el.replaceChildren();
   for (const kind of Object.keys(layer.paths || {})) {
     const i = document.createElement("i");

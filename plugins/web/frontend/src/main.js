@@ -151,10 +151,10 @@ function failed(msg) {
   $("preview-note").textContent = msg ? "script error" : "";
 }
 
-function renderAll() {
-  render3d();
-  renderLayer(true);
+async function renderAll() {
   print.clearEstimate();
+  await render3d(); // the solid first: it is what a mask change is for
+  renderLayer(true);
 }
 
 async function render3d() {
@@ -203,25 +203,33 @@ async function renderLayer(reframe) {
   if (!state.file || !MODEL.test(state.file) || !state.printer) return;
   const seq = ++seqLayer;
   const k = Number(slider.value);
-  const q = query({ k });
+  const key = reframe ? `${state.file}|${state.printer}|${seq}` : `${state.file}|${state.printer}`;
   try {
-    const L = await getJSON(`/api/v1/preview/layer/${enc(state.file)}?${q}`);
+    // the Section first (sliced alone: quick), then the layer with its tool paths
+    const first = await getJSON(`/api/v1/preview/layer/${enc(state.file)}?${query({ k, paths: 0 })}`);
     if (seq !== seqLayer) return;
-    setLayerCount(L.count);
-    let bitmap = null;
-    if (L.image) {
-      const blob = await (await api(`/api/v1/preview/bitmap/${enc(state.file)}?${q}`)).blob();
-      bitmap = await createImageBitmap(blob);
-      if (seq !== seqLayer) return;
+    await drawLayer(first, k, key, seq);
+    if (first.paths === null) {
+      const full = await getJSON(`/api/v1/preview/layer/${enc(state.file)}?${query({ k })}`);
+      if (seq === seqLayer) await drawLayer(full, k, key, seq);
     }
-    layers.show(L, bitmap, reframe ? `${state.file}|${state.printer}|${Math.random()}`
-      : `${state.file}|${state.printer}`);
-    legend($("layer-legend"), L);
-    $("layer-label").textContent = `${L.index + 1} of ${L.count} · z = ${L.z} mm`;
-    $("layer-view").dataset.layer = String(L.index);
   } catch (e) {
     if (seq === seqLayer) $("layer-label").textContent = e.message;
   }
+}
+
+async function drawLayer(L, k, key, seq) {
+  setLayerCount(L.count);
+  let bitmap = null;
+  if (L.image) {
+    const blob = await (await api(`/api/v1/preview/bitmap/${enc(state.file)}?${query({ k })}`)).blob();
+    bitmap = await createImageBitmap(blob);
+    if (seq !== seqLayer) return;
+  }
+  layers.show(L, bitmap, key);
+  legend($("layer-legend"), L);
+  $("layer-label").textContent = `${L.index + 1} of ${L.count} · z = ${L.z} mm`;
+  $("layer-view").dataset.layer = String(L.index);
 }
 
 on("printer", () => { if (state.file) renderAll(); });
