@@ -132,8 +132,7 @@ function trace(ctx, flat, close = true) {
 }
 
 export function legend(el, layer) {
-  if (layer.paths === null) return; // the Section alone: the paths are on their way
-  el.replaceChildren();
+  el.replaceChildren(); // (empty for the Section alone: its paths are on their way)
   for (const kind of Object.keys(layer.paths || {})) {
     const i = document.createElement("i");
     i.style.background = rgb(COLOURS[kind] || [0, 0, 0]);
