@@ -233,7 +233,11 @@ async function drawLayer(L, k, key, seq) {
 }
 
 on("printer", () => { if (state.file) renderAll(); });
-on("settings", () => { if (state.file) { render3d(); renderLayer(false); } });
+on("settings", async () => {
+  if (!state.file) return;
+  await render3d(); // its layer count sets the slider's range before a layer is asked for
+  renderLayer(false);
+});
 
 // -- start -------------------------------------------------------------------------------
 async function start() {
