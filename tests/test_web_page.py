@@ -262,6 +262,41 @@ def test_the_key_is_asked_once_and_kept(browser, server):
     context.close()
 
 
+def row(pg, path):
+    return pg.locator(f'[data-testid=file-list] li[data-path="{path}"]')
+
+
+def test_files_upload_rename_delete_and_new_from_example(page, server, tmp_path):
+    from lipro_core import solid
+    from lipro_core.model import load
+
+    stl = tmp_path / "part.stl"
+    solid.solid(solid.centred(load(REPO / "examples/cube.p3d"))).save_stl(stl)
+    page.locator("#upload").set_input_files(str(stl))
+    page.wait_for_function(  # listed, with its thumbnail
+        """() => { const i = document.querySelector('li[data-path="part.stl"] img');
+                   return i && i.src.startsWith('blob:'); }"""
+    )
+    page.once("dialog", lambda d: d.accept("renamed.stl"))
+    row(page, "part.stl").get_by_role("button", name="rename").click()
+    row(page, "renamed.stl").wait_for()
+    assert row(page, "part.stl").count() == 0
+    asked = []
+    page.once("dialog", lambda d: (asked.append(d.message), d.accept()))
+    row(page, "bishop.p3d").get_by_role("button", name="delete").click()
+    row(page, "bishop.p3d").wait_for(state="detached")
+    assert asked == ["Delete bishop.p3d? This cannot be undone."]
+    assert "bishop.p3d" not in [f["path"] for f in api(server, "/api/v1/files")]
+    page.locator("#example-select").select_option("bishop.p3d")
+    page.locator("#example-new").click()
+    row(page, "bishop.p3d").wait_for()
+    page.wait_for_function(
+        "() => document.getElementById('current-file').textContent === 'bishop.p3d'"
+    )
+    wait_ready(page)
+    assert page.locator("[data-testid=param-slit]").is_checked()
+
+
 def test_the_phone_layout_has_no_horizontal_scroll(browser, server):
     url, key = server
     context = browser.new_context(

@@ -56,6 +56,9 @@ $("view-fit").addEventListener("click", () => view.fit(lastBounds));
 $("show-travel").addEventListener("change", (e) => { layers.travel = e.target.checked; layers.draw(); });
 $("mask-reset").addEventListener("click", () => mask.apply({}));
 $("upload").addEventListener("change", (e) => files.upload([...e.target.files]));
+$("upload").parentElement.addEventListener("keydown", (e) => {
+  if (e.key === "Enter" || e.key === " ") { e.preventDefault(); $("upload").click(); }
+});
 $("example-new").addEventListener("click", async () => {
   try {
     const f = await files.fromExample($("example-select").value);
