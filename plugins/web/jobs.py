@@ -227,10 +227,10 @@ class JobManager:
             created=now,
         )
         self.store.note(job_id, printer, "queued", None)
-        with self.cv:
+        with self.cv:  # published before the worker can take it
             self.plans[job_id] = plan
+            self._job_event(job_id)
             self.cv.notify_all()
-        self._job_event(job_id)
         return self.get(job_id)
 
     # -- control -------------------------------------------------------------------------------
@@ -269,14 +269,20 @@ class JobManager:
                 run.resume = True
                 self.cv.notify_all()
             elif row["state"] == "interrupted":
+                if row["file"].lower().endswith(".gcode"):
+                    raise Conflict(
+                        f"job {job_id} prints the G-code file {row['file']} as it is, which "
+                        "cannot restart in the middle; slice it again from layer "
+                        f"{row['layer']} (or start a new job)"
+                    )
                 self.store.update_job(job_id, state="queued", queue_order=0.0, error=None)
                 self.store.note(job_id, row["printer"], "queued", row["layer"], "resume")
+                self._job_event(job_id)
                 self.cv.notify_all()
             else:
                 raise Conflict(
                     f"job {job_id} is {row['state']}; only a paused or interrupted job can resume"
                 )
-        self._job_event(job_id)
         return self.get(job_id)
 
     def cancel(self, job_id: int) -> dict:
@@ -350,6 +356,9 @@ class JobManager:
                 settings={**row["settings"], **settings},
                 params={**row["params"], **params},
                 warnings=(row["warnings"] or []) + warnings,
+                layers=new.request.layers,
+                stop=new.layers.stop,
+                layer_count=new.layer_count,
             )
             self.store.note(job_id, row["printer"], row["state"], row["layer"], "changed")
             if run is not None:
@@ -468,7 +477,9 @@ class JobManager:
                 if machine is not None:
                     machine.safe_end(run.plan.abort())
                 self._stopped(run, printer, "cancelled")
-        except LiproError as e:
+        except Exception as e:  # a LiproError, or the port closed under a send by M112
+            if not (run.halted or isinstance(e, LiproError)):
+                raise
             if machine is not None and not run.halted:
                 machine.safe_end(run.plan.abort() if run.plan else [])
             message = "stopped by an emergency stop (M112)" if run.halted else str(e)
