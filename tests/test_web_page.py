@@ -225,6 +225,16 @@ def test_print_on_sim_fff_pause_change_infill_resume_done(page, server):
     shot(page, "03-print-done", full=True)
 
 
+def test_the_emergency_stop_acts_on_one_click(page, server):
+    page.locator("[data-testid=print-start]").click()
+    page.wait_for_selector("[data-testid=progress][data-state=running]")
+    page.locator("[data-testid=emergency-stop]").click()  # no question asked
+    page.wait_for_selector("[data-testid=progress][data-state=failed]")
+    job = api(server, "/api/v1/jobs?printer=sim-fff")[0]
+    assert (job["state"], job["error"]) == ("failed", "stopped by an emergency stop (M112)")
+    assert "Emergency stop sent to sim-fff (M112)" in page.locator("#print-error").inner_text()
+
+
 def test_a_script_error_shows_the_message_and_marks_the_line(page):
     page.locator("#editor .cm-content").click()
     page.keyboard.press("Control+a")
