@@ -50,8 +50,9 @@ from lipro_core.errors import LiproError, ModelError, SettingsError
 
 STATIC = Path(__file__).resolve().parent / "static"
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"  # a source checkout's examples
-CACHE = 8  # models kept loaded (each with its solid and planned layers)
-LAYERS = 64  # planned layers kept per model
+CACHE = 6  # models kept loaded (each with its solid and planned layers)
+LAYERS = 32  # planned layers kept per model
+_THUMBNAILS = threading.Lock()
 
 
 class NotFound(LiproError):
@@ -511,13 +512,16 @@ async def thumbnail(request: Request) -> Response:
     def build() -> None:
         from lipro_core.geometry.render import render
 
-        work = _works(request).get(path, Query(), request.path_params["path"])
+        work = Work(path, Query())  # not cached: thumbnails must not push out the previews
+        with _THUMBNAILS:  # one at a time, so the open file's previews come first
+            work.load(request.path_params["path"])
         out.parent.mkdir(parents=True, exist_ok=True)
         tmp = out.with_suffix(f".{threading.get_ident()}.png")
-        try:
-            render(work.solid(), tmp, size=(160, 120))
-        except ModelError:  # an open component: its parts, not the solid
-            render(work.model.meshes, tmp, size=(160, 120))
+        with _THUMBNAILS:
+            try:
+                render(work.solid(), tmp, size=(160, 120))
+            except ModelError:  # an open component: its parts, not the solid
+                render(work.model.meshes, tmp, size=(160, 120))
         os.replace(tmp, out)
 
     if not out.exists():
