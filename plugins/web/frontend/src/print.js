@@ -1,7 +1,7 @@
 // The print panel: printer, profile, the technology's settings as a form generated from its
 // schema (only changed values are sent), the estimate, Start, progress, temperatures,
 // Pause / Resume / change settings while paused / Cancel, and the history.
-import { getJSON, sendJSON, api, modelQuery, enc } from "./api.js";
+import { getJSON, sendJSON, modelQuery, enc, getKey } from "./api.js";
 import { state, emit } from "./store.js";
 
 const ACTIVE = new Set(["queued", "running", "pausing", "paused", "interrupted"]);
@@ -55,7 +55,33 @@ export class PrintPanel {
     const kept = localStorage.getItem("lipro-printer");
     const first = state.printers.find((p) => p.name === kept) || state.printers[0];
     if (first) await this.choosePrinter(first.name);
+    this.listen();
     this.poll();
+  }
+
+  /** The server's events (WebSocket): job, layer, printer and temperature changes as they
+   * happen; polling stays as the slow fallback. */
+  listen() {
+    const scheme = location.protocol === "https:" ? "wss" : "ws";
+    const ws = new WebSocket(`${scheme}://${location.host}/api/v1/events?key=${encodeURIComponent(getKey())}`);
+    ws.onmessage = (m) => {
+      let ev;
+      try { ev = JSON.parse(m.data); } catch { return; }
+      if (ev.event === "job" && ev.job && (ev.job.id === this.job?.id
+        || (ev.job.printer === state.printer && !ACTIVE.has(this.job?.state)))) {
+        this.job = ev.job;
+      } else if (ev.event === "layer" && this.job && ev.job === this.job.id) {
+        Object.assign(this.job, { layer: ev.layer, progress: ev.progress });
+      } else if (ev.event === "printer" && ev.printer) {
+        state.printers = state.printers.map((p) => (p.name === ev.printer.name ? ev.printer : p));
+      } else if (ev.event === "temperatures") {
+        const p = state.printers.find((x) => x.name === ev.printer);
+        if (p) p.temperatures = ev.temperatures;
+        if (this.job && this.job.printer === ev.printer) this.job.temperatures = ev.temperatures;
+      } else return;
+      this.showJob();
+    };
+    ws.onclose = () => setTimeout(() => this.listen(), 3000);
   }
 
   async choosePrinter(name) {
@@ -235,7 +261,7 @@ export class PrintPanel {
       await this.history();
     } catch (e) { if (e.status === 401) return; }
     const busy = this.job && ACTIVE.has(this.job.state);
-    this.timer = setTimeout(() => this.poll(), busy ? 400 : 3000);
+    this.timer = setTimeout(() => this.poll(), busy ? 1000 : 3000);
   }
 
   showJob() {
