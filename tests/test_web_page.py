@@ -291,6 +291,14 @@ def test_files_upload_rename_delete_and_new_from_example(page, server, tmp_path)
     row(page, "part.stl").get_by_role("button", name="rename").click()
     row(page, "renamed.stl").wait_for()
     assert row(page, "part.stl").count() == 0
+    page.evaluate(  # drag and drop: a file dropped on the list is uploaded
+        """() => { const dt = new DataTransfer();
+                   dt.items.add(new File(['G28\\nG1 X10\\n'], 'dropped.gcode'));
+                   const list = document.querySelector('[data-testid=file-list]');
+                   list.dispatchEvent(new DragEvent('drop', { dataTransfer: dt })); }"""
+    )
+    row(page, "dropped.gcode").wait_for()
+    assert api(server, "/api/v1/files/dropped.gcode") == b"G28\nG1 X10\n"
     asked = []
     page.once("dialog", lambda d: (asked.append(d.message), d.accept()))
     row(page, "bishop.p3d").get_by_role("button", name="delete").click()
