@@ -228,17 +228,16 @@ def test_export_stl_and_3mf_are_the_solid(client, tmp_path):
     assert bad.status_code == 422 and "use a file name ending in .stl or .3mf" in bad.text
 
 
-def test_estimate_is_the_runs_summary(client):
+def test_estimate_is_the_runs_summary(client, tmp_path):
     from lipro_core import runner
 
     got = client.get("/api/v1/preview/estimate/cube.p3d?printer=sim-fff").json()
-    job = runner.prepare(EXAMPLES / "cube.p3d", "fff", profile="generic-marlin", output="x.gcode")
-    from lipro_core.technology import Totals
-
-    totals = Totals()
-    for layer in job.technology.plan(job.model, job.settings, job.layers):
-        totals.add(layer)
-    assert got == {"layers": 100, **job.technology.summary(totals, job.settings)}
+    ran = runner.run(
+        EXAMPLES / "cube.p3d", "fff", profile="generic-marlin", output=str(tmp_path / "c.gcode")
+    )
+    assert got["layers"] == ran["layers"] == 100
+    assert set(got) == {"layers", "estimated_time_s", "material_ml", "filament_m", "mass_g"}
+    assert {k: ran[k] for k in got} == got
 
 
 def test_thumbnail_is_a_small_png_and_only_for_models(client):
