@@ -152,6 +152,7 @@ def browser_figures(url: str, key: str) -> None:
             end = next(t for s, t in marks if s == "ready")
             renders.append(end - start)
         line("mask change -> 3D preview ready, in the page (no debounce)", renders, 500)
+        page.wait_for_timeout(3000)  # let the layers the mask changes asked for finish
         sections, paths = [], []
         legend = "() => document.getElementById('layer-legend').textContent"
         for k in [15 + 21 * i for i in range(RUNS)]:
