@@ -192,6 +192,21 @@ def test_the_layer_slider_shows_layer_100(page):
     shot(page, "01-impeller-six-blades-layer-100")
 
 
+def test_the_components_toggle_shows_every_component(page):
+    from lipro_core.model import load
+
+    model = load(REPO / "examples/impeller.p3d", {"blades": 6})
+    page.locator("#show-components").check()
+    page.wait_for_function(
+        "(n) => { const c = document.querySelector('[data-testid=preview-3d]');"
+        " return c.dataset.state === 'ready' && Number(c.dataset.triangles) === n; }",
+        arg=sum(len(m.faces) for m in model.meshes),
+    )
+    shot(page, "01b-components")
+    page.locator("#show-components").uncheck()
+    wait_ready(page)
+
+
 def test_print_on_sim_fff_pause_change_infill_resume_done(page, server):
     open_file(page, "cube.p3d")
     wait_ready(page)
@@ -255,6 +270,28 @@ def test_a_script_error_shows_the_message_and_marks_the_line(page):
     assert page.locator("[data-testid=preview-3d]").get_attribute("data-state") == "error"
     assert page.locator("#dirty").inner_text() == ""
     shot(page, "04-script-error")
+
+
+def test_a_dlp_printer_shows_the_layer_bitmap(page):
+    open_file(page, "cube.p3d")  # restore a valid cube first: the last step broke it
+    page.locator("#editor .cm-content").click()
+    page.keyboard.press("Control+a")
+    page.keyboard.insert_text((REPO / "examples/cube.p3d").read_text())
+    page.keyboard.press("Control+s")
+    wait_ready(page)
+    page.locator("[data-testid=printer-select]").select_option("sim-dlp")
+    wait_ready(page)
+    page.locator("[data-testid=layer-slider]").fill("10")
+    page.wait_for_selector('[data-testid=layer-view][data-layer="10"]')
+    page.wait_for_function(  # the bitmap is drawn: the canvas centre is lit (white)
+        """() => { const c = document.querySelector('[data-testid=layer-view]');
+                   const d = c.getContext('2d')
+                     .getImageData(c.width / 2, c.height / 2, 1, 1).data;
+                   return d[0] > 240 && d[1] > 240 && d[2] > 240 && d[3] === 255; }"""
+    )
+    assert page.locator("#layer-label").inner_text().startswith("11 of ")
+    shot(page, "04b-dlp-layer")
+    page.locator("[data-testid=printer-select]").select_option("sim-fff")
 
 
 def test_the_key_is_asked_once_and_kept(browser, server):

@@ -172,7 +172,7 @@ async function render3d() {
     const res = await api(`/api/v1/preview/mesh/${enc(state.file)}?${q}`, { signal: ctl3d.signal });
     const pack = readMeshPack(await res.arrayBuffer());
     if (seq !== seq3d) return; // a newer change is on its way: never show a stale result
-    const triangles = view.show(pack, state.file);
+    const triangles = view.show(pack, `${state.file}|${state.printer}`); // re-framed on another bed
     lastBounds = pack.header.bounds;
     const [lo, hi] = pack.header.bounds;
     $("bbox").textContent = hi.map((v, i) => (v - lo[i]).toFixed(1)).join(" × ") + " mm"
