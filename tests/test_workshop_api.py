@@ -202,8 +202,8 @@ def test_layer_errors_name_the_valid_range(client):
 
 def test_paths_outside_the_root_are_refused(client):
     r = client.get("/api/v1/preview/params/..%2F..%2Fetc%2Fpasswd")
-    assert r.status_code in (400, 404, 422)
-    assert "passwd" not in r.text or "not a path inside" in r.text
+    assert r.status_code == 400
+    assert r.json() == {"error": "'../../etc/passwd': not a path inside the server's files"}
     assert client.get("/api/v1/preview/params/missing.p3d").json() == {
         "error": "missing.p3d: no such file"
     }

@@ -61,6 +61,12 @@ class NotFound(LiproError):
     status = 404
 
 
+class BadPath(LiproError):
+    """A path that leaves the server's files (HTTP 400)."""
+
+    status = 400
+
+
 class Conflict(LiproError):
     """The action would replace an existing file (HTTP 409)."""
 
@@ -80,7 +86,7 @@ def _file(request: Request, path: str | None = None) -> Path:
     root = _root(request).resolve()
     p = (root / rel).resolve()
     if rel.startswith("/") or "\x00" in rel or (p != root and root not in p.parents):
-        raise LiproError(f"{rel!r}: not a path inside the server's files")
+        raise BadPath(f"{rel!r}: not a path inside the server's files")
     if not p.is_file():
         raise NotFound(f"{rel}: no such file")
     return p
