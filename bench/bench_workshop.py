@@ -144,13 +144,15 @@ def browser_figures(url: str, key: str) -> None:
         for b in [5, 7, 9, 11, 13, 15, 17, 19, 21][:RUNS]:
             page.evaluate("window.__marks = []")
             page.locator("[data-testid=param-blades]").fill(str(b))
-            page.wait_for_function(
-                "() => window.__marks.some(m => m[0] === 'ready')", timeout=30_000
+            page.wait_for_function(  # a render started by this change, and its end
+                """() => { const m = window.__marks, i = m.findIndex(x => x[0] === 'rendering');
+                           return i >= 0 && m.slice(i).some(x => x[0] === 'ready'); }""",
+                timeout=30_000,
             )
             marks = page.evaluate("window.__marks")
-            start = next(t for s, t in marks if s == "rendering")
-            end = next(t for s, t in marks if s == "ready")
-            renders.append(end - start)
+            i = next(i for i, (state, _) in enumerate(marks) if state == "rendering")
+            end = next(t for state, t in marks[i:] if state == "ready")
+            renders.append(end - marks[i][1])
         line("mask change -> 3D preview ready, in the page (no debounce)", renders, 500)
         page.wait_for_timeout(3000)  # let the layers the mask changes asked for finish
         sections, paths = [], []

@@ -41,6 +41,7 @@ function showScriptError(msg) {
 
 // -- the parts ---------------------------------------------------------------------------
 const files = new Files($("file-list"), { onOpen: (f) => openFile(f.path), onError: showScriptError });
+const listing = files.refresh(); // asked for first: the list shows while the rest starts
 const editor = new Editor($("editor"), {
   onSave: () => saveFile(),
   onDirty: (d) => { $("dirty").textContent = d ? "unsaved" : ""; $("save").disabled = !d; },
@@ -244,7 +245,7 @@ on("settings", async () => {
 
 // -- start -------------------------------------------------------------------------------
 async function start() {
-  const list = await files.refresh();
+  const list = await listing;
   const examples = await getJSON("/api/v1/preview/examples");
   $("example-select").replaceChildren(...examples.map((x) => new Option(x.name, x.name)));
   await print.init();
