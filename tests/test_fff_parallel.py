@@ -7,10 +7,11 @@ import threading
 import time
 from multiprocessing import resource_tracker
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from lipro_fff import planner
+from lipro_fff import planner, schedule
 from meshes import box
 
 from lipro_core import model as model_mod
@@ -28,20 +29,20 @@ def fff():
 
 @pytest.fixture
 def small_chunks(monkeypatch):
-    monkeypatch.setattr(planner, "CHUNK", 5)  # many tasks, even on a small model
+    monkeypatch.setattr(schedule, "CHUNK", 5)  # many tasks, even on a small model
 
 
 @pytest.fixture
 def pools(monkeypatch):
     """How many times plan() went to worker processes."""
     calls = []
-    real = planner.parallel_works
+    real = schedule.parallel_features
 
     def spy(*args, **kwargs):
         calls.append(args[-1])
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(planner, "parallel_works", spy)
+    monkeypatch.setattr(schedule, "parallel_features", spy)
     return calls
 
 
@@ -99,8 +100,8 @@ def test_small_model_with_skins_gap_fill_and_zones_is_identical(fff, small_chunk
     one = profiles.resolve(fff, overrides=[*base, "workers=1"])
     two = profiles.resolve(fff, overrides=[*base, "workers=2"])
     model, before = stepped_wall(), children()
-    serial = list(fff.plan(model, one))
-    parallel = list(fff.plan(model, two))
+    serial = list(fff.start(model, one).plan())
+    parallel = list(fff.start(model, two).plan())
     kinds = {p.kind for plan in serial for p in plan.paths}
     assert {"gap_fill", "top_skin", "bottom_skin", "solid_infill", "infill"} <= kinds
     assert len(serial) == 30
@@ -116,7 +117,7 @@ def test_impeller_band_is_identical(fff, small_chunks, pools):
     lo, hi = m.bounds
     m = m.translated(60 - (lo[0] + hi[0]) / 2, 60 - (lo[1] + hi[1]) / 2, -lo[2])
     band = range(100, 125)
-    assert_same(list(fff.plan(m, one, band)), list(fff.plan(m, two, band)))
+    assert_same(list(fff.start(m, one).plan(band)), list(fff.start(m, two).plan(band)))
     assert pools == [2]
 
 
@@ -126,7 +127,7 @@ def test_closing_early_from_a_thread_leaves_no_processes(fff, small_chunks):
     before = children()
 
     def consume():  # the runner plans on a worker thread
-        gen = fff.plan(Model((Component(box(100, 100, 0, 120, 120, 10)),)), s)
+        gen = fff.start(Model((Component(box(100, 100, 0, 120, 120, 10)),)), s).plan()
         seen["first"] = [next(gen).index for _ in range(7)]
         seen["running"] = len(children() - before)
         gen.close()
@@ -142,22 +143,22 @@ def test_closing_early_from_a_thread_leaves_no_processes(fff, small_chunks):
 
 
 def test_workers_setting(fff):
-    assert planner.worker_count(profiles.resolve(fff, overrides=["workers=1"])) == 1
+    assert schedule.worker_count(profiles.resolve(fff, overrides=["workers=1"])) == 1
     cpus = os.cpu_count() or 1
-    assert planner.worker_count(profiles.resolve(fff, overrides=["workers=3"])) == min(3, cpus)
-    assert planner.worker_count(profiles.resolve(fff, overrides=["workers=64"])) == cpus
-    assert planner.worker_count(profiles.resolve(fff)) == min(2, cpus)  # the default
-    auto = planner.worker_count(profiles.resolve(fff, overrides=["workers=0"]))
+    assert schedule.worker_count(profiles.resolve(fff, overrides=["workers=3"])) == min(3, cpus)
+    assert schedule.worker_count(profiles.resolve(fff, overrides=["workers=64"])) == cpus
+    assert schedule.worker_count(profiles.resolve(fff)) == min(2, cpus)  # the default
+    auto = schedule.worker_count(profiles.resolve(fff, overrides=["workers=0"]))
     assert auto == min(os.cpu_count() or 1, 4)
     with pytest.raises(SettingsError, match="workers"):
         profiles.resolve(fff, overrides=["workers=-1"])
 
 
 def test_a_section_hook_keeps_planning_in_process(fff, small_chunks, pools, monkeypatch):
-    monkeypatch.setattr(planner, "_hooked", lambda: True)
+    monkeypatch.setattr(planner, "has_hook", lambda name: True)
     s = profiles.resolve(fff, overrides=["perimeters=2", "workers=2"])
     before = children()
-    gen = fff.plan(Model((Component(box(100, 100, 0, 120, 120, 10)),)), s)
+    gen = fff.start(Model((Component(box(100, 100, 0, 120, 120, 10)),)), s).plan()
     assert [next(gen).index for _ in range(12)] == list(range(12))
     assert children() - before == set() and pools == []
     gen.close()
@@ -167,10 +168,10 @@ def test_the_gcode_header_does_not_record_workers(fff):
     model = stepped_wall()
     one = profiles.resolve(fff, overrides=["workers=1"])
     two = profiles.resolve(fff, overrides=["workers=2"])
-    assert fff.prologue(model, one) == fff.prologue(model, two)
-    assert fff.resume_prologue(model, one, 3) == fff.resume_prologue(model, two, 3)
-    assert not any("workers" in line for line in fff.prologue(model, two))
-    assert ";  perimeters = 3" in fff.prologue(model, two)  # generic-marlin
+    assert fff.start(model, one).prologue() == fff.start(model, two).prologue()
+    assert fff.start(model, one).resume_prologue(3) == fff.start(model, two).resume_prologue(3)
+    assert not any("workers" in line for line in fff.start(model, two).prologue())
+    assert ";  perimeters = 3" in fff.start(model, two).prologue()  # generic-marlin
 
 
 def test_this_process_plans_tasks_while_the_workers_are_busy(fff, small_chunks, monkeypatch):
@@ -180,13 +181,14 @@ def test_this_process_plans_tasks_while_the_workers_are_busy(fff, small_chunks, 
 
     class SlowWorker:  # plans in this process, but only once this process has moved on
         def __init__(self, model, settings):
-            from lipro_fff.technology import _slicer
+            from lipro_fff.technology import FFFTechnology
 
-            self.slicer, self.settings = _slicer(model, settings), settings
+            self.slicer = FFFTechnology().start(model, settings).slicer
+            self.settings = settings
 
         def plan(self, layers):
             taken.append((layers.start, layers.stop))
-            works = list(planner.layer_works(self.slicer, self.settings, layers))
+            works = list(planner.layer_features(self.slicer, self.settings, layers))
             time.sleep(0.5)
             return works, []
 
@@ -195,9 +197,11 @@ def test_this_process_plans_tasks_while_the_workers_are_busy(fff, small_chunks, 
 
     monkeypatch.setattr(workers, "Worker", SlowWorker)
     base = ["perimeters=2", "top_layers=3", "bottom_layers=2"]
-    serial = list(fff.plan(stepped_wall(), profiles.resolve(fff, overrides=[*base, "workers=1"])))
+    serial = list(
+        fff.start(stepped_wall(), profiles.resolve(fff, overrides=[*base, "workers=1"])).plan()
+    )
     two = profiles.resolve(fff, overrides=[*base, "workers=2"])
-    assert_same(serial, list(fff.plan(stepped_wall(), two)))
+    assert_same(serial, list(fff.start(stepped_wall(), two).plan()))
     # 30 layers in tasks of 5: task 0 here; the worker takes 1 and sleeps; meanwhile this
     # process plans 2, 3, ... itself, so the worker gets only a few of the six
     assert taken[0] == (5, 10)
@@ -205,9 +209,9 @@ def test_this_process_plans_tasks_while_the_workers_are_busy(fff, small_chunks, 
 
 
 def test_tasks_get_smaller_towards_the_end_and_cover_every_layer():
-    sizes = [len(t) for t in planner.tasks(range(399), 40, 2)]
+    sizes = [len(t) for t in schedule.tasks(range(399), 40, 2)]
     assert sizes == [40] * 6 + [39, 30, 22, 17, 12, 10, 10, 10, 9]
-    odd = planner.tasks(range(3, 50, 2), 5, 2)
+    odd = schedule.tasks(range(3, 50, 2), 5, 2)
     assert [k for t in odd for k in t] == list(range(3, 50, 2))
 
 
@@ -222,7 +226,7 @@ def test_a_plain_script_needs_no_main_guard(tmp_path):
         "m = m.translated(100, 100, 0)\n"
         "for w in (1, 2):\n"
         "    s = profiles.resolve(fff, overrides=['layer_height=0.05', f'workers={w}'])\n"
-        "    print(w, sum(len(p.gcode) for p in fff.plan(m, s)))\n"
+        "    print(w, sum(len(p.gcode) for p in fff.start(m, s).plan()))\n"
     )
     out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
@@ -242,7 +246,7 @@ def test_a_worker_that_dies_stops_the_job_with_one_clear_error(fff, small_chunks
     monkeypatch.setattr(workers, "Worker", Doomed)
     s = profiles.resolve(fff, overrides=["perimeters=2", "workers=2"])
     with pytest.raises(LiproError, match="worker process stopped unexpectedly .*workers=1"):
-        list(fff.plan(stepped_wall(), s))
+        list(fff.start(stepped_wall(), s).plan())
 
 
 def test_a_module_in_the_current_folder_does_not_shadow_the_workers_imports(
@@ -251,7 +255,7 @@ def test_a_module_in_the_current_folder_does_not_shadow_the_workers_imports(
     (tmp_path / "pyclipper.py").write_text("raise ImportError('not the real pyclipper')\n")
     monkeypatch.chdir(tmp_path)  # `python -m` would put it first on the worker's path
     s = profiles.resolve(fff, overrides=["perimeters=2", "workers=2"])
-    assert len(list(fff.plan(stepped_wall(), s))) == 30  # the worker always has task 1
+    assert len(list(fff.start(stepped_wall(), s).plan())) == 30  # the worker always has task 1
 
 
 def test_a_ctrl_c_at_the_terminal_does_not_reach_a_starting_worker():
@@ -302,8 +306,8 @@ def test_closing_the_plan_closes_the_workers_pipes(fff, small_chunks, monkeypatc
 
     monkeypatch.setattr(workers, "Worker", Spied)
     s = profiles.resolve(fff, overrides=["perimeters=2", "workers=2"])
-    assert len(list(fff.plan(stepped_wall(), s))) == 30
-    gen = fff.plan(stepped_wall(), s)
+    assert len(list(fff.start(stepped_wall(), s).plan())) == 30
+    gen = fff.start(stepped_wall(), s).plan()
     assert [next(gen).index for _ in range(7)] == list(range(7))
     gen.close()
     assert len(started) == 2
@@ -318,7 +322,7 @@ def test_a_workers_warning_is_issued_in_the_consumers_thread_with_its_layers(
     from lipro_core.section import OpenMeshWarning
 
     s = profiles.resolve(fff, overrides=["perimeters=2", "workers=2"])
-    first = [len(t) for t in planner.tasks(range(30), 5, 2)][0]  # task 0's layers, here
+    first = [len(t) for t in schedule.tasks(range(30), 5, 2)][0]  # task 0's layers, here
     got, seen = [], []
 
     def show(message, category, *args, **kwargs):
@@ -327,7 +331,7 @@ def test_a_workers_warning_is_issued_in_the_consumers_thread_with_its_layers(
     with warnings.catch_warnings():
         warnings.simplefilter("always")
         monkeypatch.setattr(warnings, "showwarning", show)
-        for plan in fff.plan(open_box(), s):
+        for plan in fff.start(open_box(), s).plan():
             seen.append(plan.index)
     assert len(seen) == 30
     # one from this process's slicer (layer 0), one from the worker's, which always has
@@ -339,7 +343,7 @@ def test_a_workers_warning_is_issued_in_the_consumers_thread_with_its_layers(
 def test_an_error_in_a_later_task_comes_after_the_layers_before_it(fff, small_chunks, monkeypatch):
     from lipro_fff import workers
 
-    real = planner.layer_works
+    real = planner.layer_features
 
     def failing(slicer, settings, todo, *args, **kwargs):
         if 17 in todo:
@@ -348,9 +352,10 @@ def test_an_error_in_a_later_task_comes_after_the_layers_before_it(fff, small_ch
 
     class SlowWorker:  # in this process, slowly: this process plans the later tasks
         def __init__(self, model, settings):
-            from lipro_fff.technology import _slicer
+            from lipro_fff.technology import FFFTechnology
 
-            self.slicer, self.settings = _slicer(model, settings), settings
+            self.slicer = FFFTechnology().start(model, settings).slicer
+            self.settings = settings
 
         def plan(self, layers):
             works = list(failing(self.slicer, self.settings, layers))
@@ -361,12 +366,12 @@ def test_an_error_in_a_later_task_comes_after_the_layers_before_it(fff, small_ch
             pass
 
     monkeypatch.setattr(workers, "Worker", SlowWorker)
-    monkeypatch.setattr(planner, "layer_works", failing)
+    monkeypatch.setattr(planner, "layer_features", failing)
     s = profiles.resolve(fff, overrides=["perimeters=2", "workers=2"])
-    failed = next(t for t in planner.tasks(range(30), 5, 2) if 17 in t)
+    failed = next(t for t in schedule.tasks(range(30), 5, 2) if 17 in t)
     seen = []
     with pytest.raises(ValueError, match="layer 17"):
-        for plan in fff.plan(stepped_wall(), s):
+        for plan in fff.start(stepped_wall(), s).plan():
             seen.append(plan.index)
     assert seen == list(range(failed.start))
 
@@ -384,8 +389,12 @@ def test_an_exception_that_does_not_unpickle_comes_back_as_a_lipro_error(monkeyp
     def raising(*args, **kwargs):
         raise TwoArgs(1, 2)
 
-    monkeypatch.setattr(planner, "layer_works", raising)
-    answer = pickle.loads(pickle.dumps(workers._answer({"slicer": None, "settings": {}}, range(3))))
+    monkeypatch.setattr(planner, "layer_features", raising)
+    answer = pickle.loads(
+        pickle.dumps(
+            workers._answer({"job": SimpleNamespace(slicer=None), "settings": {}}, range(3))
+        )
+    )
     kind, exc, caught = answer
     assert kind == "error" and caught == []
     assert isinstance(exc, LiproError)
