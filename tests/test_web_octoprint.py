@@ -27,11 +27,10 @@ def live(tmp_path, monkeypatch):
 def cube_gcode() -> list[str]:
     """A LIPRO G-code file of the cube's first 6 layers, with its comments."""
     work = runner.setup(EXAMPLES / "cube.p3d", "fff", {}, "generic-marlin", [], "0:6")
-    tech = work.technology
-    lines = list(tech.prologue(work.model, work.settings))
-    for plan in tech.plan(work.model, work.settings, work.layers):
+    lines = list(work.job.prologue())
+    for plan in work.job.plan(work.layers):
         lines += plan.gcode
-    return lines + list(tech.epilogue(work.model, work.settings))
+    return lines + list(work.job.epilogue())
 
 
 def prusaslicer_upload(live, name: str, data: bytes, start: bool):
@@ -103,7 +102,8 @@ def test_prusaslicer_upload_with_print_true_starts_the_print(live):
         ("prints/cube.gcode", "done", [0, 7])  # the start, then one part per ;LAYER
     ]
     temps = live.get("/api/printer").json["temperature"]
-    assert temps["tool0"]["target"] == 205.0 and temps["bed"]["target"] == 60.0
+    # the last report (every 2 s): during the first layer (210) or after it (205)
+    assert temps["tool0"]["target"] in (210.0, 205.0) and temps["bed"]["target"] == 60.0
 
 
 def test_uploaded_gcode_goes_through_the_guard_before_any_line_is_sent(live):
