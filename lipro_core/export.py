@@ -9,7 +9,8 @@ from typing import Any
 
 def cmd_export(args: argparse.Namespace) -> int:
     from lipro_core import runner, solid
-    from lipro_core.cli import job_options, print_summary
+    from lipro_core.cli import job_options
+    from lipro_core.output import print_summary
 
     opts = job_options(args)
     output = args.output or Path(args.model).stem + ".stl"

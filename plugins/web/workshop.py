@@ -143,38 +143,43 @@ class Work:
     path: Path
     query: Query
     model: Any = None
-    technology: Any = None
-    settings: Any = None
+    job: Any = None  # the technology's Job: its one Slicer keeps the Sections it cut
     volume: Any = None
-    layer_count: int = 0
-    lock: threading.Lock = field(default_factory=threading.Lock)  # plans
+    lock: threading.Lock = field(default_factory=threading.Lock)  # the Job's plans and slices
     solid_lock: threading.Lock = field(default_factory=threading.Lock)
-    slice_lock: threading.Lock = field(default_factory=threading.Lock)
     loading: threading.Lock = field(default_factory=threading.Lock)
     loaded: bool = False
     _solid: Any = None
     _plans: OrderedDict = field(default_factory=OrderedDict)
-    _slicer: Any = None
     _estimate: dict | None = None
+
+    @property
+    def technology(self):
+        return None if self.job is None else self.job.technology
+
+    @property
+    def settings(self):
+        return None if self.job is None else self.job.settings
+
+    @property
+    def layer_count(self) -> int:
+        return 0 if self.job is None else self.job.layer_count
 
     def load(self, label: str) -> None:
         from lipro_core import model as model_mod
         from lipro_core import plugins, profiles, runner, solid
+        from lipro_core.placement import place
 
         params = dict(self.query.params)
         try:
             if self.query.tech:
-                self.technology = plugins.technology(self.query.tech)
-                self.settings = profiles.resolve(
-                    self.technology, self.query.profile, self.query.overrides
-                )
+                technology = plugins.technology(self.query.tech)
+                settings = profiles.resolve(technology, self.query.profile, self.query.overrides)
                 loaded = model_mod.load(self.path, params)
-                runner.check_components(loaded, self.settings)
-                self.volume = np.asarray(self.technology.build_volume(self.settings), float)
-                self.model = runner.place(
-                    loaded, self.volume, bool(self.settings.get("center", True))
-                )
-                self.layer_count = int(self.technology.layer_count(self.model, self.settings))
+                runner.check_components(loaded, settings)
+                self.volume = np.asarray(technology.build_volume(settings), float)
+                self.model = place(loaded, self.volume, bool(settings.get("center", True)))
+                self.job = technology.start(self.model, settings)
             else:
                 self.model = solid.centred(model_mod.load(self.path, params))
         except ModelError as exc:
@@ -195,7 +200,7 @@ class Work:
             if k in self._plans:
                 self._plans.move_to_end(k)
                 return self._plans[k]
-            plans = self.technology.plan(self.model, self.settings, range(k, k + 1))
+            plans = self.job.plan(range(k, k + 1))
             try:
                 layer = next(iter(plans))
             finally:
@@ -205,19 +210,8 @@ class Work:
                 self._plans.popitem(last=False)
             return layer
 
-    def slicer(self):
-        from lipro_core.slicing import Slicer
-
-        with self.slice_lock:
-            if self._slicer is None:
-                s = self.settings
-                self._slicer = Slicer(
-                    self.model, s["layer_height"], s.get("first_layer_height") or None
-                )
-            return self._slicer
-
     def top(self, k: int) -> float:
-        return float(self.slicer().top(k))
+        return float(self.job.slicer.top(k))
 
     def section(self, k: int, layer):
         """The Section layer ``k`` was planned from (the plan's own, else sliced)."""
@@ -227,9 +221,8 @@ class Work:
     def section_only(self, k: int):
         """Layer ``k``'s Section, sliced without planning the layer."""
         self._check(k)
-        slicer = self.slicer()
-        with self.slice_lock:
-            return slicer.section(k)
+        with self.lock:
+            return self.job.slicer.section(k)
 
     def _check(self, k: int) -> None:
         if self.technology is None:
@@ -244,7 +237,8 @@ class Work:
 
         if self._estimate is None:
             totals = Totals()
-            for layer in self.technology.plan(self.model, self.settings, range(self.layer_count)):
+            whole = self.technology.start(self.model, self.settings)  # its own Slicer
+            for layer in whole.plan(range(self.layer_count)):
                 totals.add(layer)
             self._estimate = {
                 "layers": self.layer_count,
