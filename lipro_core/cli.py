@@ -100,6 +100,12 @@ def add_job_options(p: argparse.ArgumentParser) -> None:
         metavar="NAME=VALUE",
         help="set a model parameter (see `lipro params MODEL`); repeatable",
     )
+    p.add_argument(
+        "--preset",
+        metavar="NAME",
+        help="use the parameter set NAME from MODEL.json beside the script (OpenSCAD format)",
+    )
+    p.add_argument("--preset-file", metavar="FILE", help="take --preset from FILE instead")
     p.add_argument("--profile", metavar="NAME|FILE", help="bundled profile name or .toml path")
     p.add_argument(
         "--set",
@@ -113,6 +119,13 @@ def add_job_options(p: argparse.ArgumentParser) -> None:
 def job_options(args: argparse.Namespace) -> dict[str, Any]:
     """The ``params``, ``profile`` and ``overrides`` of ``add_job_options``, for the runner."""
     params = dict(parse_define(d) for d in args.define)
+    preset, preset_file = getattr(args, "preset", None), getattr(args, "preset_file", None)
+    if preset_file and not preset:
+        raise UsageError("--preset-file needs --preset NAME, the parameter set to use")
+    if preset:
+        from lipro_core import presets
+
+        params = presets.values(args.model, preset, preset_file) | params  # -D wins
     return {"params": params, "profile": args.profile, "overrides": args.set}
 
 

@@ -88,13 +88,16 @@ def cmd_params(args: argparse.Namespace) -> int:
         print(f"{args.model} has no parameters")
         return 0
     rows = []
-    for p in found:
-        d = _as_dict(p)
+    dicts = [_as_dict(p) for p in found]
+    extra = [k for k in ("step", "unit", "group") if any(d.get(k) for d in dicts)]
+    for p, d in zip(found, dicts, strict=True):
         valid = p.range_text() if hasattr(p, "range_text") else ""
+        more = [_fmt_value(d[k]) if d.get(k) is not None else "" for k in extra]
         rows.append(
-            (d.get("name"), d.get("type"), _fmt_value(d.get("default")), valid, d.get("help", ""))
-        )
-    table(rows, ("name", "type", "default", "valid", "help"))
+            (d.get("name"), d.get("type"), _fmt_value(d.get("default")), valid, *more,
+             d.get("help", ""))
+        )  # fmt: skip
+    table(rows, ("name", "type", "default", "valid", *extra, "help"))
     return 0
 
 

@@ -35,6 +35,9 @@ class Param:
     maximum: float | int | None = None
     choices: tuple | None = None
     help: str = ""
+    step: float | int | None = None  # the mask's increment (a hint: values between are valid)
+    group: str = ""  # the mask's section
+    unit: str = ""  # shown after the value, e.g. "mm"
 
     def range_text(self) -> str:
         """What values are valid, e.g. ``an int from 3 to 24``."""
@@ -63,6 +66,9 @@ class Param:
             "maximum": self.maximum,
             "choices": list(self.choices) if self.choices is not None else None,
             "help": self.help,
+            "step": self.step,
+            "group": self.group,
+            "unit": self.unit,
         }
 
 
@@ -84,7 +90,7 @@ def collecting(overrides: Mapping[str, Any]) -> _ParamContext:
     return _context
 
 
-def _declare(name, default, minimum, maximum, choices, help_text) -> Param:
+def _declare(name, default, minimum, maximum, choices, help_text, step=None, group="", unit=""):
     """Check a param() declaration; raise ModelError (the script's mistake)."""
     if not isinstance(name, str) or not name.isidentifier():
         raise ModelError(f"param({name!r}): the name must be an identifier such as 'height'")
@@ -116,9 +122,22 @@ def _declare(name, default, minimum, maximum, choices, help_text) -> Param:
         choices = tuple(choices)
         if not choices or not all(_type_ok(kind, c) for c in choices):
             raise ModelError(f"param({name!r}): choices must be a non-empty list of {kind} values")
+    if step is not None and (
+        kind not in ("int", "float")
+        or isinstance(step, bool)
+        or not isinstance(step, (int, float, np.integer, np.floating))
+    ):
+        raise ModelError(f"param({name!r}): step={step!r} needs a numeric default")
+    if step is not None and not (math.isfinite(step) and step > 0):
+        raise ModelError(f"param({name!r}): step={step!r} must be a positive number")
+    if not isinstance(unit, str):
+        raise ModelError(f"param({name!r}): unit={unit!r} must be a string such as 'mm'")
+    if not isinstance(group, str):
+        raise ModelError(f"param({name!r}): group={group!r} must be a string")
     p = Param(
-        name, kind, default, default, _bound(minimum), _bound(maximum), choices, str(help_text)
-    )
+        name, kind, default, default, _bound(minimum), _bound(maximum), choices, str(help_text),
+        _bound(step), group, unit,
+    )  # fmt: skip
     if not _in_range(p, default):
         raise ModelError(f"param({name!r}): the default {default!r} is not {p.range_text()}")
     return p
@@ -182,14 +201,16 @@ def _coerce(p: Param, raw: Any) -> Any:
     return value
 
 
-def param(name, default, min=None, max=None, choices=None, help=""):  # noqa: A002
+def param(name, default, min=None, max=None, choices=None, help="", step=None, group="", unit=""):  # noqa: A002
     """Declare a model parameter and return the value to use.
 
     That is the ``-D name=value`` override when ``lipro`` runs the script with
     one (parsed to the default's type: int, float, bool or str, and checked
-    against ``min``/``max``/``choices``), else ``default``.
+    against ``min``/``max``/``choices``), else ``default``. ``step``, ``group`` and
+    ``unit`` are for the mask (the web workshop, ``lipro params``): the slider's
+    increment, the section it is shown in, the unit after the value.
     """
-    p = _declare(name, default, min, max, choices, help)
+    p = _declare(name, default, min, max, choices, help, step, group, unit)
     ctx = _context
     if ctx is None:
         return p.default
