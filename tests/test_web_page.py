@@ -294,6 +294,50 @@ def test_a_dlp_printer_shows_the_layer_bitmap(page):
     page.locator("[data-testid=printer-select]").select_option("sim-fff")
 
 
+MASKED = """from lipro_core import *
+size = param("size", 20.0, min=1, max=100, step=0.5, unit="mm", group="Body", help="edge")
+hollow = param("hollow", False, group="Options", help="cut a hole")
+style = param("style", "round", choices=["round", "square"], group="Options")
+square = polygon(size / sqrt(2), 4, start_angle=45)
+PL = [sweep(square, square, [[0, 0, 0], [0, 0, 10]])]
+OL = [1]
+"""
+
+
+def test_the_mask_shows_groups_units_steps_and_presets(page, server):
+    api(server, "/api/v1/files/masked.p3d", "PUT", MASKED.encode())
+    page.reload()
+    open_file(page, "masked.p3d")
+    wait_ready(page)
+    legends = page.locator("#mask legend").all_inner_texts()
+    assert legends == ["Body", "Options"]
+    size = page.locator("[data-testid=param-size]")
+    assert (size.get_attribute("step"), size.get_attribute("min")) == ("0.5", "1")
+    assert page.locator("#mask .unit").all_inner_texts() == [" mm"]
+    assert page.locator("label[for=param-size]").inner_text() == "edge"
+    assert page.locator("[data-testid=param-style]").evaluate("e => e.tagName") == "SELECT"
+    page.locator("[data-testid=param-hollow]").check()
+    size.fill("30")
+    wait_ready(page)
+    page.once("dialog", lambda d: d.accept("big"))
+    page.locator("[data-testid=preset-save]").click()
+    page.wait_for_function("() => document.getElementById('preset-select').value === 'big'")
+    saved = api(server, "/api/v1/files/masked.p3d.json")  # (api() reads JSON)
+    assert saved == {
+        "fileFormatVersion": "1",
+        "parameterSets": {"big": {"size": "30", "hollow": "true", "style": "round"}},
+    }
+    page.locator("#mask-reset").click()
+    page.wait_for_function(
+        "() => document.querySelector('[data-testid=param-size]').value === '20'"
+    )
+    page.locator("#preset-select").select_option("big")
+    page.wait_for_function(
+        "() => document.querySelector('[data-testid=param-size]').value === '30'"
+    )
+    assert page.locator("[data-testid=param-hollow]").is_checked()
+
+
 def test_the_key_is_asked_once_and_kept(browser, server):
     url, key = server
     context = browser.new_context(viewport={"width": 1200, "height": 900})
