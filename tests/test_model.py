@@ -186,6 +186,7 @@ def test_params_defaults_overrides_and_describe(tmp_path):
     assert listed[1].to_dict() == {
         "name": "sides", "type": "int", "default": 32, "value": 4,
         "minimum": 3, "maximum": 256, "choices": None, "help": "",
+        "step": None, "group": "", "unit": "",
     }  # fmt: skip
     assert json.loads(json.dumps([p.to_dict() for p in listed]))[0]["help"] == "outer radius, mm"
 
