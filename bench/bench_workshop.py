@@ -153,6 +153,7 @@ def browser_figures(url: str, key: str) -> None:
             i = next(i for i, (state, _) in enumerate(marks) if state == "rendering")
             end = next(t for state, t in marks[i:] if state == "ready")
             renders.append(end - marks[i][1])
+            page.wait_for_timeout(1500)  # the layer this change asked for, before the next one
         line("mask change -> 3D preview ready, in the page (no debounce)", renders, 500)
         page.wait_for_timeout(3000)  # let the layers the mask changes asked for finish
         sections, paths = [], []
