@@ -18,7 +18,7 @@ import traceback
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from lipro_core import __version__
+from lipro_core import __version__, notices
 from lipro_core.errors import LiproError, SettingsError
 
 
@@ -415,7 +415,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         _configure_logging(args)
         if getattr(args, "func", None) is None:
             raise UsageError("no command given; try `lipro --help`")
-        return int(args.func(args) or 0)
+        with notices.shown(quiet=getattr(args, "quiet", False)):
+            return int(args.func(args) or 0)
     except SystemExit as exc:  # --help and --version
         return exc.code if isinstance(exc.code, int) else 0
     except LiproError as exc:

@@ -16,6 +16,7 @@ import difflib
 import math
 import os
 import sys
+import warnings
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -352,7 +353,22 @@ def _first_line(text: str) -> str:
 
 
 def _run_script(path: str, label: str, overrides: dict, validate: bool, memory_mb: float) -> tuple:
-    """Child side: execute the script; return ("ok", components, params) or ("error", kind, msg)."""
+    """Child side: ``_script``'s result plus the warnings the script raised, as
+    (text, category) pairs for the parent to raise again (``MeshWarning`` of a repaired
+    ``load_stl``, the script's own ``warnings.warn``)."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        result = _script(path, label, overrides, validate, memory_mb)
+    own = [
+        (str(w.message), w.category if w.category.__module__.startswith("lipro_") else UserWarning)
+        for w in caught
+        if issubclass(w.category, UserWarning)
+    ]
+    return (*result, own)
+
+
+def _script(path: str, label: str, overrides: dict, validate: bool, memory_mb: float) -> tuple:
+    """Execute the script; return ("ok", components, params) or ("error", kind, msg, tb)."""
     global _context
     import traceback
 
@@ -579,8 +595,10 @@ def _execute(p: Path, overrides: dict, timeout, memory_mb, validate: bool) -> tu
     except sandbox.ChildRaised as exc:
         message = f"{exc.type_name}: {_first_line(exc.message)}"
         raise ModelError(f"{label}: loading failed: {message}") from None
+    for text, category in result[-1]:
+        warnings.warn(text, category, stacklevel=3)
     if result[0] == "error":
-        _, kind, message, tb = result
+        _, kind, message, tb, _ = result
         error = (ParamError if kind == "param" else ModelError)(message)
         error.script_traceback = tb  # for --debug
         raise error

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import gc
+import itertools
 import logging
 import queue
 import sys
@@ -23,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from lipro_core import plugins, profiles
+from lipro_core import checks, plugins, profiles
 from lipro_core.errors import Cancelled, LiproError, ModelError, SettingsError
 from lipro_core.settings import Settings
 from lipro_core.technology import Sink, Technology, Totals
@@ -457,9 +458,13 @@ def _execute(job: Job, progress: Progress | None) -> dict:
     totals, last = Totals(), None
     progress.start(job)
     planner.start()
+    opened = False
     try:
+        layers = checks.watched(planner.layers(), checks.watch_for(job))
+        first = next(layers, None)  # an empty layer 0 is refused here, before the sink opens
+        opened = True
         job.sink.open(job.prologue)
-        for layer in planner.layers():
+        for layer in itertools.chain(() if first is None else (first,), layers):
             if last is not None and layer.index <= last:
                 raise LiproError(
                     f"technology {job.technology.name!r} produced layer {layer.index} after "
@@ -475,7 +480,8 @@ def _execute(job: Job, progress: Progress | None) -> dict:
         progress.finish()
         reason, done = _reason(exc), totals.layers
         try:
-            job.sink.abort(reason)
+            if opened:
+                job.sink.abort(reason)
         except Exception as abort_exc:
             log.error("aborting %s failed too: %s", job.sink.target, abort_exc)
         resume = job.layers.start + done

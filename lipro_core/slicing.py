@@ -183,8 +183,8 @@ class Slicer:
         if not ix.warned:
             ix.warned = True
             warnings.warn(
-                f"component {i} is not a closed mesh (first seen at z={h:g}): open chains of "
-                "its cut were dropped",
+                f"component {i} is not a closed mesh: open chains of its cut were dropped "
+                "(its layers lose area where the mesh is open)",
                 OpenMeshWarning,
                 stacklevel=5,
             )

@@ -114,3 +114,48 @@ def concat(*meshes: Mesh) -> Mesh:
 def swap_yz(mesh: Mesh) -> Mesh:
     """Exchange the y and z axes, keeping the faces outward (an odd permutation flips them)."""
     return Mesh(mesh.vertices[:, [0, 2, 1]], mesh.faces[:, ::-1])
+
+
+def uv_sphere(r: float, segments: int = 36, rings: int = 18, center=(0.0, 0.0, 0.0)) -> Mesh:
+    """A UV sphere: ``segments`` around, ``rings`` from pole to pole, a fan at each pole
+    (36 x 18 gives 1224 faces). Vertex ``i * segments + j`` is on latitude row i + 1 and
+    meridian j; the last two vertices are the north and south poles. Faces come as the
+    north fan (``segments``), then per band of quads two triangles per segment (band i
+    spans faces ``segments * (1 + 2 i)`` to ``segments * (3 + 2 i)``), then the south fan."""
+    theta = np.linspace(0.0, np.pi, rings + 1)[1:-1]
+    phi = np.arange(segments) * (2 * np.pi / segments)
+    t, p = np.meshgrid(theta, phi, indexing="ij")
+    v = np.c_[np.sin(t).ravel() * np.cos(p).ravel(), np.sin(t).ravel() * np.sin(p).ravel()]
+    v = np.c_[v, np.cos(t).ravel()]
+    v = np.vstack([v, [0.0, 0.0, 1.0], [0.0, 0.0, -1.0]]) * r + np.asarray(center, dtype=float)
+    north, south = len(v) - 2, len(v) - 1
+    j = np.arange(segments)
+    jn = (j + 1) % segments
+    faces = [np.c_[np.full(segments, north), j, jn]]
+    for i in range(rings - 2):
+        a, b = i * segments + j, i * segments + jn
+        faces += [np.stack([a, a + segments, b + segments], -1), np.stack([a, b + segments, b], -1)]
+    last = (rings - 2) * segments
+    faces.append(np.c_[np.full(segments, south), last + jn, last + j])
+    return Mesh(v, np.vstack(faces))
+
+
+def reversed_faces(mesh: Mesh, count: int, seed: int = 15) -> Mesh:
+    """The mesh with ``count`` faces, chosen at random (seeded), wound the other way."""
+    f = mesh.faces.copy()
+    pick = np.random.default_rng(seed).choice(len(f), count, replace=False)
+    f[pick] = f[pick][:, ::-1]
+    return Mesh(mesh.vertices, f)
+
+
+def without(mesh: Mesh, drop) -> Mesh:
+    """The mesh with the faces ``drop`` deleted (a hole)."""
+    return Mesh(mesh.vertices, np.delete(mesh.faces, drop, axis=0))
+
+
+def sphere_patch(segments: int = 36, bands=range(6, 11), meridians=range(4)) -> list[int]:
+    """Faces of ``uv_sphere``'s quad ``bands`` at ``meridians``: by default the 40 faces of
+    a patch 4 meridians wide and 5 bands high around the equator of the 36 x 18 sphere."""
+    return [
+        segments * (1 + 2 * i) + k * segments + j for i in bands for j in meridians for k in (0, 1)
+    ]

@@ -77,11 +77,12 @@ def test_stl_errors(tmp_path):
         load_stl(cut)
 
 
-def test_open_stl_warns_with_the_file_name(tmp_path):
+def test_an_open_stl_is_closed_and_warns_with_the_file_name(tmp_path):
     path = tmp_path / "open.stl"
     Mesh(CUBE.vertices, CUBE.faces[1:]).save_stl(path)
-    with pytest.warns(MeshWarning, match=r"open.stl: the mesh is not closed: 3 edges"):
-        load_stl(path)
+    with pytest.warns(MeshWarning, match=r"open.stl: repaired: 1 hole closed \(3 edges\)$"):
+        mesh = load_stl(path)
+    assert mesh.is_closed and mesh.volume == pytest.approx(CUBE.volume)
 
 
 def test_validated_on_an_indexed_mesh():

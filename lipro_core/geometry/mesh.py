@@ -194,7 +194,7 @@ def _unique_rows(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def load_stl(path: str | os.PathLike) -> Mesh:
-    """Read a binary or ASCII STL file; merge its vertices; check it is usable."""
+    """Read a binary or ASCII STL file and repair its mesh (``repaired``)."""
     from stl import mesh as stl_mesh
 
     p = Path(path)
@@ -221,4 +221,21 @@ def load_stl(path: str | os.PathLike) -> Mesh:
         raise ModelError(f"{p}: not a readable STL file ({exc})") from None
     if len(m.vectors) == 0:
         raise ModelError(f"{p}: the STL file has no triangles")
-    return Mesh.from_triangles(np.asarray(m.vectors, dtype=np.float64), source=str(p))
+    return repaired(np.asarray(m.vectors, dtype=np.float64), str(p))
+
+
+def repaired(triangles: np.ndarray, source: str) -> Mesh:
+    """The mesh of an (N, 3, 3) triangle soup from a file, repaired; one MeshWarning
+    (``source: repaired: ...``) says what was done (``lipro_core.geometry.repair``)."""
+    from lipro_core.geometry.repair import repair
+
+    tri = triangles.reshape(-1, 3, 3)
+    if not np.isfinite(tri).all():
+        bad = int(np.argwhere(~np.isfinite(tri))[0][0])
+        raise ModelError(f"{source}: triangle {bad} has a NaN or infinite coordinate")
+    mesh, report = repair(Mesh(tri.reshape(-1, 3), np.arange(len(tri) * 3).reshape(-1, 3)))
+    if not len(mesh.faces):
+        raise ModelError(f"{source}: the mesh has no faces with a non-zero area")
+    if report.changed:
+        warnings.warn(f"{source}: {report.summary()}", MeshWarning, stacklevel=3)
+    return mesh

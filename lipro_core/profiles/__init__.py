@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from lipro_core import checks
 from lipro_core.errors import SettingsError
 from lipro_core.settings import Schema, Setting, Settings
 
@@ -41,6 +42,15 @@ COMMON = Schema(
             True,
             "",
             "centre the part in the XY of the build volume; false keeps the script's own x/y",
+        ),
+        Setting(
+            "on_empty_layers",
+            "str",
+            "warn",
+            "",
+            "layers above the first that make nothing (the part above prints in mid-air): "
+            "warn once, or error to stop the job",
+            choices=checks.POLICIES,
         ),
     ]
 )

@@ -93,7 +93,7 @@ def _slicer(model: Model, settings: Settings):
 
 
 #: settings of the host, not the print: left out of the G-code header (same file either way)
-HOST_ONLY = ("workers",)
+HOST_ONLY = ("workers", "on_empty_layers")
 
 
 def _recorded(settings: Settings) -> dict[str, Any]:

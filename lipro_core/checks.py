@@ -1,0 +1,120 @@
+"""Checks that a job makes the whole part: no empty first layer, no silent gap in z.
+
+A layer is *empty* when its plan makes no material (``LayerPlan.material <= 0``: no
+extrusion, no lit pixel), whatever the reason: a mesh open or inside out there, a part
+floating above another, features too small for the technology. ``LayerWatch`` sees the
+planned layers in order, in the runner, before the sink does:
+
+- an empty layer 0 whose section is empty too (or not in the plan: DLP) stops the job
+  before the sink is opened, so nothing is sent (PrusaSlicer refuses "an object with no
+  extrusions in the first layer" too);
+- other empty layers (above it, or a layer 0 whose section is too thin to make) are
+  one ``EmptyLayerWarning`` at the end of the job listing their z ranges, or, with the
+  setting ``on_empty_layers = "error"``, a ModelError as soon as the first range is
+  known (at the next layer that makes material, or at the end for empty layers at the
+  top): the job stops there and a file is not written.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Iterator
+from typing import Any
+
+from lipro_core.errors import ModelError
+from lipro_core.toolpath import LayerPlan
+
+#: values of the core setting ``on_empty_layers``
+POLICIES = ("warn", "error")
+
+
+class EmptyLayerWarning(UserWarning):
+    """Layers of a job make no material: the part above them is printed in mid-air."""
+
+
+def is_empty(layer: LayerPlan) -> bool:
+    """Whether a planned layer makes no material."""
+    return not layer.material > 0
+
+
+class LayerWatch:
+    """Follows a job's planned layers (``add`` each in order, then ``finish``)."""
+
+    def __init__(self, source: str = "", policy: str = "warn"):
+        if policy not in POLICIES:
+            raise ModelError(f"on_empty_layers = {policy!r}; valid are {' and '.join(POLICIES)}")
+        self.source = source or "the part"
+        self.policy = policy
+        self.gaps: list[tuple[LayerPlan, LayerPlan]] = []  # (first, last) empty layer of each
+        self._open: tuple[LayerPlan, LayerPlan] | None = None
+        self._seen = 0
+
+    def add(self, layer: LayerPlan) -> None:
+        """Record one planned layer; raises for an empty layer 0, and with the policy
+        ``error`` when a range of empty layers ends."""
+        self._seen += 1
+        if is_empty(layer):
+            if layer.index == 0 and not _has_area(layer):
+                raise ModelError(
+                    f"{self.source}: the first layer (z {_z(layer.z - layer.height)}–"
+                    f"{_z(layer.z)} mm) has nothing to print, so the part would be started in "
+                    "mid-air; nothing was sent (is the mesh open or inside out at its bottom?)"
+                )
+            self._open = (self._open[0] if self._open else layer, layer)
+            return
+        if self._open is not None:
+            self._close()
+
+    def finish(self) -> None:
+        """After the last layer: the range still open, then the one warning (policy warn)."""
+        if self._open is not None:
+            self._close()
+        if self.gaps:
+            warnings.warn(self.describe(), EmptyLayerWarning, stacklevel=2)
+
+    def describe(self) -> str:
+        """One sentence naming every range of empty layers."""
+        ranges = ", ".join(
+            f"z {_z(a.z - a.height)}–{_z(b.z)} mm (layers {a.index}–{b.index})"
+            if a is not b
+            else f"z {_z(a.z - a.height)}–{_z(a.z)} mm (layer {a.index})"
+            for a, b in self.gaps
+        )
+        count = sum(b.index - a.index + 1 for a, b in self.gaps)
+        return (
+            f"{self.source}: {count} layer{'s' if count != 1 else ''} with nothing to print "
+            f"at {ranges}; what lies above is printed in mid-air (the mesh is open or inside "
+            "out there, or its section too thin to print)"
+        )
+
+    def _close(self) -> None:
+        assert self._open is not None
+        self.gaps.append(self._open)
+        self._open = None
+        if self.policy == "error":
+            raise ModelError(self.describe() + " (on_empty_layers = error)")
+
+
+def _has_area(layer: LayerPlan) -> bool:
+    """Whether the layer's plan carries a Section with area (too small for the technology
+    to make, then: a thin first layer, not a part missing at the bed)."""
+    section = layer.info.get("section")
+    return section is not None and not section.is_empty
+
+
+def watched(layers: Iterator[LayerPlan], watch: LayerWatch) -> Iterator[LayerPlan]:
+    """The layers, each ``add``-ed to ``watch`` before it is passed on; ``finish`` at the end."""
+    for layer in layers:
+        watch.add(layer)
+        yield layer
+    watch.finish()
+
+
+def watch_for(job: Any) -> LayerWatch:
+    """The LayerWatch of a runner Job (its model's source, its ``on_empty_layers``)."""
+    policy = job.settings.get("on_empty_layers", "warn") if job.settings is not None else "warn"
+    return LayerWatch(getattr(job.model, "source", "") or "", policy)
+
+
+def _z(value: float) -> str:
+    return f"{value:.2f}".rstrip("0").rstrip(".")

@@ -1,0 +1,372 @@
+"""Mesh repair for meshes read from files (STL): the faults downloaded meshes have.
+
+``repair(mesh)`` returns the repaired Mesh and a ``RepairReport``; in this order it
+
+1. welds vertices whose positions round to the same point of a ``tolerance`` grid;
+2. drops degenerate faces (two corners welded together, or zero area) and duplicate
+   faces (the same three vertices, in either order);
+3. splits the faces into shells (connected across edges shared by exactly two faces)
+   and makes each shell's orientation consistent: a breadth-first walk from the shell's
+   first face flips every face whose shared edge runs the same way as its neighbour's;
+4. closes holes: each loop of boundary edges of a shell is triangulated in its best-fit
+   plane (earcut, as sweep caps are) and the new faces oriented like the shell;
+5. drops zero-volume pieces (fins, sheets: a shell whose mean thickness, 2·|volume| /
+   area, is below ``THIN``) so they create no layers;
+6. turns outward every shell of negative volume that does not lie inside another shell
+   (a shell inside another keeps its inward orientation: it is a cavity).
+
+All of it is vectorised numpy except the walk along boundary loops (a Python loop over
+boundary edges only). It never moves a vertex (welded vertices keep one member's
+position), so a clean mesh comes back with the same triangles.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from lipro_core.geometry.mesh import Mesh, _unique_rows
+
+#: default weld tolerance, relative to the bounding-box diagonal (1e-7: 10 nm on 100 mm,
+#: below the 7.6 µm step of STL's float32 coordinates there)
+WELD = 1e-7
+#: shells thinner than this on average (2·|volume| / area, mm) are fins or sheets
+THIN = 1e-3
+#: faces with twice their area below this times the squared diagonal are degenerate
+#: (the same threshold as Mesh.validated)
+ZERO_AREA = 2e-12
+
+
+@dataclass(frozen=True)
+class RepairReport:
+    """What ``repair`` changed; ``summary()`` is the one line users see."""
+
+    welded: int = 0  # vertices merged into others
+    degenerate: int = 0  # faces dropped: collapsed or zero area
+    duplicates: int = 0  # faces dropped: the same vertices as an earlier face
+    flipped: int = 0  # faces of the result whose orientation was reversed
+    holes: int = 0  # boundary loops closed
+    hole_edges: int = 0  # edges of those loops
+    fins: int = 0  # zero-volume shells removed
+    fin_faces: int = 0  # their faces
+    open_edges: int = 0  # edges left that no other face of their shell shares
+
+    @property
+    def changed(self) -> bool:
+        """Whether anything a user should hear about was changed or is left open."""
+        return bool(
+            self.degenerate
+            or self.duplicates
+            or self.flipped
+            or self.holes
+            or self.fins
+            or self.open_edges
+        )
+
+    def summary(self) -> str:
+        """``repaired: 5 faces flipped, 1 hole closed (12 edges), ...`` ('' if nothing)."""
+        parts = []
+        if self.flipped:
+            parts.append(_n(self.flipped, "face") + " flipped")
+        if self.holes:
+            parts.append(f"{_n(self.holes, 'hole')} closed ({_n(self.hole_edges, 'edge')})")
+        if self.degenerate:
+            parts.append(_n(self.degenerate, "degenerate face") + " dropped")
+        if self.duplicates:
+            parts.append(_n(self.duplicates, "duplicate face") + " dropped")
+        if self.fins:
+            parts.append(
+                f"{_n(self.fins, 'zero-volume piece')} removed ({_n(self.fin_faces, 'face')})"
+            )
+        text = "repaired: " + ", ".join(parts) if parts else ""
+        if self.open_edges:
+            left = f"{_n(self.open_edges, 'edge')} still open (sliced with the non-zero rule)"
+            text = f"{text}; {left}" if text else left
+        return text
+
+
+def _n(count: int, what: str) -> str:
+    return f"{count} {what}{'' if count == 1 else 's'}"
+
+
+def repair(mesh: Mesh, tolerance: float | None = None) -> tuple[Mesh, RepairReport]:
+    """The repaired mesh and what was done (see the module docstring for the steps).
+
+    ``tolerance`` (mm) is the weld grid; by default ``WELD`` times the bounding-box
+    diagonal. A mesh left with no faces is returned empty (the caller refuses it).
+    """
+    v = np.asarray(mesh.vertices, dtype=np.float64)
+    f = np.asarray(mesh.faces, dtype=np.int64)
+    diag = float(np.linalg.norm(np.ptp(v, axis=0))) if len(v) else 0.0
+    tol = float(tolerance) if tolerance else max(diag, 1e-9) * WELD
+
+    # 1. weld: one representative (the last member) per grid point, original position
+    _, inverse = _unique_rows(np.round(v / tol) + 0.0)
+    rep = np.empty(int(inverse.max()) + 1 if len(inverse) else 0, dtype=np.int64)
+    rep[inverse] = np.arange(len(v))
+    welded = len(v) - len(rep)
+    v, f = v[rep], inverse[f]
+
+    # 2. degenerate and duplicate faces
+    t = v[f]
+    area2 = np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1)
+    collapsed = (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 0] == f[:, 2])
+    bad = collapsed | (area2 <= ZERO_AREA * max(diag, 1e-9) ** 2)
+    f = f[~bad]
+    keep = _first_of_each(np.sort(f, axis=1))
+    duplicates = len(f) - int(keep.sum())
+    f = f[keep]
+
+    # 3. shells and consistent orientation
+    nb, par = _adjacency(f, len(v))
+    label = _components(len(f), nb)
+    flip = _walk(nb, par, label)
+    f = np.where(flip[:, None], f[:, [0, 2, 1]], f)
+
+    # 4. holes: boundary loops of each shell, filled oriented like the shell
+    loops = _boundary_loops(f, label)
+    fill, fill_label, filled = _fill(v, loops)
+    f = np.concatenate([f, fill])
+    label = np.concatenate([label, fill_label])
+    flip = np.concatenate([flip, np.zeros(len(fill), dtype=bool)])
+
+    # 5. zero-volume shells, 6. outward shells
+    vol, area = _shell_measures(v, f, label)
+    closed = np.bincount(label, minlength=len(vol)) > 0
+    closed[label[_once(f, label) // 3]] = False
+    fin = closed & (2.0 * np.abs(vol) <= THIN * area)
+    drop_face = fin[label]
+    turn = _inverted(v, f, label, vol, closed & ~fin)
+    f = np.where(turn[label][:, None], f[:, [0, 2, 1]], f)
+    flip ^= turn[label]
+    original = np.arange(len(f)) < len(f) - len(fill)
+    flipped = int((flip & original & ~drop_face).sum())
+    holes = sum(1 for lab, loop in filled if not fin[lab])
+    hole_edges = sum(len(loop) for lab, loop in filled if not fin[lab])
+    f, label = f[~drop_face], label[~drop_face]
+    open_edges = len(_once(f, label))
+
+    used, faces = np.unique(f, return_inverse=True)
+    out = Mesh(v[used], faces.reshape(-1, 3))
+    report = RepairReport(
+        welded=welded,
+        degenerate=int(bad.sum()),
+        duplicates=duplicates,
+        flipped=flipped,
+        holes=holes,
+        hole_edges=hole_edges,
+        fins=int(fin.sum()),
+        fin_faces=int(drop_face.sum()),
+        open_edges=open_edges,
+    )
+    return out, report
+
+
+def _first_of_each(rows: np.ndarray) -> np.ndarray:
+    """Mask of the first occurrence of each distinct row (in the original order)."""
+    if not len(rows):
+        return np.zeros(0, dtype=bool)
+    order = np.lexsort(rows.T[::-1])
+    s = rows[order]
+    new = np.ones(len(rows), dtype=bool)
+    new[1:] = (s[1:] != s[:-1]).any(axis=1)
+    group = np.cumsum(new) - 1
+    first = np.full(int(group[-1]) + 1, len(rows), dtype=np.int64)
+    np.minimum.at(first, group, order)
+    keep = np.zeros(len(rows), dtype=bool)
+    keep[first] = True
+    return keep
+
+
+def _edge_groups(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(order, group starts, group sizes) of equal rows of ``keys`` (k, c) sorted."""
+    order = np.lexsort(keys.T[::-1])
+    s = keys[order]
+    new = np.ones(len(s), dtype=bool)
+    new[1:] = (s[1:] != s[:-1]).any(axis=1)
+    start = np.flatnonzero(new)
+    return order, start, np.diff(np.append(start, len(s)))
+
+
+def _adjacency(f: np.ndarray, nv: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per face and edge slot k (corners k, k+1): the neighbour across it (-1: none, or the
+    edge is not shared by exactly two faces) and whether both run that edge the same way."""
+    e = f[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    order, start, size = _edge_groups(np.sort(e, axis=1))
+    pair = start[size == 2]
+    a, b = order[pair], order[pair + 1]
+    nb = np.full(len(e), -1, dtype=np.int64)
+    par = np.zeros(len(e), dtype=bool)
+    nb[a], nb[b] = b // 3, a // 3
+    same = e[a, 0] == e[b, 0]
+    par[a], par[b] = same, same
+    return nb.reshape(-1, 3), par.reshape(-1, 3)
+
+
+def _components(m: int, nb: np.ndarray) -> np.ndarray:
+    """Shell label of each face: the smallest face number of its shell (union-find by
+    hooking roots to the smaller root, then pointer jumping, until every edge agrees)."""
+    a = np.repeat(np.arange(m), 3)
+    b = nb.reshape(-1)
+    a, b = a[b >= 0], b[b >= 0]
+    label = np.arange(m)
+    while True:
+        la, lb = label[a], label[b]
+        differ = la != lb
+        if not differ.any():
+            return label
+        la, lb = la[differ], lb[differ]
+        np.minimum.at(label, np.maximum(la, lb), np.minimum(la, lb))
+        while True:
+            nxt = label[label]
+            if (nxt == label).all():
+                break
+            label = nxt
+
+
+def _walk(nb: np.ndarray, par: np.ndarray, label: np.ndarray) -> np.ndarray:
+    """Which faces to flip so that each shell agrees with its first face: a breadth-first
+    walk from every shell's first face at once, one level per step."""
+    m = len(nb)
+    flip = np.zeros(m, dtype=bool)
+    seen = np.zeros(m, dtype=bool)
+    front = np.flatnonzero(label == np.arange(m))
+    seen[front] = True
+    while len(front):
+        nxt = nb[front].reshape(-1)
+        want = (par[front] ^ flip[front][:, None]).reshape(-1)
+        ok = nxt >= 0
+        nxt, want = nxt[ok], want[ok]
+        new = ~seen[nxt]
+        nxt, want = nxt[new], want[new]
+        nxt, first = np.unique(nxt, return_index=True)
+        flip[nxt] = want[first]
+        seen[nxt] = True
+        front = nxt
+    return flip
+
+
+def _once(f: np.ndarray, label: np.ndarray) -> np.ndarray:
+    """Edge slots (3·face + k) whose edge is used by no other face of the same shell."""
+    e = f[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    keys = np.column_stack([np.repeat(label, 3), np.sort(e, axis=1)])
+    order, start, size = _edge_groups(keys)
+    return order[start[size == 1]]
+
+
+def _boundary_loops(f: np.ndarray, label: np.ndarray) -> list[tuple[int, list[int]]]:
+    """(shell, vertex loop) for every closed loop of edges used once within their shell,
+    in the direction the shell's faces run them. Loops through a vertex with two boundary
+    edges leaving it (a pinch) are not followed."""
+    e = f[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    lab = np.repeat(label, 3)
+    once = _once(f, label)
+    if not len(once):
+        return []
+    out: dict[tuple[int, int], list[int]] = {}
+    for s, a, b in zip(lab[once].tolist(), e[once, 0].tolist(), e[once, 1].tolist(), strict=True):
+        out.setdefault((s, a), []).append(b)
+    loops, done = [], set()
+    for (s, a), targets in out.items():
+        if (s, a) in done or len(targets) != 1:
+            continue
+        loop, cur = [a], targets[0]
+        while cur != a:
+            nxt = out.get((s, cur))
+            if nxt is None or len(nxt) != 1 or (s, cur) in done or len(loop) > len(once):
+                break
+            loop.append(cur)
+            cur = nxt[0]
+        else:
+            done.update((s, x) for x in loop)
+            if len(loop) >= 3:
+                loops.append((s, loop))
+    return loops
+
+
+def _fill(
+    v: np.ndarray, loops: list[tuple[int, list[int]]]
+) -> tuple[np.ndarray, np.ndarray, list[tuple[int, list[int]]]]:
+    """Faces closing each loop (earcut in the loop's best-fit plane), their shells, and
+    the loops that were closed (a loop with no area, a slit, is left)."""
+    from lipro_core.geometry.sweep import _cap
+
+    faces, labels, filled = [], [], []
+    for s, loop in loops:
+        idx = np.asarray(loop, dtype=np.int64)
+        p = v[idx]
+        normal = np.cross(p, np.roll(p, -1, axis=0)).sum(axis=0)  # Newell: twice the area
+        size = float(np.linalg.norm(normal))
+        if size <= ZERO_AREA * float(np.ptp(p, axis=0).max()) ** 2:
+            continue
+        n = normal / size
+        u = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
+        u /= np.linalg.norm(u)
+        w = np.cross(n, u)
+        ring = np.column_stack([p @ u, p @ w])  # counter-clockwise: (u, w, n) is right-handed
+        tri = _cap(ring)
+        if not len(tri):
+            continue
+        faces.append(idx[tri[:, ::-1]])  # the shell runs the loop, the fill runs it back
+        labels.append(np.full(len(tri), s, dtype=np.int64))
+        filled.append((s, loop))
+    if not faces:
+        return np.zeros((0, 3), dtype=np.int64), np.zeros(0, dtype=np.int64), []
+    return np.concatenate(faces), np.concatenate(labels), filled
+
+
+def _shell_measures(v: np.ndarray, f: np.ndarray, label: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Signed volume and area of each shell, indexed by label."""
+    t = v[f]
+    n = int(label.max()) + 1 if len(label) else 0
+    six = np.einsum("ij,ij->i", t[:, 0], np.cross(t[:, 1], t[:, 2]))
+    area2 = np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1)
+    vol = np.bincount(label, six, minlength=n) / 6.0
+    area = np.bincount(label, area2, minlength=n) / 2.0
+    return vol, area
+
+
+def _inverted(
+    v: np.ndarray, f: np.ndarray, label: np.ndarray, vol: np.ndarray, solid: np.ndarray
+) -> np.ndarray:
+    """Shells to turn over: closed (``solid``), of negative volume and not inside another
+    closed shell (there it is a cavity)."""
+    turn = (vol < 0) & solid
+    if not turn.any():
+        return turn
+    shells = np.flatnonzero(solid)
+    lo = np.full((len(vol), 3), np.inf)
+    hi = np.full((len(vol), 3), -np.inf)
+    corners = v[f].reshape(-1, 3)
+    lab3 = np.repeat(label, 3)
+    for k in range(3):
+        np.minimum.at(lo[:, k], lab3, corners[:, k])
+        np.maximum.at(hi[:, k], lab3, corners[:, k])
+    for s in np.flatnonzero(turn):
+        probe = v[np.unique(f[label == s])][:: max(1, int(np.sum(label == s)) // 4)][:4]
+        for o in shells:
+            if o == s or not ((lo[o] <= lo[s]).all() and (hi[s] <= hi[o]).all()):
+                continue
+            if (np.abs(_winding(probe, v[f[label == o]])) > 0.5).all():
+                turn[s] = False  # a cavity of shell o
+                break
+    return turn
+
+
+def _winding(points: np.ndarray, tri: np.ndarray) -> np.ndarray:
+    """Generalised winding number of each point with respect to a triangle set
+    (solid angles by Van Oosterom and Strackee's formula, summed, over 4π)."""
+    out = np.empty(len(points))
+    for i, q in enumerate(points):
+        a, b, c = (tri[:, k] - q for k in range(3))
+        la, lb, lc = (np.linalg.norm(x, axis=1) for x in (a, b, c))
+        det = np.einsum("ij,ij->i", a, np.cross(b, c))
+        den = (
+            la * lb * lc
+            + np.einsum("ij,ij->i", a, b) * lc
+            + np.einsum("ij,ij->i", b, c) * la
+            + np.einsum("ij,ij->i", c, a) * lb
+        )
+        out[i] = 2.0 * np.arctan2(det, den).sum() / (4.0 * np.pi)
+    return out
