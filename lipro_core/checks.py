@@ -10,9 +10,10 @@ planned layers in order, in the runner, before the sink does:
   extrusions in the first layer" too);
 - other empty layers (above it, or a layer 0 whose section is too thin to make) are
   one ``EmptyLayerWarning`` at the end of the job listing their z ranges, or, with the
-  setting ``on_empty_layers = "error"``, a ModelError as soon as the first range is
-  known (at the next layer that makes material, or at the end for empty layers at the
-  top): the job stops there and a file is not written.
+  setting ``on_empty_layers = "error"``, a ModelError as soon as a range is known to
+  lie below a layer that is made (at that layer): the job stops there and a file is not
+  written. Empty layers at the top (a tip too small to make, a fin) are a warning only:
+  nothing is printed in mid-air above them.
 """
 
 from __future__ import annotations
@@ -46,13 +47,12 @@ class LayerWatch:
         self.source = source or "the part"
         self.policy = policy
         self.gaps: list[tuple[LayerPlan, LayerPlan]] = []  # (first, last) empty layer of each
+        self.top: tuple[LayerPlan, LayerPlan] | None = None  # the empty layers at the top
         self._open: tuple[LayerPlan, LayerPlan] | None = None
-        self._seen = 0
 
     def add(self, layer: LayerPlan) -> None:
         """Record one planned layer; raises for an empty layer 0, and with the policy
-        ``error`` when a range of empty layers ends."""
-        self._seen += 1
+        ``error`` when a range of empty layers ends below a layer that is made."""
         if is_empty(layer):
             if layer.index == 0 and not _has_area(layer):
                 raise ModelError(
@@ -63,36 +63,47 @@ class LayerWatch:
             self._open = (self._open[0] if self._open else layer, layer)
             return
         if self._open is not None:
-            self._close()
+            self.gaps.append(self._open)
+            self._open = None
+            if self.policy == "error":
+                raise ModelError(self.describe() + " (on_empty_layers = error)")
 
     def finish(self) -> None:
-        """After the last layer: the range still open, then the one warning (policy warn)."""
-        if self._open is not None:
-            self._close()
-        if self.gaps:
+        """After the last layer: the one warning, if any layer was empty."""
+        self.top, self._open = self._open, None
+        if self.gaps or self.top:
             warnings.warn(self.describe(), EmptyLayerWarning, stacklevel=2)
 
     def describe(self) -> str:
         """One sentence naming every range of empty layers."""
-        ranges = ", ".join(
-            f"z {_z(a.z - a.height)}–{_z(b.z)} mm (layers {a.index}–{b.index})"
-            if a is not b
-            else f"z {_z(a.z - a.height)}–{_z(a.z)} mm (layer {a.index})"
-            for a, b in self.gaps
-        )
-        count = sum(b.index - a.index + 1 for a, b in self.gaps)
+        parts = []
+        if self.gaps:
+            count = sum(b.index - a.index + 1 for a, b in self.gaps)
+            ranges = ", ".join(_range(a, b) for a, b in self.gaps)
+            parts.append(
+                f"{_layers(count)} with nothing to print at {ranges}; what lies above is "
+                "printed in mid-air"
+            )
+        if self.top:
+            a, b = self.top
+            parts.append(
+                f"the top {_layers(b.index - a.index + 1)} at {_range(a, b)} "
+                f"{'has' if a is b else 'have'} nothing to print and {'is' if a is b else 'are'} "
+                "not made"
+            )
         return (
-            f"{self.source}: {count} layer{'s' if count != 1 else ''} with nothing to print "
-            f"at {ranges}; what lies above is printed in mid-air (the mesh is open or inside "
-            "out there, or its section too thin to print)"
+            f"{self.source}: {'; '.join(parts)} (the mesh is open or inside out there, or its "
+            "section too small to print)"
         )
 
-    def _close(self) -> None:
-        assert self._open is not None
-        self.gaps.append(self._open)
-        self._open = None
-        if self.policy == "error":
-            raise ModelError(self.describe() + " (on_empty_layers = error)")
+
+def _layers(n: int) -> str:
+    return f"{n} layer{'' if n == 1 else 's'}"
+
+
+def _range(a: LayerPlan, b: LayerPlan) -> str:
+    z = f"z {_z(a.z - a.height)}–{_z(b.z)} mm"
+    return f"{z} (layer {a.index})" if a is b else f"{z} (layers {a.index}–{b.index})"
 
 
 def _has_area(layer: LayerPlan) -> bool:

@@ -125,7 +125,7 @@ def test_an_unrepaired_gap_is_one_warning_with_its_z_range_or_an_error(tmp_path,
     gap = (
         f"{script}: 42 layers with nothing to print at z 5–13.4 mm (layers 25–66); what lies "
         "above is printed in mid-air (the mesh is open or inside out there, or its section "
-        "too thin to print)"
+        "too small to print)"
     )
     assert warning_lines(err) == [
         "lipro: warning: component 0 is not a closed mesh: open chains of its cut were dropped "
@@ -147,9 +147,13 @@ def test_an_unrepaired_fin_warns_about_the_empty_layers_at_the_top(tmp_path, cap
     assert rc == 0 and out == "" and err == ""  # -q: no warning either
     rc, out, err = run(capsys, script, tmp_path / "f.gcode")
     assert "layers: 175\n" in out
-    assert warning_lines(err)[-1].startswith(
-        f"lipro: warning: {script}: 75 layers with nothing to print at z 20–35 mm (layers 100–174)"
+    assert warning_lines(err)[-1] == (
+        f"lipro: warning: {script}: the top 75 layers at z 20–35 mm (layers 100–174) have "
+        "nothing to print and are not made (the mesh is open or inside out there, or its "
+        "section too small to print)"
     )
+    rc, out, err = run(capsys, script, tmp_path / "f.gcode", "--set", "on_empty_layers=error")
+    assert rc == 0  # nothing is printed in mid-air above them: a warning only
 
 
 def test_the_real_command_refuses_an_empty_first_layer_and_sends_nothing(tmp_path):
@@ -212,11 +216,12 @@ def test_layer_watch_lists_every_gap_in_one_warning():
     watch = LayerWatch("part.stl")
     with pytest.warns(EmptyLayerWarning) as rec:
         watch_all(watch, [1, 0, 1, 1, 0, 0, 0, 1, 0])
-    assert len(rec) == 1
-    assert str(rec[0].message).startswith(
-        "part.stl: 5 layers with nothing to print at z 0.2–0.4 mm (layer 1), "
-        "z 0.8–1.4 mm (layers 4–6), z 1.6–1.8 mm (layer 8); what lies above"
-    )
+    assert [str(w.message) for w in rec] == [
+        "part.stl: 4 layers with nothing to print at z 0.2–0.4 mm (layer 1), z 0.8–1.4 mm "
+        "(layers 4–6); what lies above is printed in mid-air; the top 1 layer at z 1.6–1.8 mm "
+        "(layer 8) has nothing to print and is not made (the mesh is open or inside out "
+        "there, or its section too small to print)"
+    ]
 
 
 def test_layer_watch_is_silent_for_a_whole_part():
@@ -240,11 +245,11 @@ def test_layer_watch_refuses_an_empty_first_layer_unless_its_section_is_too_thin
         watch.add(plan(1, 1.0))
 
 
-def test_layer_watch_errors_at_the_end_for_empty_layers_at_the_top():
+def test_layer_watch_only_warns_for_empty_layers_at_the_top_even_with_error():
     watch = LayerWatch("p", "error")
     for k, m in enumerate([1, 1, 0, 0]):
         watch.add(plan(k, m))
-    with pytest.raises(ModelError, match=r"2 layers with nothing to print at z 0.4–0.8 mm"):
+    with pytest.warns(EmptyLayerWarning, match=r"^p: the top 2 layers at z 0.4–0.8 mm"):
         watch.finish()
 
 

@@ -26,11 +26,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lipro_core.geometry.mesh import Mesh, _unique_rows
+from lipro_core.geometry.mesh import Mesh
 
-#: default weld tolerance, relative to the bounding-box diagonal (1e-7: 10 nm on 100 mm,
-#: below the 7.6 µm step of STL's float32 coordinates there)
-WELD = 1e-7
+#: default weld tolerance, relative to the bounding-box diagonal (1e-6: 0.1 µm on 100 mm,
+#: below the 7.6 µm step of STL's float32 coordinates there); the grid then has at most
+#: 2^20 steps per axis, so a grid point is one int64
+WELD = 1e-6
 #: shells thinner than this on average (2·|volume| / area, mm) are fins or sheets
 THIN = 1e-3
 #: faces with twice their area below this times the squared diagonal are degenerate
@@ -99,10 +100,10 @@ def repair(mesh: Mesh, tolerance: float | None = None) -> tuple[Mesh, RepairRepo
     v = np.asarray(mesh.vertices, dtype=np.float64)
     f = np.asarray(mesh.faces, dtype=np.int64)
     diag = float(np.linalg.norm(np.ptp(v, axis=0))) if len(v) else 0.0
-    tol = float(tolerance) if tolerance else max(diag, 1e-9) * WELD
+    tol = max(float(tolerance) if tolerance else 0.0, max(diag, 1e-9) * WELD)
 
     # 1. weld: one representative (the last member) per grid point, original position
-    _, inverse = _unique_rows(np.round(v / tol) + 0.0)
+    inverse = _weld(v, tol)
     rep = np.empty(int(inverse.max()) + 1 if len(inverse) else 0, dtype=np.int64)
     rep[inverse] = np.arange(len(v))
     welded = len(v) - len(rep)
@@ -179,12 +180,27 @@ def _first_of_each(rows: np.ndarray) -> np.ndarray:
     return keep
 
 
+def _weld(v: np.ndarray, tol: float) -> np.ndarray:
+    """Index of each vertex's grid point (grid ``tol``, at most 2^21 steps per axis)."""
+    if not len(v):
+        return np.zeros(0, dtype=np.int64)
+    q = np.round((v - v.min(axis=0)) / tol).astype(np.int64)
+    key = (q[:, 0] << 42) | (q[:, 1] << 21) | q[:, 2]
+    return np.unique(key, return_inverse=True)[1].reshape(-1)
+
+
+def _edge_key(e: np.ndarray) -> np.ndarray:
+    """One int64 per undirected edge (vertex pair) of an (k, 2) array."""
+    lo, hi = np.minimum(e[:, 0], e[:, 1]), np.maximum(e[:, 0], e[:, 1])
+    return lo * (int(hi.max()) + 1 if len(hi) else 1) + hi
+
+
 def _edge_groups(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(order, group starts, group sizes) of equal rows of ``keys`` (k, c) sorted."""
-    order = np.lexsort(keys.T[::-1])
+    """(order, group starts, group sizes) of the equal values of ``keys``, sorted."""
+    order = np.argsort(keys, kind="stable")
     s = keys[order]
     new = np.ones(len(s), dtype=bool)
-    new[1:] = (s[1:] != s[:-1]).any(axis=1)
+    new[1:] = s[1:] != s[:-1]
     start = np.flatnonzero(new)
     return order, start, np.diff(np.append(start, len(s)))
 
@@ -193,7 +209,7 @@ def _adjacency(f: np.ndarray, nv: int) -> tuple[np.ndarray, np.ndarray]:
     """Per face and edge slot k (corners k, k+1): the neighbour across it (-1: none, or the
     edge is not shared by exactly two faces) and whether both run that edge the same way."""
     e = f[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
-    order, start, size = _edge_groups(np.sort(e, axis=1))
+    order, start, size = _edge_groups(_edge_key(e))
     pair = start[size == 2]
     a, b = order[pair], order[pair + 1]
     nb = np.full(len(e), -1, dtype=np.int64)
@@ -231,6 +247,7 @@ def _walk(nb: np.ndarray, par: np.ndarray, label: np.ndarray) -> np.ndarray:
     m = len(nb)
     flip = np.zeros(m, dtype=bool)
     seen = np.zeros(m, dtype=bool)
+    stamp = np.zeros(m, dtype=np.int64)
     front = np.flatnonzero(label == np.arange(m))
     seen[front] = True
     while len(front):
@@ -240,8 +257,10 @@ def _walk(nb: np.ndarray, par: np.ndarray, label: np.ndarray) -> np.ndarray:
         nxt, want = nxt[ok], want[ok]
         new = ~seen[nxt]
         nxt, want = nxt[new], want[new]
-        nxt, first = np.unique(nxt, return_index=True)
-        flip[nxt] = want[first]
+        stamp[nxt] = np.arange(len(nxt))  # the last of repeated faces wins: dedup in O(k)
+        last = stamp[nxt] == np.arange(len(nxt))
+        nxt, want = nxt[last], want[last]
+        flip[nxt] = want
         seen[nxt] = True
         front = nxt
     return flip
@@ -250,9 +269,20 @@ def _walk(nb: np.ndarray, par: np.ndarray, label: np.ndarray) -> np.ndarray:
 def _once(f: np.ndarray, label: np.ndarray) -> np.ndarray:
     """Edge slots (3·face + k) whose edge is used by no other face of the same shell."""
     e = f[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
-    keys = np.column_stack([np.repeat(label, 3), np.sort(e, axis=1)])
-    order, start, size = _edge_groups(keys)
-    return order[start[size == 1]]
+    order, start, size = _edge_groups(_edge_key(e))
+    once = order[start[size == 1]]
+    many = start[size > 2]  # edges of more than two faces: in several shells, maybe once each
+    if not len(many):
+        return once
+    slots = np.concatenate([order[a : a + n] for a, n in zip(many, size[size > 2], strict=True)])
+    key = _edge_key(e[slots])
+    per = np.lexsort((key, label[slots // 3]))
+    k, lab = key[per], label[slots // 3][per]
+    new = np.ones(len(k), dtype=bool)
+    new[1:] = (k[1:] != k[:-1]) | (lab[1:] != lab[:-1])
+    first = np.flatnonzero(new)
+    alone = first[np.diff(np.append(first, len(k))) == 1]
+    return np.sort(np.concatenate([once, slots[per[alone]]]))
 
 
 def _boundary_loops(f: np.ndarray, label: np.ndarray) -> list[tuple[int, list[int]]]:
@@ -343,12 +373,18 @@ def _inverted(
     for k in range(3):
         np.minimum.at(lo[:, k], lab3, corners[:, k])
         np.maximum.at(hi[:, k], lab3, corners[:, k])
+    order = np.argsort(label, kind="stable")
+    start = np.searchsorted(label[order], np.arange(len(vol) + 1))
+
+    def faces_of(shell: int) -> np.ndarray:
+        return f[order[start[shell] : start[shell + 1]]]
+
     for s in np.flatnonzero(turn):
-        probe = v[np.unique(f[label == s])][:: max(1, int(np.sum(label == s)) // 4)][:4]
-        for o in shells:
-            if o == s or not ((lo[o] <= lo[s]).all() and (hi[s] <= hi[o]).all()):
-                continue
-            if (np.abs(_winding(probe, v[f[label == o]])) > 0.5).all():
+        own = np.unique(faces_of(s))
+        probe = v[own[:: max(1, len(own) // 4)][:4]]
+        around = shells[(lo[shells] <= lo[s]).all(axis=1) & (hi[s] <= hi[shells]).all(axis=1)]
+        for o in around[around != s]:
+            if (np.abs(_winding(probe, v[faces_of(o)])) > 0.5).all():
                 turn[s] = False  # a cavity of shell o
                 break
     return turn
