@@ -65,6 +65,41 @@ def test_every_component_is_closed(models, name):
         assert c.mesh.volume > 0
 
 
+def link_cycles(mesh) -> np.ndarray:
+    """How many cycles the link of each vertex has (1 everywhere: a 2-manifold vertex).
+
+    Around vertex v each face (v, a, b) contributes the link edge a -> b; in a closed,
+    consistently wound mesh these edges form cycles, one per fan of faces at v."""
+    f = mesh.faces
+    corner = np.concatenate([f, f[:, [1, 2, 0]], f[:, [2, 0, 1]]])  # (v, a, b) per corner
+    nxt = {(v, a): b for v, a, b in corner.tolist()}
+    cycles = np.zeros(len(mesh.vertices), dtype=int)
+    seen = set()
+    for v, a in nxt:
+        if (v, a) in seen:
+            continue
+        cycles[v] += 1
+        while (v, a) not in seen:
+            seen.add((v, a))
+            a = nxt[(v, a)]
+    return cycles
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_every_component_welded_by_position_is_a_closed_2_manifold(models, name):
+    """No ring of coincident vertices (revolve's poles), no zero-area face, every edge in
+    two faces wound opposite ways, and every vertex one fan of faces."""
+    for i, c in enumerate(models[name].components):
+        welded = c.mesh.merged(9)
+        assert len(welded.vertices) == len(c.mesh.vertices), f"{name} {i}: coincident vertices"
+        assert len(welded.faces) == len(c.mesh.faces), f"{name} {i}: collapsed faces"
+        t = welded.triangles
+        area2 = np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1)
+        assert area2.min() > 1e-12, f"{name} {i}: a zero-area face"
+        assert welded.is_closed, f"{name} {i}: open"
+        assert (link_cycles(welded) == 1).all(), f"{name} {i}: a pinched vertex"
+
+
 @pytest.mark.parametrize("name", sorted(PAPER))
 def test_paper_parts_match_table_2(models, name):
     assert size(models[name]) == pytest.approx(PAPER[name], rel=0.15)

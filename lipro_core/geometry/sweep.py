@@ -403,4 +403,26 @@ def revolve(meridian, n: int = 96) -> Mesh:
     if n < 3:
         raise ModelError(f"revolve: n = {n}; the ring needs at least 3 sides")
     profile = np.column_stack([(10.0 - m[:, 0]) * math.cos(math.pi / n), m[:, 1]])
-    return sweep(profile, profile, polygon(10.0, n))
+    return _poles(sweep(profile, profile, polygon(10.0, n)))
+
+
+def _poles(mesh: Mesh) -> Mesh:
+    """The sweep of a meridian that touches the axis, with each ring of coincident vertices
+    on the axis made one vertex (exactly on it) and the faces that collapse dropped: a pole
+    closed by a fan, and a closed 2-manifold without zero-area faces."""
+    v, f = mesh.vertices, mesh.faces
+    size = max(1.0, float(np.abs(v).max()))
+    on = np.flatnonzero(np.hypot(v[:, 0], v[:, 1]) <= 1e-9 * size)
+    if not len(on):
+        return mesh
+    _, first, inverse = np.unique(
+        np.round(v[on, 2] / (1e-9 * size)), return_index=True, return_inverse=True
+    )
+    index = np.arange(len(v))
+    index[on] = on[first][inverse.reshape(-1)]
+    v = v.copy()
+    v[on, :2] = 0.0
+    f = index[f]
+    f = f[(f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2])]
+    used, faces = np.unique(f, return_inverse=True)
+    return Mesh(v[used], faces.reshape(-1, 3))
