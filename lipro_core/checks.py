@@ -1,9 +1,9 @@
 """Checks that a job makes the whole part: no empty first layer, no silent gap in z.
 
-A layer is *empty* when its plan makes no material (``LayerPlan.material <= 0``: no
-extrusion, no lit pixel), whatever the reason: a mesh open or inside out there, a part
-floating above another, features too small for the technology. ``LayerWatch`` sees the
-planned layers in order, in the runner, before the sink does:
+A layer is *empty* when its plan makes nothing of the part (``is_empty``: no path but
+travel and skirt, no lit pixel, no material), whatever the reason: a mesh open or inside
+out there, a part floating above another, features too small for the technology.
+``LayerWatch`` sees the planned layers in order, in the runner, before the sink does:
 
 - an empty layer 0 whose section is empty too (or not in the plan: DLP) stops the job
   before the sink is opened, so nothing is sent (PrusaSlicer refuses "an object with no
@@ -22,6 +22,8 @@ import warnings
 from collections.abc import Iterator
 from typing import Any
 
+import numpy as np
+
 from lipro_core.errors import ModelError
 from lipro_core.toolpath import LayerPlan
 
@@ -33,8 +35,18 @@ class EmptyLayerWarning(UserWarning):
     """Layers of a job make no material: the part above them is printed in mid-air."""
 
 
+#: path kinds that do not make the part
+NOT_PART = ("travel", "skirt")
+
+
 def is_empty(layer: LayerPlan) -> bool:
-    """Whether a planned layer makes no material."""
+    """Whether a planned layer makes nothing of the part: no path of a kind other than
+    travel or skirt when it has paths (FFF, path plugins), else no lit pixel when it has
+    an image (DLP), else no material."""
+    if layer.paths:
+        return not any(p.kind not in NOT_PART and len(p.points) for p in layer.paths)
+    if layer.image is not None:
+        return not np.any(layer.image)
     return not layer.material > 0
 
 

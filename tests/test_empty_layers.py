@@ -16,12 +16,12 @@ import pytest
 from meshes import reversed_faces, sphere_patch, uv_sphere, without
 
 from lipro_core import cli
-from lipro_core.checks import EmptyLayerWarning, LayerWatch
+from lipro_core.checks import EmptyLayerWarning, LayerWatch, is_empty
 from lipro_core.errors import ModelError
 from lipro_core.geometry.mesh import Mesh
 from lipro_core.section import ExPolygon, Section
 from lipro_core.testing import box_mesh
-from lipro_core.toolpath import LayerPlan
+from lipro_core.toolpath import LayerPlan, Path
 
 SPHERE = uv_sphere(10.0)  # 1224 faces, 20 mm: 100 layers of 0.2 mm
 SIDE = sphere_patch()  # 40 faces around the equator
@@ -259,3 +259,16 @@ def test_a_bad_policy_is_refused_by_the_settings(capsys, tmp_path):
         capsys, tmp_path / "c.stl", tmp_path / "c.gcode", "--set", "on_empty_layers=maybe"
     )
     assert rc == 2 and "on_empty_layers" in err and "warn, error" in err
+
+
+def test_a_layer_is_empty_when_it_makes_nothing_of_the_part():
+    ring = np.array([[0.0, 0], [1, 0], [1, 1]])
+    skirt, wall = Path("skirt", ring, closed=True), Path("external_perimeter", ring, closed=True)
+    travel = Path("travel", ring[:2])
+    lp = LayerPlan
+    assert is_empty(lp(0, 0.2, 0.2, paths=(skirt, travel), material=3.0))  # a skirt alone
+    assert not is_empty(lp(0, 0.2, 0.2, paths=(wall,)))  # a path plugin reports no material
+    dark, lit = np.zeros((4, 4), np.uint8), np.zeros((4, 4), np.uint8)
+    lit[1, 2] = 255
+    assert is_empty(lp(0, 0.2, 0.2, image=dark)) and not is_empty(lp(0, 0.2, 0.2, image=lit))
+    assert is_empty(lp(0, 0.2, 0.2)) and not is_empty(lp(0, 0.2, 0.2, material=0.1))
