@@ -6,9 +6,9 @@ Run: python bench/bench_repair.py [runs]
    a third of the faces reversed): the median of ``runs`` (default 3), next to the load
    path it replaced (``Mesh.from_triangles``: weld and validate only).
 2. The issue-15 damage on the 1,224-face sphere of radius 10 mm (1, 61 and 367 reversed
-   faces, a 40-face hole in the side, half the bottom fan missing) at generic-marlin's
-   settings (0.2 mm, 3 perimeters, 20 %): the layers that extrude and the filament, for
-   LIPRO and, when it is installed, for PrusaSlicer at the same settings.
+   faces, a 40-face hole in the side, half the bottom fan missing; and a fin on a cube) at
+   generic-marlin's settings (0.2 mm, 3 perimeters, 20 %): the layers that extrude and the
+   filament, for LIPRO and, when it is installed, for PrusaSlicer at the same settings.
 """
 
 from __future__ import annotations
@@ -30,6 +30,7 @@ from peers import find_prusa  # noqa: E402
 from lipro_core import cli  # noqa: E402
 from lipro_core.geometry.mesh import Mesh  # noqa: E402
 from lipro_core.geometry.repair import repair  # noqa: E402
+from lipro_core.testing import box_mesh  # noqa: E402
 
 
 def soup(mesh: Mesh) -> Mesh:
@@ -89,6 +90,13 @@ def prusa(exe: str, stl: Path, out: Path) -> list[str]:
     ]  # fmt: skip
 
 
+def fin_on_cube() -> Mesh:
+    """A 20 mm cube with a one-triangle, zero-volume fin standing 15 mm on its top."""
+    cube = box_mesh((20, 20, 20))
+    v = np.vstack([cube.vertices, [[0.0, 10, 20], [20, 10, 20], [10, 10, 35]]])
+    return Mesh(v, np.vstack([cube.faces, [[8, 9, 10]]]))
+
+
 def damage() -> None:
     sphere = uv_sphere(10.0)
     cases = {
@@ -98,6 +106,7 @@ def damage() -> None:
         "367 reversed (30 %)": reversed_faces(sphere, 367),
         "40-face side hole": without(sphere, sphere_patch()),
         "bottom hole": without(sphere, list(range(1224 - 18, 1224))),
+        "20 mm cube + 15 mm fin": fin_on_cube(),
     }
     peer, why = find_prusa()
     print("\ncase                 LIPRO layers/extruding  filament mm   PrusaSlicer ...")

@@ -86,8 +86,9 @@ def test_a_hole_in_the_side_is_closed_in_its_plane():
     fixed, report = repair(soup(without(SPHERE, patch)))
     assert report.summary() == "repaired: 1 hole closed (18 edges)"  # 2 x (4 + 5) edges
     assert fixed.is_closed and len(fixed.faces) == 1224 - 40 + 16  # 20 loop vertices - 2
-    # the patch of the sphere is replaced by its best-fit plane: 0.47 % of the volume
-    assert 0.995 * SPHERE.volume < fixed.volume < SPHERE.volume
+    # the patch of the sphere is replaced by triangles between its edge vertices: 0.83 %
+    # of the volume (how much depends on earcut's triangulation of the curved loop)
+    assert 0.99 * SPHERE.volume < fixed.volume < SPHERE.volume
 
 
 def test_a_hole_at_the_bottom_is_closed():
@@ -171,3 +172,13 @@ def test_load_stl_refuses_a_mesh_of_only_degenerate_faces(tmp_path):
     Mesh([[0, 0, 0], [1, 0, 0], [2, 0, 0]], [[0, 1, 2]]).save_stl(path)
     with pytest.raises(ModelError, match=r"flat.stl: the mesh has no faces with a non-zero area"):
         load_stl(path)
+
+
+def test_vertices_a_little_apart_are_welded_far_from_the_origin():
+    far = Mesh(SPHERE.vertices + [1000.0, -2000.0, 500.0], SPHERE.faces)
+    jittered = soup(far)
+    # every copy of a vertex moved by up to 2 µm: copies up to 4 µm apart, below tol / 2
+    noise = np.random.default_rng(3).uniform(-2e-6, 2e-6, jittered.vertices.shape)
+    fixed, report = repair(Mesh(jittered.vertices + noise, jittered.faces), tolerance=1e-5)
+    assert not report.changed and len(fixed.vertices) == 614 and fixed.is_closed
+    assert fixed.volume == pytest.approx(SPHERE.volume, rel=1e-6)

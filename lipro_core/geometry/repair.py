@@ -2,7 +2,7 @@
 
 ``repair(mesh)`` returns the repaired Mesh and a ``RepairReport``; in this order it
 
-1. welds vertices whose positions round to the same point of a ``tolerance`` grid;
+1. welds copies of a vertex (``_weld``: cells of ``tolerance``, and shifted cells);
 2. drops degenerate faces (two corners welded together, or zero area) and duplicate
    faces (the same three vertices, in either order);
 3. splits the faces into shells (connected across edges shared by exactly two faces)
@@ -22,6 +22,7 @@ position), so a clean mesh comes back with the same triangles.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,8 +30,8 @@ import numpy as np
 from lipro_core.geometry.mesh import Mesh
 
 #: default weld tolerance, relative to the bounding-box diagonal (1e-6: 0.1 µm on 100 mm,
-#: below the 7.6 µm step of STL's float32 coordinates there); the grid then has at most
-#: 2^20 steps per axis, so a grid point is one int64
+#: below the 7.6 µm step of STL's float32 coordinates there); the weld grids then have at
+#: most 2^20 + 1 cells per axis, so a cell is one int64
 WELD = 1e-6
 #: shells thinner than this on average (2·|volume| / area, mm) are fins or sheets
 THIN = 1e-3
@@ -94,15 +95,16 @@ def _n(count: int, what: str) -> str:
 def repair(mesh: Mesh, tolerance: float | None = None) -> tuple[Mesh, RepairReport]:
     """The repaired mesh and what was done (see the module docstring for the steps).
 
-    ``tolerance`` (mm) is the weld grid; by default ``WELD`` times the bounding-box
-    diagonal. A mesh left with no faces is returned empty (the caller refuses it).
+    ``tolerance`` (mm) is the weld grid, at least (and by default) ``WELD`` times the
+    bounding-box diagonal. A mesh left with no faces is returned empty (the caller
+    refuses it).
     """
     v = np.asarray(mesh.vertices, dtype=np.float64)
     f = np.asarray(mesh.faces, dtype=np.int64)
     diag = float(np.linalg.norm(np.ptp(v, axis=0))) if len(v) else 0.0
     tol = max(float(tolerance) if tolerance else 0.0, max(diag, 1e-9) * WELD)
 
-    # 1. weld: one representative (the last member) per grid point, original position
+    # 1. weld: one representative (the last member) per group, at its original position
     inverse = _weld(v, tol)
     rep = np.empty(int(inverse.max()) + 1 if len(inverse) else 0, dtype=np.int64)
     rep[inverse] = np.arange(len(v))
@@ -165,28 +167,50 @@ def repair(mesh: Mesh, tolerance: float | None = None) -> tuple[Mesh, RepairRepo
 
 
 def _first_of_each(rows: np.ndarray) -> np.ndarray:
-    """Mask of the first occurrence of each distinct row (in the original order)."""
+    """Mask of the first occurrence of each distinct row of sorted vertex triples."""
     if not len(rows):
         return np.zeros(0, dtype=bool)
-    order = np.lexsort(rows.T[::-1])
-    s = rows[order]
-    new = np.ones(len(rows), dtype=bool)
-    new[1:] = (s[1:] != s[:-1]).any(axis=1)
-    group = np.cumsum(new) - 1
-    first = np.full(int(group[-1]) + 1, len(rows), dtype=np.int64)
-    np.minimum.at(first, group, order)
-    keep = np.zeros(len(rows), dtype=bool)
-    keep[first] = True
-    return keep
+    if rows.max() < 1 << 21:
+        first = _first_in((rows[:, 0] << 42) | (rows[:, 1] << 21) | rows[:, 2])
+    else:
+        _, inverse = np.unique(rows, axis=0, return_inverse=True)
+        first = _first_in(inverse.reshape(-1))
+    return first == np.arange(len(rows))
 
 
 def _weld(v: np.ndarray, tol: float) -> np.ndarray:
-    """Index of each vertex's grid point (grid ``tol``, at most 2^21 steps per axis)."""
+    """Group number of each vertex. Vertices in one cell of the grid of cell ``tol`` are
+    one group; the first vertex of each cell is then binned on the seven grids shifted by
+    ``tol`` / 2 along some axes and joined to the first of every cell it shares there, so
+    copies of a vertex that a cell border splits are joined (two points less than
+    ``tol`` / 2 apart per axis share a cell of at least one of the eight grids)."""
     if not len(v):
         return np.zeros(0, dtype=np.int64)
-    q = np.round((v - v.min(axis=0)) / tol).astype(np.int64)
-    key = (q[:, 0] << 42) | (q[:, 1] << 21) | q[:, 2]
-    return np.unique(key, return_inverse=True)[1].reshape(-1)
+    q0 = (v - v.min(axis=0)) / tol  # < 2^20 + 1 per axis (tol >= WELD x diagonal)
+    cell = _first_in(_cell_key(q0))  # grid 0 first: exact duplicates share a cell
+    own = np.flatnonzero(cell == np.arange(len(v)))
+    a, b = [], []
+    for shift in list(itertools.product((0.0, 0.5), repeat=3))[1:]:
+        first = own[_first_in(_cell_key(q0[own] + shift))]
+        moved = first != own
+        a.append(own[moved])
+        b.append(first[moved])
+    group = _union(len(v), np.concatenate([np.arange(len(v)), *a]), np.concatenate([cell, *b]))
+    return np.unique(group, return_inverse=True)[1].reshape(-1)
+
+
+def _cell_key(q: np.ndarray) -> np.ndarray:
+    c = np.floor(q).astype(np.int64)
+    return (c[:, 0] << 42) | (c[:, 1] << 21) | c[:, 2]
+
+
+def _first_in(key: np.ndarray) -> np.ndarray:
+    """For each entry, the index of the first entry with the same key."""
+    _, inverse = np.unique(key, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    first = np.full(int(inverse.max()) + 1, len(key), dtype=np.int64)
+    np.minimum.at(first, inverse, np.arange(len(key)))
+    return first[inverse]
 
 
 def _edge_key(e: np.ndarray) -> np.ndarray:
@@ -221,12 +245,17 @@ def _adjacency(f: np.ndarray, nv: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _components(m: int, nb: np.ndarray) -> np.ndarray:
-    """Shell label of each face: the smallest face number of its shell (union-find by
-    hooking roots to the smaller root, then pointer jumping, until every edge agrees)."""
+    """Shell label of each face: the smallest face number of its shell."""
     a = np.repeat(np.arange(m), 3)
     b = nb.reshape(-1)
-    a, b = a[b >= 0], b[b >= 0]
-    label = np.arange(m)
+    return _union(m, a[b >= 0], b[b >= 0])
+
+
+def _union(n: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Connected components of n nodes joined by the pairs (a, b): each node's smallest
+    member (union-find by hooking roots to the smaller root, then pointer jumping, until
+    every pair agrees)."""
+    label = np.arange(n)
     while True:
         la, lb = label[a], label[b]
         differ = la != lb
@@ -347,8 +376,9 @@ def _fill(
 
 
 def _shell_measures(v: np.ndarray, f: np.ndarray, label: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Signed volume and area of each shell, indexed by label."""
-    t = v[f]
+    """Signed volume and area of each shell, indexed by label (about the mesh's centre,
+    so that a part far from the origin loses no digits)."""
+    t = v[f] - (v.min(axis=0) + v.max(axis=0)) / 2
     n = int(label.max()) + 1 if len(label) else 0
     six = np.einsum("ij,ij->i", t[:, 0], np.cross(t[:, 1], t[:, 2]))
     area2 = np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1)
