@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 from lipro_fff import flow
-from lipro_fff.clip import area, to_region
+from lipro_fff.clip import to_region
 from lipro_fff.infill import region_lines, zoned
+from lipro_fff.planner import fill_zones
 from lipro_fff.settings import line_width
-from lipro_fff.technology import ZonedSlicer
 from meshes import box
 
 from lipro_core import plugins, profiles, runner
@@ -39,7 +39,7 @@ def test_later_zones_win_and_the_rest_keeps_the_job_settings(settings):
         (to_region([rect(10, 0, 30, 10)]), {"infill_density": 100, "infill_angle": 0}),
     ]
     pieces = zoned(region, zones, settings)
-    got = sorted((round(area(p), 6), s["infill_density"], s["infill_angle"]) for p, s in pieces)
+    got = sorted((round(p.area, 6), s["infill_density"], s["infill_angle"]) for p, s in pieces)
     # [0, 10] keeps zone 0, [10, 30] is zone 1's (it comes later), [30, 40] the job's
     assert got == [(100.0, 0, 45.0), (100.0, 20.0, 45.0), (200.0, 100, 0)]
     assert zoned(region, [], settings) == [(region, settings)]
@@ -71,14 +71,16 @@ def test_zone_infill_uses_the_zone_density_and_angle(settings):
 def test_zones_are_each_components_own_cut(settings):
     left = Component(box(100, 100, 0, 120, 120, 10), 1, {"infill_density": 0})
     right = Component(box(120, 100, 0, 140, 120, 5), 1, {"infill_density": 100})
-    zs = ZonedSlicer(Slicer(Model((left, right)), 0.2, 0.2), Model((left, right)), 0.0125)
-    assert len(zs) == 50 and zs.top(3) == pytest.approx(0.8)
-    low = zs.zones(10)
-    assert [(round(area(r), 6), own) for r, own in low] == [
+    slicer = Slicer(Model((left, right)), 0.2, 0.2)
+    assert len(slicer) == 50 and slicer.top(3) == pytest.approx(0.8)
+    low = fill_zones(slicer, 10, 0.0125)
+    assert [(round(r.area, 6), own) for r, own in low] == [
         (400.0, {"infill_density": 0}),
         (400.0, {"infill_density": 100}),
     ]
-    assert [own for _, own in zs.zones(40)] == [{"infill_density": 0}]  # above the right box
+    assert [z.component for z in slicer.zones(10)] == [0, 1]
+    assert [own for _, own in fill_zones(slicer, 40, 0.0125)] == [{"infill_density": 0}]
+    assert Slicer(Model((Component(left.mesh),)), 0.2).zones(10) == []  # no settings: no zone
 
 
 def infill_e_by_side(plan, inner, x_split):
@@ -101,8 +103,10 @@ def test_a_component_of_no_infill_next_to_a_solid_one(fff):
     s = profiles.resolve(fff, overrides=["perimeters=2", "layer_height=0.2"])
     left = Component(box(100, 100, 0, 120, 120, 10), 1, {"infill_density": 0})
     right = Component(box(120, 100, 0, 140, 120, 10), 1, {"infill_density": 100})
-    (plain,) = fff.plan(Model((Component(left.mesh), Component(right.mesh))), s, range(25, 26))
-    (plan,) = fff.plan(Model((left, right)), s, layers=range(25, 26))
+    (plain,) = fff.start(Model((Component(left.mesh), Component(right.mesh))), s).plan(
+        range(25, 26)
+    )
+    (plan,) = fff.start(Model((left, right)), s).plan(range(25, 26))
     assert {p.kind for p in plan.paths} - {"travel"} == {
         "perimeter",
         "external_perimeter",
@@ -130,7 +134,7 @@ def test_a_component_setting_that_cannot_vary_is_refused(fff, tmp_path):
     s = profiles.resolve(fff)
     model = Model((Component(box(0, 0, 0, 10, 10, 10), 1, {"layer_height": 0.3}),), {}, "m.p3d")
     with pytest.raises(SettingsError) as err:
-        fff.layer_count(model, s)
+        fff.start(model, s).check()
     assert str(err.value) == (
         "m.p3d: component 0 sets 'layer_height', which fff cannot vary per component; "
         "a component may set only infill_angle and infill_density "

@@ -7,15 +7,8 @@ import meshes as M
 import numpy as np
 import pytest
 
-from lipro_core.section import (
-    _chain,
-    _link,
-    _successors,
-    combine,
-    cut,
-    cut_labelled,
-    xsect,
-)
+from lipro_core.section import EPS, combine, cut, cut_labelled, xsect
+from lipro_core.section.cut import link, successors
 from lipro_core.slicing import Slicer, _Index, _Merged
 
 
@@ -33,6 +26,11 @@ def parts():
     )
 
 
+def crossing(ix, h):
+    """The component's triangles that can cross the plane h, in its own (zmin) order."""
+    return ix.faces[(ix.zmin < h - EPS) & (ix.zmax >= h - EPS)]
+
+
 def test_labelled_cut_gives_each_mesh_its_own_rings_in_order():
     ixs = [_Index(m, op) for m, op in parts()]
     merged = _Merged(ixs)
@@ -41,7 +39,7 @@ def test_labelled_cut_gives_each_mesh_its_own_rings_in_order():
         rings, ring_label, open_label = cut_labelled(merged.vertices, faces, labels, h)
         assert len(open_label) == 0
         for i, ix in enumerate(ixs):
-            alone, n_open = cut(ix.vertices, ix.faces_at(h), h)
+            alone, n_open = cut(ix.vertices, crossing(ix, h), h)
             mine = [r for r, lab in zip(rings, ring_label, strict=True) if lab == i]
             assert n_open == 0 and len(mine) == len(alone)
             for a, b in zip(mine, alone, strict=True):
@@ -84,7 +82,7 @@ def test_successors_fast_path_equals_the_general_pairing():
         n = int(rng.integers(1, 40))
         start = rng.integers(0, 25, n)
         end = rng.integers(0, 25, n)
-        got = _successors(start, end)
+        got = successors(start, end)
         # the general rule: the k-th segment ending on an edge pairs with the k-th starting on it
         want = np.full(n, -1)
         for e in np.unique(end):
@@ -99,10 +97,9 @@ def test_chain_drops_repeated_points_and_open_chains():
     start = np.array([0, 1, 2, 3, 4, 10, 11])
     end = np.array([1, 2, 3, 4, 0, 11, 12])
     pts = np.array([[0, 0], [1, 0], [1, 0], [1, 1], [0, 1], [5, 5], [6, 6]], float)
-    rings, n_open = _chain(start, end, pts)
-    assert n_open == 1 and len(rings) == 1
+    rings, first, open_first = link(start, end, pts)
+    assert len(rings) == 1
     np.testing.assert_array_equal(rings[0], [[0, 0], [1, 0], [1, 1], [0, 1]])
-    rings, first, open_first = _link(start, end, pts)
     assert first.tolist() == [0] and open_first.tolist() == [5]
 
 
