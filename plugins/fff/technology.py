@@ -34,7 +34,7 @@ def check_components(model: Model) -> None:
 
 
 #: settings of the host, not the print: left out of the G-code header (same file either way)
-HOST_ONLY = ("workers",)
+HOST_ONLY = ("workers", "on_empty_layers")
 
 
 def _recorded(settings: Settings) -> dict[str, Any]:
