@@ -98,6 +98,7 @@ def serve(server: Server, host: str = "127.0.0.1", port: int = 5000) -> int:
             file=sys.stderr,
         )
     print(f"LIPRO server on http://{shown}:{actual}/  API key: {server.key}", flush=True)
+    print(f"open: http://{shown}:{actual}/?key={server.key}", flush=True)  # the page keeps it
     config = uvicorn.Config(
         create_app(server), log_level="warning", lifespan="on", ws="websockets-sansio"
     )
