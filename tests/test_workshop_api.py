@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from lipro_web import workshop
+from lipro_web import meshpack, workshop
 from lipro_web.app import create_app
 from lipro_web.config import load_printers
 from lipro_web.server import Server
@@ -55,7 +55,7 @@ def client(server):
 def pack(response):
     assert response.status_code == 200, response.text
     assert response.headers["content-type"] == "application/octet-stream"
-    return workshop.read_mesh_pack(response.content)
+    return meshpack.read_mesh_pack(response.content)
 
 
 # --------------------------------------------------------------------------- the page
