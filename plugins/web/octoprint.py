@@ -35,7 +35,7 @@ def _name(request: Request) -> str:
 
 
 async def _call(fn, *args, **kwargs):
-    from lipro_web.app import call
+    from lipro_web.api import call
 
     return await call(fn, *args, **kwargs)
 
@@ -175,7 +175,7 @@ async def job_state(request: Request) -> JSONResponse:
 
 async def job_command(request: Request) -> Response:
     """OctoPrint's job commands: start (the selected file), cancel, pause (pause/resume/toggle)."""
-    from lipro_web.app import body_json
+    from lipro_web.api import body_json
 
     data = await body_json(request)
     command = data.get("command")
@@ -217,7 +217,7 @@ def _true(value: Any) -> bool:
 
 async def upload(request: Request) -> JSONResponse:
     """OctoPrint's upload: multipart ``file``, ``path`` (folder), ``select``, ``print``."""
-    from lipro_web.app import upload as save_upload
+    from lipro_web.api import upload as save_upload
 
     server, name = _server(request), _name(request)
     meta, form = await save_upload(request)
