@@ -1,59 +1,33 @@
-"""Jobs: one queue and one worker thread per printer, the layer loop, pause / change / resume.
+"""Jobs: one queue and one worker thread per printer; create, pause, change, resume, cancel.
 
 A job is validated completely when it is created (``Plan.validate``); nothing reaches a
-printer before that. The worker of its printer takes the queued jobs in order and runs the
-layer loop: before each layer it looks for a pause request, after each layer it records the
-layer in the database (so a killed server finds the job ``interrupted`` there) and publishes
-the progress. A pause keeps the connection open; a change while paused swaps the plan, and
-the loop plans again from the next layer with the new values.
+printer before that. The worker of its printer (lipro_web.worker) takes the queued jobs in
+order and runs the layer loop; the API threads ask it to pause, resume or cancel through the
+job's ``Run`` and the manager's condition ``cv``. A job's JSON is lipro_web.jobjson's.
 """
 
 from __future__ import annotations
 
-import logging
 import threading
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from lipro_web.config import Printer
 from lipro_web.errors import Conflict, NotFound
 from lipro_web.events import EventBus
-from lipro_web.machine import Machine, machine_for
+from lipro_web.jobjson import job_json
 from lipro_web.printing import Plan, Request, refuse
 from lipro_web.store import Store
+from lipro_web.worker import Run, Worker
 
-from lipro_core.errors import Cancelled, LiproError, SettingsError
-
-log = logging.getLogger("lipro.web")
+from lipro_core.errors import SettingsError
 
 STATES = ("queued", "running", "pausing", "paused", "done", "failed", "cancelled", "interrupted")
 #: States in which a job holds its printer.
 ACTIVE = ("running", "pausing", "paused")
 #: Seconds a shutdown waits for running jobs to reach a layer boundary and pause.
 SHUTDOWN_WAIT = 60.0
-
-
-class ShutDown(Exception):
-    """The server stops: the job stays paused and is found interrupted at the next start."""
-
-
-@dataclass
-class Run:
-    """A job in the hands of its printer's worker: what the API threads may ask of it."""
-
-    job_id: int
-    plan: Plan
-    machine: Machine | None = None
-    pause: bool = False
-    pause_at: int | None = None
-    resume: bool = False
-    cancel: bool = False
-    halted: bool = False
-    running_since: float | None = None
-    elapsed: float = 0.0
-    temperatures: dict = field(default_factory=dict)
 
 
 class JobManager:
@@ -81,7 +55,7 @@ class JobManager:
             self.store.note(row["id"], row["printer"], "interrupted", row["layer"])
         for p in self.printers.values():
             self.store.save_printer(p.name, p.technology, p.profile, p.port, p.settings)
-            t = threading.Thread(target=self._worker, args=(p,), name=f"lipro-{p.name}")
+            t = threading.Thread(target=Worker(self, p).run, name=f"lipro-{p.name}")
             t.daemon = True
             t.start()
             self.threads.append(t)
@@ -129,10 +103,7 @@ class JobManager:
         }
 
     def get(self, job_id: int) -> dict:
-        row = self.store.job(job_id)
-        if row is None:
-            raise NotFound(f"no job {job_id}")
-        return self._public(row)
+        return self._public(self._row(job_id))
 
     def list(self, printer: str | None = None) -> list[dict]:
         if printer is not None:
@@ -140,40 +111,7 @@ class JobManager:
         return [self._public(r) for r in self.store.jobs(printer=printer)]
 
     def _public(self, row: dict) -> dict:
-        run = self.runs.get(row["id"])
-        first, stop = row["first"], row["stop"]
-        layer = row["layer"] if row["layer"] is not None else first
-        total = max(1, (stop or 0) - (first or 0))
-        done = stop - first if row["state"] == "done" else max(0, layer - first)
-        elapsed = row["elapsed"] or 0.0
-        if run is not None and run.running_since is not None:
-            elapsed = run.elapsed + time.monotonic() - run.running_since
-        remaining = None
-        if done and row["state"] in ("running", "pausing", "paused"):
-            remaining = round(elapsed / done * (total - done), 1)
-        return {
-            "id": row["id"],
-            "file": row["file"],
-            "printer": row["printer"],
-            "technology": row["technology"],
-            "state": row["state"],
-            "layer": layer,
-            "layers": [first, stop],
-            "layer_count": row["layer_count"],
-            "progress": round(100.0 * done / total, 1),
-            "elapsed_s": round(elapsed, 1),
-            "remaining_s": remaining,
-            "temperatures": run.temperatures if run else {},
-            "params": row["params"] or {},
-            "settings": row["settings"] or {},
-            "pause_at": row["pause_at"],
-            "changes": self.store.changes(row["id"]),
-            "warnings": row["warnings"] or [],
-            "error": row["error"],
-            "created": row["created"],
-            "started": row["started"],
-            "finished": row["finished"],
-        }
+        return job_json(row, self.runs.get(row["id"]), self.store.changes(row["id"]))
 
     # -- creating ------------------------------------------------------------------------------
 
@@ -258,7 +196,7 @@ class JobManager:
                 raise Conflict(f"job {job_id} is {row['state']}; only a running job can pause")
             else:
                 run.pause = True
-                self._set(job_id, row["printer"], "pausing")
+                self.record(job_id, row["printer"], "pausing")
         return self.get(job_id)
 
     def resume(self, job_id: int) -> dict:
@@ -295,7 +233,7 @@ class JobManager:
                     run.machine.stopping.set()
                 self.cv.notify_all()
             elif row["state"] in ("queued", "interrupted"):
-                self._set(job_id, row["printer"], "cancelled", finished=time.time())
+                self.record(job_id, row["printer"], "cancelled", finished=time.time())
             else:
                 raise Conflict(f"job {job_id} is {row['state']}; it cannot be cancelled")
         if run is not None:
@@ -344,7 +282,7 @@ class JobManager:
             )
         printer = self.printer(row["printer"])
         run = self.runs.get(job_id)
-        plan = run.plan if run is not None else self._plan(printer, row)
+        plan = run.plan if run is not None else self.plan_of(printer, row)
         new, warnings = plan.changed(settings, params, row["layer"])  # blocking: the sandbox
         with self.cv:
             row = self._row(job_id)
@@ -391,9 +329,9 @@ class JobManager:
         self._printer_event(name)
         return {"printer": name, "sent": "M112"}
 
-    # -- the worker ------------------------------------------------------------------------------
+    # -- for the workers -------------------------------------------------------------------
 
-    def _set(self, job_id: int, printer: str, state: str, **fields: Any) -> None:
+    def record(self, job_id: int, printer: str, state: str, **fields: Any) -> None:
         """Record a state change (and fields) and publish it."""
         with self.cv:
             self.store.update_job(job_id, state=state, **fields)
@@ -409,7 +347,8 @@ class JobManager:
     def _printer_event(self, name: str) -> None:
         self.events.publish({"event": "printer", "printer": self.printer_info(name)})
 
-    def _plan(self, printer: Printer, row: dict) -> Plan:
+    def plan_of(self, printer: Printer, row: dict) -> Plan:
+        """The job's Plan: the one it was validated or changed to, else validated again."""
         plan = self.plans.get(row["id"])
         if plan is None:
             shift = row.get("shift")
@@ -420,143 +359,3 @@ class JobManager:
             )
             self.plans[row["id"]] = plan
         return plan
-
-    def _next(self, printer: Printer) -> dict | None:
-        with self.cv:
-            while not self.closing:
-                queued = self.store.jobs(printer=printer.name, states=("queued",))
-                if queued:
-                    row = min(queued, key=lambda j: (j["queue_order"], j["id"]))
-                    self.runs[row["id"]] = Run(row["id"], None, pause_at=row["pause_at"])
-                    return row
-                self.cv.wait(1.0)
-        return None
-
-    def _worker(self, printer: Printer) -> None:
-        while True:
-            row = self._next(printer)
-            if row is None:
-                return
-            try:
-                self._run(printer, row)
-            except Exception:  # a bug must not kill the printer's worker
-                log.exception("job %s", row["id"])
-                self._set(row["id"], printer.name, "failed", error="internal error")
-            finally:
-                with self.cv:
-                    self.runs.pop(row["id"], None)
-                    self.plans.pop(row["id"], None)
-                    self.cv.notify_all()
-
-    def _run(self, printer: Printer, row: dict) -> None:
-        job_id = row["id"]
-        run = self.runs[job_id]
-        machine = None
-        resumed = row["started"] is not None  # an interrupted job restarting
-        try:
-            run.plan = self._plan(printer, row)
-            machine = run.machine = machine_for(printer.port, run.plan, resumed)
-            self.halted.discard(printer.name)
-            start = row["layer"] if resumed else run.plan.layers.start
-            run.running_since = time.monotonic()
-            run.elapsed = row["elapsed"] or 0.0
-            self._set(job_id, printer.name, "running", started=row["started"] or time.time())
-            if resumed:
-                machine.open(run.plan.resume_prologue(start, row["z"]))
-            else:
-                machine.open(run.plan.prologue())
-            self._loop(printer, run, start)
-            machine.finish(run.plan.epilogue())
-            self._stopped(run, printer, "done")
-        except ShutDown:
-            self._stopped(run, printer, "paused")
-        except Cancelled:
-            if run.halted:
-                self._stopped(run, printer, "failed", "stopped by an emergency stop (M112)")
-            else:
-                if machine is not None:
-                    machine.safe_end(run.plan.abort())
-                self._stopped(run, printer, "cancelled")
-        except Exception as e:  # a LiproError, or the port closed under a send by M112
-            if not (run.halted or isinstance(e, LiproError)):
-                raise
-            if machine is not None and not run.halted:
-                machine.safe_end(run.plan.abort() if run.plan else [])
-            message = "stopped by an emergency stop (M112)" if run.halted else str(e)
-            self._stopped(run, printer, "failed", message)
-            self.events.publish(
-                {"event": "error", "job": job_id, "printer": printer.name, "message": message}
-            )
-        finally:
-            if machine is not None:
-                machine.close()
-
-    def _stopped(self, run: Run, printer: Printer, state: str, error: str | None = None) -> None:
-        if run.running_since is not None:
-            run.elapsed += time.monotonic() - run.running_since
-            run.running_since = None
-        fields: dict[str, Any] = {"elapsed": run.elapsed, "error": error}
-        if state != "paused":
-            fields["finished"] = time.time()
-        self._set(run.job_id, printer.name, state, **fields)
-
-    def _loop(self, printer: Printer, run: Run, k: int) -> None:
-        """Make layers from ``k`` to the end, pausing where asked."""
-        while True:
-            plan, machine = run.plan, run.machine
-            for layer in plan.layers_from(k):
-                if run.cancel:
-                    raise Cancelled("cancelled")
-                if run.pause or run.pause_at == layer.index:
-                    break
-                self.store.update_job(run.job_id, layer=layer.index, z=plan.layer_top(layer.index))
-                machine.write(layer)
-                k = layer.index + 1
-                self._layer_done(run, printer, k)
-            if k >= plan.layers.stop:
-                return
-            self._pause(run, printer, k)
-
-    def _layer_done(self, run: Run, printer: Printer, k: int) -> None:
-        self.store.update_job(run.job_id, layer=k)
-        first, stop = run.plan.layers.start, run.plan.layers.stop
-        total = max(1, stop - first)
-        self.events.publish(
-            {
-                "event": "layer",
-                "job": run.job_id,
-                "printer": printer.name,
-                "layer": k,
-                "progress": round(100.0 * (k - first) / total, 1),
-            }
-        )
-        temps = run.machine.temperatures
-        if temps and temps != run.temperatures:
-            run.temperatures = self.temperatures[printer.name] = temps
-            self.events.publish(
-                {"event": "temperatures", "printer": printer.name, "temperatures": temps}
-            )
-
-    def _pause(self, run: Run, printer: Printer, k: int) -> None:
-        """Park the machine before layer ``k`` and wait for resume, cancel or shutdown."""
-        z = run.machine.pause()
-        if run.running_since is not None:
-            run.elapsed += time.monotonic() - run.running_since
-            run.running_since = None
-        clear = {"pause_at": None} if run.pause_at == k else {}
-        run.pause, run.resume = False, False
-        if run.pause_at == k:
-            run.pause_at = None
-        self._set(run.job_id, printer.name, "paused", layer=k, z=z, elapsed=run.elapsed, **clear)
-        with self.cv:
-            while not (run.resume or run.cancel or self.closing):
-                self.cv.wait(1.0)
-        if run.cancel:
-            raise Cancelled("cancelled")
-        if self.closing and not run.resume:
-            run.machine.safe_end(["M104 S0", "M140 S0"])  # nobody watches the heaters now
-            raise ShutDown()
-        run.machine.plan = run.plan  # the changed plan, if any: its temperatures
-        run.machine.resume()
-        run.running_since = time.monotonic()
-        self._set(run.job_id, printer.name, "running")

@@ -1,0 +1,202 @@
+"""One printer's worker: it takes the printer's queued jobs in order and runs the layer loop.
+
+Before each layer it looks for a pause request, after each layer it records the layer in the
+database (so a killed server finds the job ``interrupted`` there) and publishes the progress.
+A pause keeps the connection open; a change while paused swaps the plan, and the loop plans
+again from the next layer with the new values. The state it shares with the API threads is
+the JobManager's (lipro_web.jobs), guarded by its condition ``cv``.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+from lipro_web.config import Printer
+from lipro_web.machine import Machine, machine_for
+from lipro_web.printing import Plan
+
+from lipro_core.errors import Cancelled, LiproError
+
+if TYPE_CHECKING:
+    from lipro_web.jobs import JobManager
+
+log = logging.getLogger("lipro.web")
+
+
+class ShutDown(Exception):
+    """The server stops: the job stays paused and is found interrupted at the next start."""
+
+
+@dataclass
+class Run:
+    """A job in the hands of its printer's worker: what the API threads may ask of it."""
+
+    job_id: int
+    plan: Plan
+    machine: Machine | None = None
+    pause: bool = False
+    pause_at: int | None = None
+    resume: bool = False
+    cancel: bool = False
+    halted: bool = False
+    running_since: float | None = None
+    elapsed: float = 0.0
+    temperatures: dict = field(default_factory=dict)
+
+
+class Worker:
+    """The worker of one printer (``run`` is its thread's target)."""
+
+    def __init__(self, jobs: JobManager, printer: Printer):
+        self.jobs = jobs
+        self.printer = printer
+
+    def run(self) -> None:
+        """Run the printer's queued jobs, one after the other, until the server stops."""
+        while True:
+            row = self._next()
+            if row is None:
+                return
+            try:
+                self._run(row)
+            except Exception:  # a bug must not kill the printer's worker
+                log.exception("job %s", row["id"])
+                self.jobs.record(row["id"], self.printer.name, "failed", error="internal error")
+            finally:
+                with self.jobs.cv:
+                    self.jobs.runs.pop(row["id"], None)
+                    self.jobs.plans.pop(row["id"], None)
+                    self.jobs.cv.notify_all()
+
+    def _next(self) -> dict | None:
+        with self.jobs.cv:
+            while not self.jobs.closing:
+                queued = self.jobs.store.jobs(printer=self.printer.name, states=("queued",))
+                if queued:
+                    row = min(queued, key=lambda j: (j["queue_order"], j["id"]))
+                    self.jobs.runs[row["id"]] = Run(row["id"], None, pause_at=row["pause_at"])
+                    return row
+                self.jobs.cv.wait(1.0)
+        return None
+
+    def _run(self, row: dict) -> None:
+        job_id = row["id"]
+        run = self.jobs.runs[job_id]
+        machine = None
+        resumed = row["started"] is not None  # an interrupted job restarting
+        try:
+            run.plan = self.jobs.plan_of(self.printer, row)
+            machine = run.machine = machine_for(self.printer.port, run.plan, resumed)
+            self.jobs.halted.discard(self.printer.name)
+            start = row["layer"] if resumed else run.plan.layers.start
+            run.running_since = time.monotonic()
+            run.elapsed = row["elapsed"] or 0.0
+            self.jobs.record(
+                job_id, self.printer.name, "running", started=row["started"] or time.time()
+            )
+            if resumed:
+                machine.open(run.plan.resume_prologue(start, row["z"]))
+            else:
+                machine.open(run.plan.prologue())
+            self._loop(run, start)
+            machine.finish(run.plan.epilogue())
+            self._stopped(run, "done")
+        except ShutDown:
+            self._stopped(run, "paused")
+        except Cancelled:
+            if run.halted:
+                self._stopped(run, "failed", "stopped by an emergency stop (M112)")
+            else:
+                if machine is not None:
+                    machine.safe_end(run.plan.abort())
+                self._stopped(run, "cancelled")
+        except Exception as e:  # a LiproError, or the port closed under a send by M112
+            if not (run.halted or isinstance(e, LiproError)):
+                raise
+            if machine is not None and not run.halted:
+                machine.safe_end(run.plan.abort() if run.plan else [])
+            message = "stopped by an emergency stop (M112)" if run.halted else str(e)
+            self._stopped(run, "failed", message)
+            self.jobs.events.publish(
+                {"event": "error", "job": job_id, "printer": self.printer.name, "message": message}
+            )
+        finally:
+            if machine is not None:
+                machine.close()
+
+    def _stopped(self, run: Run, state: str, error: str | None = None) -> None:
+        if run.running_since is not None:
+            run.elapsed += time.monotonic() - run.running_since
+            run.running_since = None
+        fields: dict[str, Any] = {"elapsed": run.elapsed, "error": error}
+        if state != "paused":
+            fields["finished"] = time.time()
+        self.jobs.record(run.job_id, self.printer.name, state, **fields)
+
+    def _loop(self, run: Run, k: int) -> None:
+        """Make layers from ``k`` to the end, pausing where asked."""
+        while True:
+            plan, machine = run.plan, run.machine
+            for layer in plan.layers_from(k):
+                if run.cancel:
+                    raise Cancelled("cancelled")
+                if run.pause or run.pause_at == layer.index:
+                    break
+                self.jobs.store.update_job(
+                    run.job_id, layer=layer.index, z=plan.layer_top(layer.index)
+                )
+                machine.write(layer)
+                k = layer.index + 1
+                self._layer_done(run, k)
+            if k >= plan.layers.stop:
+                return
+            self._pause(run, k)
+
+    def _layer_done(self, run: Run, k: int) -> None:
+        self.jobs.store.update_job(run.job_id, layer=k)
+        first, stop = run.plan.layers.start, run.plan.layers.stop
+        total = max(1, stop - first)
+        self.jobs.events.publish(
+            {
+                "event": "layer",
+                "job": run.job_id,
+                "printer": self.printer.name,
+                "layer": k,
+                "progress": round(100.0 * (k - first) / total, 1),
+            }
+        )
+        temps = run.machine.temperatures
+        if temps and temps != run.temperatures:
+            run.temperatures = self.jobs.temperatures[self.printer.name] = temps
+            self.jobs.events.publish(
+                {"event": "temperatures", "printer": self.printer.name, "temperatures": temps}
+            )
+
+    def _pause(self, run: Run, k: int) -> None:
+        """Park the machine before layer ``k`` and wait for resume, cancel or shutdown."""
+        z = run.machine.pause()
+        if run.running_since is not None:
+            run.elapsed += time.monotonic() - run.running_since
+            run.running_since = None
+        clear = {"pause_at": None} if run.pause_at == k else {}
+        run.pause, run.resume = False, False
+        if run.pause_at == k:
+            run.pause_at = None
+        self.jobs.record(
+            run.job_id, self.printer.name, "paused", layer=k, z=z, elapsed=run.elapsed, **clear
+        )
+        with self.jobs.cv:
+            while not (run.resume or run.cancel or self.jobs.closing):
+                self.jobs.cv.wait(1.0)
+        if run.cancel:
+            raise Cancelled("cancelled")
+        if self.jobs.closing and not run.resume:
+            run.machine.safe_end(["M104 S0", "M140 S0"])  # nobody watches the heaters now
+            raise ShutDown()
+        run.machine.plan = run.plan  # the changed plan, if any: its temperatures
+        run.machine.resume()
+        run.running_since = time.monotonic()
+        self.jobs.record(run.job_id, self.printer.name, "running")
