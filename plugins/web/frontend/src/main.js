@@ -155,7 +155,15 @@ function failed(msg) {
   $("preview-note").textContent = msg ? "script error" : "";
 }
 
+// the previews are drawn for the chosen printer's bed: a file opened while the printers
+// still load waits for them, so one render runs (two would race, the first shown briefly)
+let printersLoaded;
+const printersReady = new Promise((resolve) => { printersLoaded = resolve; });
+let renderedFor; // the printer of the previews shown
+
 async function renderAll() {
+  await printersReady;
+  renderedFor = state.printer;
   print.clearEstimate();
   await render3d(); // the solid first: it is what a mask change is for
   renderLayer(true);
@@ -236,7 +244,10 @@ async function drawLayer(L, k, key, seq) {
   $("layer-view").dataset.layer = String(L.index);
 }
 
-on("printer", () => { if (state.file) renderAll(); });
+on("printer", async () => {
+  await printersReady;
+  if (state.file && state.printer !== renderedFor) renderAll();
+});
 on("settings", async () => {
   if (!state.file) return;
   await render3d(); // its layer count sets the slider's range before a layer is asked for
@@ -248,7 +259,11 @@ async function start() {
   const list = await listing;
   const examples = await getJSON("/api/v1/preview/examples");
   $("example-select").replaceChildren(...examples.map((x) => new Option(x.name, x.name)));
-  await print.init();
+  try {
+    await print.init();
+  } finally {
+    printersLoaded();
+  }
   const kept = localStorage.getItem("lipro-file");
   if (kept && list.some((f) => f.path === kept)) await openFile(kept);
 }
