@@ -265,6 +265,7 @@ async function start() {
     printersLoaded();
   }
   const kept = localStorage.getItem("lipro-file");
-  if (kept && list.some((f) => f.path === kept)) await openFile(kept);
+  // the file of the last visit, unless one was opened while the printers loaded
+  if (!state.file && kept && list.some((f) => f.path === kept)) await openFile(kept);
 }
 start().catch((e) => showScriptError(e.message));
