@@ -26,6 +26,7 @@ from lipro_core.commands import (
     cmd_stop,
 )
 from lipro_core.errors import LiproError, SettingsError
+from lipro_core.lifeline import stopped_by, termination_stops
 
 
 class UsageError(LiproError):
@@ -246,7 +247,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         _configure_logging(args)
         if getattr(args, "func", None) is None:
             raise UsageError("no command given; try `lipro --help`")
-        return int(args.func(args) or 0)
+        with termination_stops():
+            return int(args.func(args) or 0)
     except SystemExit as exc:  # --help and --version
         return exc.code if isinstance(exc.code, int) else 0
     except LiproError as exc:
@@ -258,11 +260,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 1
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         if debug:
             traceback.print_exc()
-        print("lipro: error: interrupted (Ctrl-C)", file=sys.stderr)
-        return 130
+        print(f"lipro: error: interrupted ({stopped_by(exc)})", file=sys.stderr)
+        return getattr(exc, "exit_code", 130)
     except Exception as exc:
         if debug:
             traceback.print_exc()

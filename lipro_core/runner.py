@@ -25,6 +25,7 @@ import numpy as np
 from lipro_core import plugins, profiles
 from lipro_core.errors import Cancelled, LiproError, ModelError, SettingsError
 from lipro_core.job import Job
+from lipro_core.lifeline import stopped_by
 from lipro_core.placement import place
 from lipro_core.progress import Progress
 from lipro_core.settings import Settings
@@ -316,7 +317,7 @@ class Planner(threading.Thread):
 
 def _reason(exc: BaseException) -> str:
     if isinstance(exc, KeyboardInterrupt):
-        return "interrupted (Ctrl-C)"
+        return f"interrupted ({stopped_by(exc)})"
     if isinstance(exc, LiproError):
         return str(exc)
     return f"internal error: {type(exc).__name__}: {exc}"
@@ -387,7 +388,9 @@ def _execute(job: Run, progress: Progress | None) -> dict:
         if job.machine and done < len(job.layers):
             where += f"; resume with --resume-from {resume}"
         if isinstance(exc, KeyboardInterrupt):
-            raise Cancelled(f"stopped by Ctrl-C {where}") from None
+            cancelled = Cancelled(f"stopped by {stopped_by(exc)} {where}")
+            cancelled.exit_code = getattr(exc, "exit_code", Cancelled.exit_code)
+            raise cancelled from None
         if isinstance(exc, LiproError) and done:
             raise _restated(exc, f"{exc} (stopped {where})") from exc
         raise

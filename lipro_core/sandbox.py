@@ -4,7 +4,8 @@ Used to execute P3D scripts: a runaway, memory-hungry or crashing script ends
 the child, never the agent. The child gets its own process group (so Ctrl-C
 reaches only the parent, which then kills the whole group), its stdout is
 redirected to stderr (G-code may be going to the parent's stdout), core dumps
-are off, and ``RLIMIT_AS`` caps how much address space it may add. The
+are off, and ``RLIMIT_AS`` caps how much address space it may add. It dies with the
+parent (``lifeline.die_with_parent``) and has a CPU-time limit as a backstop. The
 function's return value comes back through a pipe (pickled; numpy arrays
 travel as raw buffers).
 """
@@ -22,6 +23,8 @@ import time
 import traceback
 from collections.abc import Callable
 from typing import Any
+
+from lipro_core.lifeline import die_with_parent, limit_cpu
 
 try:  # POSIX only; without it the memory limit is not enforced
     import resource
@@ -104,9 +107,18 @@ def _limit_memory(memory_mb: float | None) -> None:
     resource.setrlimit(resource.RLIMIT_AS, (soft, hard))
 
 
-def _child_main(conn, fn: Callable[..., Any], args: tuple, memory_mb: float | None) -> None:
+def _cpu_backstop(timeout: float) -> float:
+    """CPU seconds a child may use: the wall-clock limit on every core, and 10 s more."""
+    return timeout * (os.cpu_count() or 1) + 10
+
+
+def _child_main(
+    conn, fn: Callable[..., Any], args: tuple, memory_mb: float | None, parent: int, cpu: float
+) -> None:
     with contextlib.suppress(OSError):
         os.setpgid(0, 0)
+    die_with_parent(parent)
+    limit_cpu(cpu)
     faulthandler.disable()  # a crash is reported by the parent in one line
     sys.stdout.flush()
     os.dup2(2, 1)  # C-level writes to fd 1 land on stderr too
@@ -174,7 +186,11 @@ def run_in_child(
     if ctx.get_start_method() == "forkserver":
         ctx.set_forkserver_preload(["lipro_core.script"])  # children start with it imported
     reader, writer = ctx.Pipe(duplex=False)
-    proc = ctx.Process(target=_child_main, args=(writer, fn, args, memory_mb), name="lipro-p3d")
+    proc = ctx.Process(
+        target=_child_main,
+        args=(writer, fn, args, memory_mb, os.getpid(), _cpu_backstop(timeout)),
+        name="lipro-p3d",
+    )
     proc.start()
     writer.close()
     with contextlib.suppress(OSError):  # the child does it too; whichever runs first

@@ -9,7 +9,8 @@ Warnings a worker raises (an open mesh) come back with the result and are issued
 in the thread that takes the result.
 It runs with ``-P``: a module file in the current folder (a ``pyclipper.py``) is not imported.
 A worker runs in a process group of its own and ignores SIGINT, so a Ctrl-C reaches only the
-parent, which decides; a worker exits when its input closes.
+parent, which decides; a worker exits when its input closes, and dies with the parent
+(``die_with_parent``: it gets the parent's pid as its argument).
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ import warnings
 from collections.abc import Callable
 from typing import Any, BinaryIO
 
-from lipro_core.plugin import LiproError
+from lipro_core.plugin import LiproError, die_with_parent
 
 _HEAD = struct.Struct("<Q")  # the length of the pickle that follows
 
@@ -63,7 +64,8 @@ class Worker:
 
     def __init__(self, model: Any, settings: Any):
         self.proc = subprocess.Popen(
-            [sys.executable, "-P", "-m", "lipro_fff.workers"],  # -P: not the current folder
+            # -P: not the current folder
+            [sys.executable, "-P", "-m", "lipro_fff.workers", str(os.getpid())],
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
             process_group=0,  # a Ctrl-C at the terminal is not sent to it, even while it starts
@@ -224,6 +226,8 @@ def main() -> None:
     from lipro_core.runner import GC_THRESHOLDS
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if len(sys.argv) > 1:
+        die_with_parent(int(sys.argv[1]))
     gc.set_threshold(*GC_THRESHOLDS)  # this process only plans, as a job in the runner
     inbox = sys.stdin.buffer
     outbox = os.fdopen(os.dup(1), "wb")
