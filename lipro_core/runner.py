@@ -333,6 +333,15 @@ def _restated(exc: LiproError, message: str) -> LiproError:
     return new
 
 
+def _resume_point(job: Run, done: int, stopped: Any) -> int:
+    """Where to resume a stopped job: the sink's ``resume_from`` (a printer's first layer not
+    completely executed) when its ``abort`` gives one, else the first layer not written."""
+    resume = job.layers.start + done
+    if isinstance(stopped, Mapping) and stopped.get("resume_from") is not None:
+        resume = min(resume, max(job.layers.start, int(stopped["resume_from"])))
+    return resume
+
+
 #: gc thresholds while a job runs: planning makes millions of short-lived lists (pyclipper
 #: paths) and few cycles, and Python's default (700, 10, 10) runs the collector thousands of
 #: times a job (6 % of the impeller's planning)
@@ -379,13 +388,14 @@ def _execute(job: Run, progress: Progress | None) -> dict:
         planner.cancel.set()
         progress.finish()
         reason, done = _reason(exc), totals.layers
+        stopped = None
         try:
-            job.sink.abort(reason)
+            stopped = job.sink.abort(reason)
         except Exception as abort_exc:
             log.error("aborting %s failed too: %s", job.sink.target, abort_exc)
-        resume = job.layers.start + done
+        resume = _resume_point(job, done, stopped)
         where = f"after {done} of {len(job.layers)} layers"
-        if job.machine and done < len(job.layers):
+        if job.machine and resume < job.layers.stop:
             where += f"; resume with --resume-from {resume}"
         if isinstance(exc, KeyboardInterrupt):
             cancelled = Cancelled(f"stopped by {stopped_by(exc)} {where}")

@@ -351,3 +351,43 @@ def test_a_dlp_end_template_outside_the_volume_is_refused_before_anything_is_sho
     )
     assert status == 3 and "refused 'G1 Z900'" in err[-1]
     assert rec.projectors == [] and marlin.last_printer() is None
+
+
+def _layer_of_each_line(gcode: list[str]) -> list[int]:
+    """For each line a printer is sent (comments and blank lines left out), its layer: -1
+    before ``;LAYER:0``, N from ``;LAYER:N`` to the next marker."""
+    layer, out = -1, []
+    for line in gcode:
+        if line.startswith(";LAYER:"):
+            layer = int(line.split(":")[1])
+        elif line.split(";")[0].strip():
+            out.append(layer)
+    return out
+
+
+@pytest.mark.parametrize("stop_at", [2, 4, 6])
+def test_one_resume_number_the_first_layer_the_printer_did_not_finish(
+    capfd, cube, monkeypatch, tmp_path, stop_at
+):
+    """Ctrl-C while layer N is being sent, the printer slow to acknowledge: one number, the
+    first layer whose lines the printer has not all executed."""
+    gcode = tmp_path / "cube.gcode"
+    assert lipro(capfd, "run", "--tech", "fff", cube, "-o", gcode)[0] == 0
+    layer_of = _layer_of_each_line(gcode.read_text().splitlines())
+    real_send = LineSender.send
+
+    def send(self, line):
+        if line == f";LAYER:{stop_at}":
+            raise KeyboardInterrupt
+        return real_send(self, line)
+
+    monkeypatch.setattr(LineSender, "send", send)
+    port = "sim"
+    status, err = lipro(capfd, "run", "--tech", "fff", cube, "--port", port)
+    assert status == 130
+    said = [line.rsplit("--resume-from ", 1)[1] for line in err if "--resume-from" in line]
+    assert len(said) == 1, err
+    executed = len(marlin.last_printer().job_log())  # numbered lines, in order
+    assert layer_of[executed - 1] < stop_at  # nothing of layer N ran
+    unfinished = layer_of[executed]  # the layer of the first line not executed
+    assert int(said[0]) == unfinished, err

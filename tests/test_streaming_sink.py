@@ -116,7 +116,7 @@ def test_abort_makes_the_printer_safe_and_reports_the_resume_point(caplog):
     assert printer.state.nozzle_target == 0.0 and printer.state.bed_target == 0.0
     assert printer.state.z == pytest.approx(11.0)  # layer 4 top (1.0) + 10 mm lift
     assert summary["safe"] and summary["resume_from"] == 5
-    assert "resume with --resume-from 5" in caplog.text and "heaters off" in caplog.text
+    assert "heaters off" in caplog.text and "resume with" not in caplog.text  # the runner says it
 
 
 def test_abort_when_the_printer_is_dead_says_so(caplog):

@@ -200,7 +200,10 @@ class LineSender:
     def send_now(self, lines: list[str], timeout: float = 3.0) -> bool:
         """Best effort for aborts: send ``lines`` unnumbered, wait for oks; True if all came.
 
-        Never raises; a half-written line from an interrupted send is terminated first.
+        Never raises; a half-written line from an interrupted send is terminated first. The
+        printer answers in order, so the first oks are those of the job's lines still in
+        flight: they advance ``confirmed`` (until anything but an ok arrives), and only the
+        rest count for ``lines``.
         """
         deadline = time.monotonic() + timeout
         try:
@@ -213,9 +216,18 @@ class LineSender:
                     continue
                 self._write(text + "\n")
                 oks += 1
+            in_order = True
             while oks > 0 and time.monotonic() < deadline:
                 raw = self._readline()
-                if raw is not None and raw.lower().startswith("ok"):
+                if raw is None:
+                    continue
+                if raw.lower().startswith(("resend", "rs", "error", "!!")):
+                    in_order = False  # a line was lost: credit no more
+                elif not raw.lower().startswith("ok"):
+                    continue
+                elif in_order and self._inflight:
+                    self._release()
+                else:
                     oks -= 1
             return oks == 0
         except (MachineError, OSError):

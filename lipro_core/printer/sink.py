@@ -91,13 +91,15 @@ class PrinterSink(Sink):
 
     @property
     def resume_from(self) -> int:
-        """The first layer not fully acknowledged (what ``--resume-from`` should get)."""
+        """The first layer not fully acknowledged, so not completely executed by the printer
+        (what ``--resume-from`` should get; docs/printer.md says why it is safe)."""
         if self.last_layer is not None:
             return self.last_layer + 1
         return self.first_layer or 0
 
     def abort(self, reason: str) -> dict:
-        """Make the printer safe if it still answers; log and return the resume point.
+        """Make the printer safe if it still answers; log it and return the resume point
+        (``resume_from``, which the runner's one message names).
 
         When the port never opened (or no printer answered) nothing of the job was sent, so
         nothing is sent now and the message says just that.
@@ -120,10 +122,7 @@ class PrinterSink(Sink):
                 else "the printer did not confirm the safe-stop commands: check it now, "
                 "its heaters may still be on"
             )
-            message = (
-                f"printer job stopped ({reason}); {state}; "
-                f"resume with --resume-from {self.resume_from}"
-            )
+            message = f"printer job stopped ({reason}); {state}"
             log.warning(message)
         return {
             **self.summary(),
@@ -148,7 +147,9 @@ class PrinterSink(Sink):
             except MachineError:
                 skipped.append(line)
         try:
-            return self.sender.send_now(allowed, timeout=self.abort_timeout), skipped
+            confirmed = self.sender.send_now(allowed, timeout=self.abort_timeout)
+            self._note_acknowledged()  # the lines in flight, acknowledged before those
+            return confirmed, skipped
         finally:
             self.sender.close()
 
