@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
+import re
+import warnings
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -32,6 +35,18 @@ def parse_bool(text: str) -> bool:
     if low in FALSE_WORDS:
         return False
     raise ValueError(f"{text!r} is not a bool")
+
+
+class SettingsWarning(UserWarning):
+    """A value that is valid but probably not what was meant (0.5 % infill)."""
+
+
+#: A number with an optional unit after it: ``0.2``, ``0.2mm``, ``60 mm/s``.
+_NUMBER_UNIT = re.compile(r"\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*(.*?)\s*")
+
+
+#: What a unit looks like: letters and ° % / ² ³ µ, no digits (``x200`` is not one).
+_UNIT = re.compile(r"°?[^\W\d_]+(?:[/·]?[^\W\d_²³]+)*[²³]?|%|°")
 
 
 def parse_assignment(
@@ -73,32 +88,62 @@ class Setting:
             return f">= {self.minimum}"
         if self.maximum is not None:
             return f"<= {self.maximum}"
-        return {"bool": "true or false", "list": "a list of numbers"}.get(
+        return {"bool": "yes/no, on/off, true/false or 1/0", "list": "a list of numbers"}.get(
             self.type, f"any {self.type}"
         )
 
     def parse(self, text: str) -> Any:
-        """Parse a command-line string (``--set key=value``) into this setting's type."""
+        """Parse a command-line string (``--set key=value``) into this setting's type.
+
+        A number may carry the setting's own unit (``0.2mm``, ``60 mm/s``); another unit is
+        refused naming the expected one. A list is numbers separated by commas (``200,200``).
+        """
         t = text.strip()
         try:
             if self.type == "bool":
                 return parse_bool(t)
             if self.type == "int":
-                return int(t)
+                return int(self._number(t, text))
             if self.type == "float":
-                return float(t)
+                return float(self._number(t, text))
             if self.type == "list":
-                return [float(x) for x in t.strip("[]()").replace(",", " ").split()]
+                items = t.strip("[]()").replace(",", " ").split()
+                return [float(self._number(x, text)) for x in items]
             return text.replace("\\n", "\n")
         except ValueError:
+            example = ""
+            if self.type == "list":
+                example = "; write numbers separated by commas, for example " + ",".join(
+                    f"{x:g}" for x in (self.default or [200, 200])
+                )
             raise SettingsError(
                 f"setting {self.name!r}: {text!r} is not a valid {self.type}; "
-                f"expected {self.range_text()}"
+                f"expected {self.range_text()}{example}"
             ) from None
+
+    def _number(self, item: str, text: str) -> str:
+        """The number of ``item`` without the setting's unit; SettingsError for another unit."""
+        m = _NUMBER_UNIT.fullmatch(item)
+        if m is None or not m.group(2):
+            return item
+        number, unit = m.groups()
+        if self.unit and unit.lower() in {self.unit.lower(), self.unit.lstrip("°").lower()}:
+            return number
+        if not _UNIT.fullmatch(unit):
+            return item  # not a unit: fails as a number (200x200, 1.5.2)
+        want = (
+            f"this setting is in {self.unit}: write {number} or {number}{self.unit}"
+            if self.unit
+            else f"this setting has no unit: write {number}"
+        )
+        raise SettingsError(f"setting {self.name!r}: {text!r} is in {unit}; {want}")
 
     def check(self, value: Any, origin: str = "") -> Any:
         """Return ``value`` checked against type and range, or raise SettingsError."""
         where = f" (from {origin})" if origin else ""
+        if self.type == "bool" and isinstance(value, str):
+            with contextlib.suppress(ValueError):
+                value = parse_bool(value)  # "yes" in a profile or a component's settings
         want = _TYPES[self.type]
         ok = isinstance(value, want) and not (
             self.type in ("int", "float") and isinstance(value, bool)
@@ -136,6 +181,13 @@ class Setting:
                     f"setting {self.name!r}{where}: {x!r}{unit} is out of range; "
                     f"valid: {self.range_text()}{unit}"
                 )
+        if self.unit == "%" and 0 < value < 1:
+            warnings.warn(
+                f"setting {self.name!r}{where}: {value:g} % {self.name.replace('_', ' ')}; "
+                f"did you mean {value * 100:g}?",
+                SettingsWarning,
+                stacklevel=2,
+            )
         if self.choices is not None and value not in self.choices:
             raise SettingsError(
                 f"setting {self.name!r}{where}: {value!r} is not allowed; "

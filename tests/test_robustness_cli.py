@@ -240,7 +240,10 @@ CASES = [
     Case(
         "set-bad-bool",
         (*CUBE, "--set", "center=maybe"),
-        ("setting 'center': 'maybe' is not a valid bool; expected true or false",),
+        (
+            "setting 'center': 'maybe' is not a valid bool; "
+            "expected yes/no, on/off, true/false or 1/0",
+        ),
     ),
     Case(
         "set-speed-above-max-speed",

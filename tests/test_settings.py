@@ -54,7 +54,7 @@ def test_bad_overrides_name_key_and_valid_range(item, message):
 def test_profile_value_of_wrong_type_names_its_origin():
     with pytest.raises(
         SettingsError,
-        match=r"^setting 'center' \(from profile p.toml\): 'yes' "
-        r"is a str, expected bool \(true or false\)$",
+        match=r"^setting 'center' \(from profile p.toml\): 'maybe' "
+        r"is a str, expected bool \(yes/no, on/off, true/false or 1/0\)$",
     ):
-        SCHEMA.resolve(("profile p.toml", {"center": "yes"}))
+        SCHEMA.resolve(("profile p.toml", {"center": "maybe"}))
