@@ -56,10 +56,16 @@ def cmd_plugins(args: argparse.Namespace) -> int:
     print()
     table(
         [
-            (name, " ".join(s.suffixes) or "(--port)", origins[name].plugin, s.description)
+            (
+                name,
+                " ".join(s.suffixes) or "(--port)",
+                origins[name].plugin,
+                s.fit(),
+                s.description,
+            )
             for name, s in sinks.items()
         ],
-        ("sink", "suffixes", "plugin", "description"),
+        ("sink", "suffixes", "plugin", "for", "description"),
     )
     broken = plugins.problems()
     if broken:

@@ -149,14 +149,24 @@ def choose_sink(tech: Technology, port: str | None = None, output: str | None = 
                 f"technology {tech.name!r} drives machines through the sink {tech.port_sink!r}, "
                 f"which is not installed; installed sinks: {', '.join(sorted(available)) or 'none'}"
             )
-        return available[tech.port_sink]
+        sink = available[tech.port_sink]
+        if not sink.accepts(tech):
+            raise SettingsError(
+                f"technology {tech.name!r} names the sink {sink.name!r} for --port, but that "
+                f"sink is for {sink.fit()}"
+            )
+        return sink
     assert output is not None
-    usable = [s for s in available.values() if s.suffixes and s.needs <= tech.outputs]
+    usable = [s for s in available.values() if s.suffixes and s.accepts(tech)]
     best = max(usable, key=lambda s: _suffix_match(s, output), default=None)
     if best is None or _suffix_match(best, output) == 0:
         valid = sorted({x for s in usable for x in s.suffixes})
+        other = max(available.values(), key=lambda s: _suffix_match(s, output), default=None)
+        why = ""
+        if other is not None and _suffix_match(other, output):
+            why = f" (the sink {other.name!r} writes it, for {other.fit()})"
         raise SettingsError(
-            f"-o {output}: technology {tech.name!r} cannot write that kind of file; "
+            f"-o {output}: technology {tech.name!r} cannot write that kind of file{why}; "
             f"valid suffixes: {', '.join(valid) or 'none'}"
         )
     return best

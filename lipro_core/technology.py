@@ -159,6 +159,8 @@ class Sink:
     name      id (``printer``, ``gcode``, ``sl1``, ``projector``...)
     suffixes  output file suffixes it writes (``-o part.gcode``); empty for machines
     needs     the LayerPlan contents it consumes, a subset of Technology.outputs
+    technologies  the technology names whose plans it understands (None: any technology
+              whose ``outputs`` include ``needs``); ``accepts(technology)`` applies both
 
     The runner calls ``open()`` once, then ``write()`` for every layer in
     order, then ``close()``; on a fault or Ctrl-C it calls ``abort()`` instead
@@ -170,6 +172,20 @@ class Sink:
     description: ClassVar[str] = ""
     suffixes: ClassVar[tuple[str, ...]] = ()
     needs: ClassVar[frozenset[str]] = frozenset()
+    technologies: ClassVar[frozenset[str] | None] = None
+
+    @classmethod
+    def accepts(cls, technology: Technology) -> bool:
+        """Whether this sink can take ``technology``'s plans (the runner offers it only then)."""
+        named = cls.technologies is None or technology.name in cls.technologies
+        return named and cls.needs <= technology.outputs
+
+    @classmethod
+    def fit(cls) -> str:
+        """What the sink accepts, for messages and ``lipro plugins``."""
+        if cls.technologies is not None:
+            return "technology " + ", ".join(sorted(cls.technologies))
+        return "plans with " + ", ".join(sorted(cls.needs)) if cls.needs else "any technology"
 
     def __init__(self, target: str, technology: Technology, settings: Settings, model: Model):
         self.target = target

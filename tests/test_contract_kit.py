@@ -105,4 +105,4 @@ def test_each_flaw_fails_its_own_check(pytester):
         ("TestWandering", "test_everything_is_inside_the_build_volume"),
         ("TestUndocumented", "test_schema_is_valid"),
     }
-    result.assert_outcomes(failed=6, passed=5 * 14 - 6)
+    result.assert_outcomes(failed=6, passed=5 * 15 - 6)

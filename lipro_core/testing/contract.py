@@ -149,6 +149,54 @@ class TechnologyContract:
         if technology.port_sink is not None:
             assert technology.port_sink in plugins.sinks()
 
+    def test_sinks_refuse_other_technologies(self, technology, tmp_path, model, settings):
+        """Each sink of this plugin is offered only for the technologies it declares (its
+        ``technologies`` and ``needs``): for another one ``-o`` is refused with one sentence;
+        a sink that accepts another technology must take that technology's layer 0."""
+        regs = {r.technology.name: r for r in plugins.registrations()}
+        mine = regs[technology.name].origin.plugin
+        origins = plugins.sink_origins()
+        own = [s for n, s in plugins.sinks().items() if origins[n].plugin == mine]
+        for sink in own:
+            for name, reg in regs.items():
+                other = reg.technology
+                if name == technology.name or not sink.suffixes:
+                    continue
+                target = str(tmp_path / f"{name}-part{sink.suffixes[0]}")
+                if not sink.accepts(other):
+                    with pytest.raises(SettingsError) as refused:
+                        chosen = runner.choose_sink(other, output=target)
+                        pytest.fail(
+                            f"sink {sink.name!r} is for {sink.fit()}, yet -o {target} chose "
+                            f"{chosen.name!r} for technology {name!r}"
+                        )
+                    assert "\n" not in str(refused.value)
+                    continue
+                self._sink_takes(sink, other, target, technology.name)
+
+    def _sink_takes(self, sink: type, other: Technology, target: str, mine: str) -> None:
+        """``sink`` accepts ``other``: it must write other's layer 0 or refuse it cleanly."""
+        other_settings = profiles.resolve(other)
+        volume = other.build_volume(other_settings)
+        placed = runner.place(cube_model(self.model_size), volume, True)
+        job = other.start(placed, other_settings)
+        instance = sink(target, other, other_settings, placed)
+        try:
+            instance.open(job.prologue())
+            for layer in job.plan(range(0, 1)):
+                instance.write(layer)
+            instance.close(job.epilogue())
+        except LiproError:
+            pass  # refused in one sentence: fine
+        except Exception as exc:
+            pytest.fail(
+                f"sink {sink.name!r} is offered for technology {other.name!r} ({sink.fit()}: "
+                f"no `technologies` declared, and {other.name!r} makes all it `needs`) but "
+                f"crashed on that technology's layer 0 with "
+                f"{type(exc).__name__}: {exc}; likely cause: it reads what only this plugin's "
+                f"technology makes; declare `technologies = frozenset({{{mine!r}}})`"
+            )
+
     # -- settings -------------------------------------------------------------
 
     def test_schema_is_valid(self, technology):

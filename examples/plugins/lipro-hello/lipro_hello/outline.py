@@ -62,6 +62,7 @@ class OutlineSink(Sink):
     description = "layer outlines as text"
     suffixes = (".txt",)
     needs = frozenset({"paths"})
+    technologies = frozenset({"hello"})  # it reads the hello settings (decimals)
 
     def open(self, prologue: list[str]) -> None:
         self.file = open(self.target, "w", encoding="utf-8")  # noqa: SIM115
