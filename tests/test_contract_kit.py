@@ -106,3 +106,61 @@ def test_each_flaw_fails_its_own_check(pytester):
         ("TestUndocumented", "test_schema_is_valid"),
     }
     result.assert_outcomes(failed=6, passed=5 * 15 - 6)
+
+
+THICK = """
+import pytest
+
+from lipro_core.hookspecs import hookimpl
+from lipro_core.testing import HookSet, TechnologyContract, installed
+from lipro_core.testing.box import BoxTechnology
+from lipro_core.testing.helpers import RecordingSink
+
+
+class Thick(BoxTechnology):
+    name = "thick"
+    settings = BoxTechnology.settings + [
+        BoxTechnology.settings.tuned("layer_height", default=3.0, maximum=5.0)
+    ]
+
+
+class TestThick(TechnologyContract):
+    technology_name = "thick"
+
+    @pytest.fixture(autouse=True)
+    def _installed(self):
+        plugin = HookSet(
+            lipro_technologies=hookimpl(lambda: [Thick()]),
+            lipro_sinks=hookimpl(lambda: [RecordingSink]),
+        )
+        with installed(plugin, "thick", "thick", "0"):
+            yield
+
+
+class TestThickWithOverrides(TestThick):
+    overrides = ("layer_height=1",)
+"""
+
+
+def test_a_thin_model_fails_saying_what_and_why(pytester):
+    """A 3 mm default layer height on the kit's 4 mm cube: each check that needs layers says
+    expected, got and the likely cause, not a bare assert or StopIteration; the overrides the
+    message suggests make the same contract pass."""
+    pytester.makepyfile(test_thick=THICK)
+    result = pytester.runpytest_inprocess("-q", "-rf", "-p", "no:cacheprovider")
+    text = result.stdout.str()
+    failed = set(re.findall(r"^FAILED test_thick\.py::(\w+)::(\w+)", text, re.M))
+    assert failed == {
+        ("TestThick", "test_layers_come_in_order"),
+        ("TestThick", "test_closing_the_plan_stops_it"),
+        ("TestThick", "test_runner_stops_the_planner_on_a_fault"),
+    }
+    assert "StopIteration" not in text
+    why = (
+        "expected at least 3 layers, got 2: the kit's model (10 × 10 × 4 mm) gives only 2 "
+        "layers at layer_height=3.0; likely cause: the default layer height of the technology "
+        "or profile is larger than the model; set `model_size` or `overrides` on the contract "
+        "class"
+    )
+    assert text.count(why) >= 3
+    result.assert_outcomes(failed=3, passed=2 * 15 - 3)  # the overrides make it pass

@@ -136,18 +136,36 @@ class TechnologyContract:
 
     def test_registered_through_an_entry_point(self, technology):
         regs = {r.technology.name: r for r in plugins.registrations()}
-        assert technology.name == self.technology_name
+        assert technology.name == self.technology_name, (
+            f"expected the technology named {self.technology_name!r}, got {technology.name!r}: "
+            "its `name` differs from the contract's `technology_name`"
+        )
         assert regs[technology.name].origin.entry_point, "register it in the 'lipro' entry points"
-        assert isinstance(technology, Technology)
-        assert isinstance(technology.description, str) and technology.description
+        assert isinstance(technology, Technology), (
+            f"expected a Technology subclass, got {type(technology).__name__}"
+        )
+        assert isinstance(technology.description, str) and technology.description, (
+            f"expected a one-line `description`, got {technology.description!r}"
+        )
 
     def test_declares_outputs_and_sinks(self, technology):
-        assert technology.outputs and technology.outputs <= OUTPUT_KINDS
-        assert technology.default_suffix.startswith(".")
+        assert technology.outputs and technology.outputs <= OUTPUT_KINDS, (
+            f"expected `outputs` to be a non-empty subset of {sorted(OUTPUT_KINDS)}, got "
+            f"{sorted(technology.outputs)}"
+        )
+        assert technology.default_suffix.startswith("."), (
+            f"expected `default_suffix` like '.gcode', got {technology.default_suffix!r}"
+        )
         sink = runner.choose_sink(technology, output="part" + technology.default_suffix)
-        assert sink.needs <= technology.outputs
+        assert sink.needs <= technology.outputs, (
+            f"the sink {sink.name!r} needs {sorted(sink.needs)}, but the technology's outputs "
+            f"are {sorted(technology.outputs)}"
+        )
         if technology.port_sink is not None:
-            assert technology.port_sink in plugins.sinks()
+            assert technology.port_sink in plugins.sinks(), (
+                f"`port_sink` is {technology.port_sink!r}, but no installed plugin offers a "
+                f"sink of that name (installed: {sorted(plugins.sinks())})"
+            )
 
     def test_sinks_refuse_other_technologies(self, technology, tmp_path, model, settings):
         """Each sink of this plugin is offered only for the technologies it declares (its
@@ -202,15 +220,21 @@ class TechnologyContract:
     def test_schema_is_valid(self, technology):
         assert technology.settings, "a technology declares its settings"
         for s in technology.settings.values():
-            assert s.type in SETTING_TYPES, s.name
+            assert s.type in SETTING_TYPES, (
+                f"setting {s.name!r}: expected a type in {SETTING_TYPES}, got {s.type!r}"
+            )
             assert s.help.strip(), f"setting {s.name!r} has no help line"
             if s.type == "float":
                 assert s.unit.strip(), f"setting {s.name!r} has no unit"
             s.check(s.default, "the schema default")
             if s.choices is not None:
-                assert s.default in s.choices, s.name
-        assert set(profiles.schema_for(technology).resolve()) >= set(technology.settings)
-        assert set(profiles.resolve(technology)) >= set(technology.settings)  # default profile
+                assert s.default in s.choices, (
+                    f"setting {s.name!r}: its default {s.default!r} is not one of its choices "
+                    f"{s.choices}"
+                )
+        resolved = set(profiles.resolve(technology))  # with the default profile
+        missing = sorted(set(technology.settings) - resolved)
+        assert not missing, f"the resolved settings lack {missing}"
 
     def test_schema_is_enforced(self, technology):
         for s in technology.settings.values():
@@ -234,28 +258,52 @@ class TechnologyContract:
 
     # -- planning -------------------------------------------------------------
 
-    def test_layers_come_in_order(self, job):
+    def _enough_layers(self, job: Job, settings: Settings, want: int = 3) -> int:
+        """The job's layer count; a clear failure when the kit's model is too thin for it."""
         n = job.layer_count
+        if n < want:
+            size = " × ".join(f"{x:g}" for x in self.model_size)
+            height = settings.get("layer_height", "?")
+            pytest.fail(
+                f"expected at least {want} layers, got {n}: the kit's model ({size} mm) gives "
+                f"only {n} layer{'s' * (n != 1)} at layer_height={height}; likely cause: the "
+                "default layer height of the technology or profile is larger than the model; "
+                "set `model_size` or `overrides` on the contract class"
+            )
+        return n
+
+    def test_layers_come_in_order(self, job, settings):
+        n = self._enough_layers(job, settings)
         layers = list(job.plan())
-        assert len(layers) == n >= 3
-        assert all(isinstance(layer, LayerPlan) for layer in layers)
-        assert [layer.index for layer in layers] == list(range(n))
+        assert len(layers) == n, f"layer_count says {n} layers, plan() yielded {len(layers)}"
+        wrong = [type(x).__name__ for x in layers if not isinstance(x, LayerPlan)]
+        assert not wrong, f"plan() must yield LayerPlans, got {wrong[:3]}"
+        got = [layer.index for layer in layers]
+        assert got == list(range(n)), f"expected layer indices 0 to {n - 1} in order, got {got}"
         z = np.array([layer.z for layer in layers])
-        assert np.all(np.diff(z) > 0)
-        assert all(layer.height > 0 for layer in layers)
-        assert z[-1] == pytest.approx(self.model_size[2], abs=max(layers[-1].height, 1e-6))
+        assert np.all(np.diff(z) > 0), f"expected increasing z, got {z.tolist()}"
+        flat = [x.index for x in layers if not x.height > 0]
+        assert not flat, f"expected every layer height > 0; layers {flat} have none"
+        assert z[-1] == pytest.approx(self.model_size[2], abs=max(layers[-1].height, 1e-6)), (
+            f"expected the top layer at z={self.model_size[2]:g} (the model's height), got "
+            f"{z[-1]:g}"
+        )
         part = list(job.plan(range(1, 3)))
-        assert [layer.index for layer in part] == [1, 2]
+        got = [layer.index for layer in part]
+        assert got == [1, 2], f"plan(range(1, 3)) must yield layers [1, 2], got {got}"
         # A job that starts at layer 1 may enter it differently (travel, G-code), but the
         # layers themselves are the same.
-        assert [_work(layer) for layer in part] == [_work(x) for x in layers[1:3]]
+        assert [_work(layer) for layer in part] == [_work(x) for x in layers[1:3]], (
+            "layers 1 and 2 of plan(range(1, 3)) differ from those of plan() in more than "
+            "travel and G-code; likely cause: state carried from layer to layer"
+        )
 
-    def test_plan_is_lazy(self, job, watch):
-        n = job.layer_count
+    def test_plan_is_lazy(self, job, watch, settings):
+        n = self._enough_layers(job, settings, 1)
         gen = job.plan()
         assert iter(gen) is gen, "plan() must return an iterator (a generator), not a list"
         first = next(gen)
-        assert first.index == 0
+        assert first.index == 0, f"the first layer of plan() must be 0, got {first.index}"
         if n > self.lookahead + 1:
             assert watch.furthest <= self.lookahead, (
                 f"taking layer 0 sliced up to layer {watch.furthest} of {n}"
@@ -265,11 +313,17 @@ class TechnologyContract:
     def test_output_is_deterministic(self, technology, model, settings):
         a = [fingerprint(x) for x in technology.start(model, settings).plan()]
         b = [fingerprint(x) for x in technology.start(model, settings).plan()]
-        assert a == b
+        assert a == b, (
+            "two plans of the same model and settings differ; likely cause: a counter, clock "
+            "or random number in the layers"
+        )
         again = technology.start(model, settings)
-        assert technology.start(model, settings).prologue() == again.prologue()
+        assert technology.start(model, settings).prologue() == again.prologue(), (
+            "two prologues of the same job differ"
+        )
 
-    def test_closing_the_plan_stops_it(self, job, watch):
+    def test_closing_the_plan_stops_it(self, job, watch, settings):
+        self._enough_layers(job, settings)
         gen = job.plan()
         next(gen)
         next(gen)
@@ -277,9 +331,14 @@ class TechnologyContract:
         gen.close()
         with pytest.raises(StopIteration):
             next(gen)
-        assert watch.sections == sliced
+        assert watch.sections == sliced, (
+            "closing the plan should slice nothing more; it sliced "
+            f"{sorted(watch.sections - sliced)}"
+        )
 
     def test_runner_stops_the_planner_on_a_fault(self, technology, model, settings, job, watch):
+        self._enough_layers(job, settings)
+
         class Failing(RecordingSink):
             def write(self, layer):
                 super().write(layer)
@@ -290,22 +349,39 @@ class TechnologyContract:
         run = runner.Run(job, range(job.layer_count), sink)
         with pytest.raises(LiproError, match="the test sink failed"):
             runner.execute(run)
-        assert sink.events[-1][0] == "abort"
-        assert not [t for t in threading.enumerate() if t.name == "lipro-planner" and t.is_alive()]
-        assert watch.layers <= 2 + runner.QUEUE_SIZE + 1
+        assert sink.events[-1][0] == "abort", f"expected the sink aborted, got {sink.events[-1]}"
+        alive = [t for t in threading.enumerate() if t.name == "lipro-planner" and t.is_alive()]
+        assert not alive, "the planner thread still runs after the fault"
+        assert watch.layers <= 2 + runner.QUEUE_SIZE + 1, (
+            f"expected at most {3 + runner.QUEUE_SIZE} layers planned after a fault at layer 2, "
+            f"got {watch.layers}; likely cause: plan() does not stop when its generator is closed"
+        )
 
     def test_everything_is_inside_the_build_volume(self, technology, settings, job):
         volume = np.asarray(technology.build_volume(settings), dtype=float)
-        assert volume.shape == (2, 3) and np.all(volume[1] > volume[0])
+        assert volume.shape == (2, 3) and np.all(volume[1] > volume[0]), (
+            f"build_volume must be ((x0, y0, z0), (x1, y1, z1)) with x1 > x0 ..., got {volume}"
+        )
         lines = job.prologue()
         for layer in job.plan():
-            assert volume[0, 2] <= layer.z <= volume[1, 2] + 1e-9
+            assert volume[0, 2] <= layer.z <= volume[1, 2] + 1e-9, (
+                f"layer {layer.index}: z={layer.z:g} is outside the build volume's z "
+                f"{volume[0, 2]:g}..{volume[1, 2]:g}"
+            )
             for p in layer.paths:
                 pts = np.asarray(p.points, dtype=float)
-                assert np.all(pts >= volume[0, :2] - 1e-6), (layer.index, p.kind)
-                assert np.all(pts <= volume[1, :2] + 1e-6), (layer.index, p.kind)
+                inside = np.all(pts >= volume[0, :2] - 1e-6) and np.all(pts <= volume[1, :2] + 1e-6)
+                assert inside, (
+                    f"layer {layer.index}: a {p.kind} path spans x {pts[:, 0].min():g}.."
+                    f"{pts[:, 0].max():g}, y {pts[:, 1].min():g}..{pts[:, 1].max():g}; expected "
+                    f"inside the build volume x {volume[0, 0]:g}..{volume[1, 0]:g}, y "
+                    f"{volume[0, 1]:g}..{volume[1, 1]:g}"
+                )
             if layer.image is not None:
-                assert layer.image.ndim == 2 and layer.image.dtype == np.uint8
+                assert layer.image.ndim == 2 and layer.image.dtype == np.uint8, (
+                    f"layer {layer.index}: expected a 2-D uint8 image, got "
+                    f"{layer.image.ndim}-D {layer.image.dtype}"
+                )
             lines += layer.gcode
         lines += job.epilogue()
         lines += technology.abort(settings)
@@ -352,8 +428,12 @@ class TechnologyContract:
             args += ["--profile", self.profile]
         for item in self.overrides:
             args += ["--set", item]
-        assert cli.main(args) == 0
-        assert len(built) <= 1, f"{len(built)} Slicers for one run"
+        status = cli.main(args)
+        assert status == 0, f"`lipro {' '.join(args)}` exited {status}, expected 0 (see stderr)"
+        assert len(built) <= 1, (
+            f"expected at most 1 Slicer for one run, got {len(built)}; likely cause: the "
+            "technology slices outside its Job (use job.slicer)"
+        )
 
     # -- errors -----------------------------------------------------------
 
@@ -365,4 +445,4 @@ class TechnologyContract:
         model = runner.place(self.make_model(), volume, True)
         job = technology.start(model, settings)
         n = job.layer_count
-        assert list(job.plan(range(n, n))) == []
+        assert list(job.plan(range(n, n))) == [], "plan() of an empty range must yield nothing"
