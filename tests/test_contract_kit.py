@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import re
 
+import lipro_core.testing  # noqa: F401 - imported here, numpy stays loaded across pytester runs
+
 pytest_plugins = ["pytester"]
 
 BROKEN = """
