@@ -192,9 +192,19 @@ def build_parser() -> Parser:
         "List a technology's settings: name, type, unit, default, range and help; with "
         "--profile/--set also the resolved values.",
     )
-    p.add_argument("--tech", required=True, metavar="TECH")
-    p.add_argument("--profile", metavar="NAME|FILE")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    p.add_argument(
+        "--tech", required=True, metavar="TECH", help="technology (see `lipro plugins`)"
+    )
+    p.add_argument(
+        "--profile", metavar="NAME|FILE", help="show the values of this profile (name or .toml)"
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="show the values with this override; repeatable",
+    )
     p.add_argument("--json", action="store_true", help="print JSON")
 
     p = command(
@@ -203,7 +213,12 @@ def build_parser() -> Parser:
         "emergency stop (M112) a printer",
         "Send M112 (emergency stop) to the printer on PORT.",
     )
-    p.add_argument("--port", required=True, metavar="PORT")
+    p.add_argument(
+        "--port",
+        required=True,
+        metavar="PORT",
+        help="the printer: serial device, pyserial URL, or `sim`",
+    )
 
     from lipro_core import plugins
 

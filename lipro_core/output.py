@@ -46,4 +46,5 @@ def print_summary(summary: Mapping[str, Any], out: Any = None) -> None:
                 if key.endswith(suffix) and isinstance(value, (int, float)):
                     label, text = key[: -len(suffix)], f"{value:g} {unit}"
                     break
-        print(f"{label.replace('_', ' ')}: {text}", file=out)
+        line = f"{label.replace('_', ' ')}: {text}"
+        print("\n".join(part.rstrip() for part in line.split("\n")), file=out)

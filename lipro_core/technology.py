@@ -137,11 +137,13 @@ class Technology:
         Keys end in a unit suffix (``UNIT_SUFFIXES``). The default gives the estimated
         time, the material volume in ml (1 ml = 1000 mm³), the ``SHARED_TOTALS`` info keys
         (FFF: filament in m, mass in g) and every info key that itself ends in a unit suffix.
+        What the layers do not have (no time, no material: a laser) is left out.
         """
-        out = {
-            "estimated_time_s": round(totals.time, 1),
-            "material_ml": round(totals.material / 1000.0, 3),
-        }
+        out = {}
+        if totals.time:
+            out["estimated_time_s"] = round(totals.time, 1)
+        if totals.material:
+            out["material_ml"] = round(totals.material / 1000.0, 3)
         for key, (name, factor, decimals) in SHARED_TOTALS.items():
             if key in totals.info:
                 out[name] = round(totals.info[key] * factor, decimals)

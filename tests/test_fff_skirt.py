@@ -9,7 +9,7 @@ from meshes import box
 from planning import layer_paths
 
 from lipro_core import plugins, profiles
-from lipro_core.errors import MachineError
+from lipro_core.errors import SettingsError
 from lipro_core.model import Component, Model
 
 W, H = 0.45, 0.2
@@ -50,7 +50,7 @@ def test_a_skirt_that_leaves_the_bed_is_refused_before_anything_is_sent(fff):
     s = profiles.resolve(fff, "ultimaker2go", ["skirts=1", "skirt_distance=50"])
     model = Model((Component(box(50, 50, 0, 70, 70, 1)),))  # 20 mm wide, centred on 120 mm
     # the outer bead edge: 50 - (50 + 0.45) = -0.45 mm
-    with pytest.raises(MachineError, match=r"reach x -0\.5\.\.120\.5 mm.*outside the 120 x 120"):
+    with pytest.raises(SettingsError, match=r"reach x -0\.5\.\.120\.5 mm.*outside the 120 x 120"):
         fff.start(model, s).check()
     fff.start(model, s.replace(skirt_distance=49.5)).check()  # 50 - 49.95 > 0: fits
 

@@ -78,6 +78,8 @@ class PrinterSink(Sink):
 
     def summary(self) -> dict:
         s = self.sender.stats if self.sender else None
+        # a virtual printer's wall-clock time says nothing (the estimate is the print time)
+        simulated = getattr(getattr(self.sender, "port", None), "simulated", False)
         return {
             "port": self.target,
             "lines": s.lines if s else 0,
@@ -85,7 +87,7 @@ class PrinterSink(Sink):
             "resent_lines": s.resent_lines if s else 0,
             "errors": s.errors if s else 0,
             "pokes": s.pokes if s else 0,
-            "time_s": round(time.monotonic() - self._started, 3),
+            **({} if simulated else {"time_s": round(time.monotonic() - self._started, 3)}),
             "last_layer": self.last_layer,
         }
 

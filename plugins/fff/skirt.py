@@ -13,7 +13,7 @@ from collections.abc import Sequence
 import numpy as np
 import shapely
 
-from lipro_core.errors import MachineError
+from lipro_core.errors import SettingsError
 
 #: segments per quarter circle of a loop's rounded corners
 QUAD_SEGS = 8
@@ -43,7 +43,7 @@ def check_fits(bounds: np.ndarray, margin: float, bed: Sequence[float]) -> None:
     """Refuse a skirt that would leave the bed: ``bounds`` are layer 0's [[x0, y0], [x1, y1]]."""
     lo, hi = np.asarray(bounds[0]) - margin, np.asarray(bounds[1]) + margin
     if (lo < 0).any() or (hi > np.asarray(bed)).any():
-        raise MachineError(
+        raise SettingsError(
             f"the skirt would reach x {lo[0]:.1f}..{hi[0]:.1f} mm, y {lo[1]:.1f}..{hi[1]:.1f} mm, "
             f"outside the {bed[0]:g} x {bed[1]:g} mm bed; set fewer skirts, a smaller "
             "skirt_distance, or skirts=0"

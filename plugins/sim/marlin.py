@@ -506,6 +506,8 @@ _HANDLERS: dict[str, Any] = {
 class VirtualPort:
     """In-process serial-like connection to a VirtualMarlin (what ``--port sim`` opens)."""
 
+    simulated = True  # the printer sink leaves the wall-clock time out of the summary
+
     def __init__(self, printer: VirtualMarlin, timeout: float | None = 1.0):
         self.printer = printer
         self.timeout = timeout
@@ -647,9 +649,12 @@ def run_command(args: Any) -> int:
 
     printer = VirtualMarlin(Faults.from_query(args.faults.lstrip("?")))
     server = PtyServer(printer).start()
-    print(server.path, flush=True)
     signal.signal(signal.SIGTERM, _stop_on_sigterm)  # `kill PID` stops it cleanly too
+    # A shell starts a background job (`lipro sim-printer &`) with SIGINT ignored, and Python
+    # keeps that: restore Ctrl-C / `kill -INT PID` (before the path is printed).
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
+        print(server.path, flush=True)
         while True:
             time.sleep(0.5)
     except KeyboardInterrupt:
