@@ -192,9 +192,7 @@ def build_parser() -> Parser:
         "List a technology's settings: name, type, unit, default, range and help; with "
         "--profile/--set also the resolved values.",
     )
-    p.add_argument(
-        "--tech", required=True, metavar="TECH", help="technology (see `lipro plugins`)"
-    )
+    p.add_argument("--tech", required=True, metavar="TECH", help="technology (see `lipro plugins`)")
     p.add_argument(
         "--profile", metavar="NAME|FILE", help="show the values of this profile (name or .toml)"
     )
