@@ -1,13 +1,16 @@
-"""Placing a model in the build volume: lowest point on z = 0, centred in x/y, or refused."""
+"""Placing a model in the build volume: mirrored, scaled and rotated as the ``mirror``,
+``scale`` and ``rotate`` settings say (``orient``), then lowest point on z = 0, centred in
+x/y, or refused (``place``)."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
-from lipro_core.errors import ModelError
+from lipro_core.errors import ModelError, SettingsError
 
 
 def _size_text(v: Sequence[float]) -> str:
@@ -25,7 +28,8 @@ def place(model: Any, volume: np.ndarray, center: bool = True) -> Any:
     if np.any(size > room + 1e-9):
         raise ModelError(
             f"{model.source or 'the part'}: the part is {_size_text(size)} but the build volume is "
-            f"{_size_text(room)}; scale the part down or choose a bigger printer profile"
+            f"{_size_text(room)}; scale the part down (--set scale=0.5) or choose a bigger printer "
+            "profile"
         )
     shift = np.array([0.0, 0.0, -bounds[0, 2]])
     if center:
@@ -44,3 +48,82 @@ def place(model: Any, volume: np.ndarray, center: bool = True) -> Any:
     if not np.any(shift):
         return model
     return model.translated(*shift)
+
+
+def _three(values: Sequence[float], name: str, one: str) -> np.ndarray:
+    """``[v]`` -> per-axis values (``one``: how a single value applies), ``[x, y, z]`` as is."""
+    v = [float(x) for x in values]
+    if len(v) == 3:
+        return np.array(v)
+    if len(v) == 1:
+        return np.array([v[0]] * 3) if one == "all" else np.array([0.0, 0.0, v[0]])
+    raise SettingsError(
+        f"setting {name!r}: expected one value or three (x,y,z), got {len(v)}: "
+        + ",".join(f"{x:g}" for x in v)
+    )
+
+
+def _core(settings: Mapping[str, Any], name: str, default: Any) -> Any:
+    """The core's placement setting ``name``; ``default`` when the technology has a setting of
+    that name of its own (dlp's ``rotate`` turns the projector image, not the part)."""
+    from lipro_core.profiles import COMMON
+
+    schema = getattr(settings, "schema", None)
+    if schema is not None and name in schema and schema[name] != COMMON[name]:
+        return default
+    return settings.get(name, default)
+
+
+def orientation(settings: Mapping[str, Any]) -> np.ndarray:
+    """The 3 × 3 matrix of the ``scale``, ``rotate`` (x, then y, then z) and ``mirror``
+    settings: mirror first, then scale, then rotate."""
+    matrix = np.eye(3)
+    axis = str(_core(settings, "mirror", "none"))
+    if axis in ("x", "y", "z"):
+        matrix[("xyz".index(axis),) * 2] = -1.0
+    matrix = np.diag(_three(_core(settings, "scale", [1.0]), "scale", "all")) @ matrix
+    for i, degrees in enumerate(_three(_core(settings, "rotate", [0.0]), "rotate", "z")):
+        if degrees:
+            c, s = np.cos(np.radians(degrees)), np.sin(np.radians(degrees))
+            j, k = [a for a in range(3) if a != i]
+            turn = np.eye(3)
+            turn[j, j], turn[j, k], turn[k, j], turn[k, k] = c, -s, s, c
+            matrix = turn @ matrix
+    return matrix
+
+
+def orient(model: Any, settings: Mapping[str, Any]) -> Any:
+    """The model with ``orientation(settings)`` applied to every vertex (faces turned over
+    when it mirrors, so normals stay outward); the model itself when it is the identity."""
+    matrix = orientation(settings)
+    if np.allclose(matrix, np.eye(3)):
+        return model
+    from lipro_core.geometry.mesh import Mesh
+
+    flip = np.linalg.det(matrix) < 0
+    comps = tuple(
+        replace(
+            c,
+            mesh=Mesh(
+                np.asarray(c.mesh.vertices, dtype=float) @ matrix.T,
+                np.asarray(c.mesh.faces)[:, ::-1] if flip else c.mesh.faces,
+            ),
+        )
+        for c in model.components
+    )
+    return type(model)(comps, model.params, model.source)
+
+
+def describe(settings: Mapping[str, Any]) -> str:
+    """``scale 2, rotate x 90°, mirror x`` for the run summary; "" when nothing is changed."""
+    parts = []
+    scale = [float(x) for x in _core(settings, "scale", [1.0])]
+    if any(x != 1.0 for x in scale):
+        parts.append("scale " + ",".join(f"{x:g}" for x in scale))
+    rotate = [float(x) for x in _core(settings, "rotate", [0.0])]
+    if any(rotate):
+        named = zip("xyz", rotate, strict=True) if len(rotate) == 3 else [("z", rotate[0])]
+        parts.append("rotate " + " ".join(f"{a} {d:g}°" for a, d in named if d))
+    if _core(settings, "mirror", "none") != "none":
+        parts.append(f"mirror {settings['mirror']}")
+    return ", ".join(parts)

@@ -26,7 +26,7 @@ from lipro_core import plugins, profiles
 from lipro_core.errors import Cancelled, LiproError, ModelError, SettingsError
 from lipro_core.job import Job
 from lipro_core.lifeline import stopped_by
-from lipro_core.placement import place
+from lipro_core.placement import describe, orient, place
 from lipro_core.progress import Progress
 from lipro_core.settings import Settings
 from lipro_core.technology import Sink, Technology, Totals
@@ -207,7 +207,7 @@ def setup(
     model = _load_model(model_path, params)
     check_components(model, settings)
     volume = np.asarray(technology.build_volume(settings), dtype=float)
-    model = place(model, volume, bool(settings.get("center", True)))
+    model = place(orient(model, settings), volume, bool(settings.get("center", True)))
     job = technology.start(model, settings)
     count = job.layer_count
     if count <= 0:
@@ -421,6 +421,7 @@ def _execute(job: Run, progress: Progress | None) -> dict:
         "technology": job.technology.name,
         ("port" if job.machine else "output"): job.sink.target,
         "layers": totals.layers,
+        **({"placement": describe(job.settings)} if describe(job.settings) else {}),
         **job.technology.summary(totals, job.settings),
     }
     result.update(summary)

@@ -87,7 +87,13 @@ def test_fff_uses_generic_marlin_and_dlp_generic_dlp_by_default():
 
 def test_no_profile_gives_the_schema_defaults_plus_common():
     s = profiles.resolve(BOX)
-    assert dict(s) == {**BOX.settings.defaults(), "center": True}
+    assert dict(s) == {
+        **BOX.settings.defaults(),
+        "center": True,
+        "scale": [1.0],
+        "rotate": [0.0],
+        "mirror": "none",
+    }
 
 
 def test_a_profile_file_then_set_overrides(write):

@@ -42,6 +42,32 @@ COMMON = Schema(
             "",
             "centre the part in the XY of the build volume; false keeps the script's own x/y",
         ),
+        Setting(
+            "scale",
+            "list",
+            [1.0],
+            "",
+            "scale the part before placing it: one factor, or x,y,z factors",
+            0.001,
+            1000.0,
+        ),
+        Setting(
+            "rotate",
+            "list",
+            [0.0],
+            "°",
+            "turn the part before placing it: degrees about z, or x,y,z (x first: lay it down)",
+            -360.0,
+            360.0,
+        ),
+        Setting(
+            "mirror",
+            "str",
+            "none",
+            "",
+            "mirror the part before placing it: none, x, y or z (the axis that flips)",
+            choices=("none", "x", "y", "z"),
+        ),
     ]
 )
 
