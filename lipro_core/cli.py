@@ -21,6 +21,7 @@ from lipro_core.commands import (
     cmd_params,
     cmd_plugins,
     cmd_profiles,
+    cmd_resume,
     cmd_run,
     cmd_settings,
     cmd_stop,
@@ -159,6 +160,18 @@ def build_parser() -> Parser:
     which.add_argument(
         "--resume-from", type=int, metavar="N", help="restart a stopped job at layer N"
     )
+
+    p = command(
+        "resume",
+        cmd_resume,
+        "continue a stopped machine job from its record",
+        "Continue a job that stopped on a machine, from the record it left "
+        "(MODEL-STEM.lipro-job.json): the same model, parameters, profile, settings and port, "
+        "from the first layer the printer did not complete. Refused if the model file changed.",
+    )
+    p.add_argument("record", metavar="FILE", help="the job record (.lipro-job.json)")
+    p.add_argument("--force", action="store_true", help="resume even if the model changed")
+    p.add_argument("--port", metavar="PORT", help="another port than the record's")
 
     command(
         "plugins",

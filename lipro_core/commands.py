@@ -12,6 +12,7 @@ import json
 from collections.abc import Mapping
 from typing import Any
 
+from lipro_core.errors import LiproError
 from lipro_core.output import _fmt_value, print_summary, table
 
 
@@ -21,19 +22,60 @@ def cmd_run(args: argparse.Namespace) -> int:
     from lipro_core.progress import auto_progress
 
     quiet, verbose = getattr(args, "quiet", False), getattr(args, "verbose", False)
-    summary = runner.run(
-        args.model,
-        args.tech,
-        **_job_options(args),
-        port=args.port,
-        output=args.output,
-        layers=args.layers,
-        progress=auto_progress(quiet, verbose),
-        resume_from=args.resume_from,
-    )
+    options = _job_options(args)
+    try:
+        summary = runner.run(
+            args.model,
+            args.tech,
+            **options,
+            port=args.port,
+            output=args.output,
+            layers=args.layers,
+            progress=auto_progress(quiet, verbose),
+            resume_from=args.resume_from,
+        )
+    except LiproError as exc:
+        resume = getattr(exc, "resume_from", None)
+        if resume is None or args.port is None:
+            raise
+        from lipro_core import jobrecord
+
+        path = jobrecord.write(
+            args.model,
+            technology=args.tech,
+            params=options["params"],
+            profile=options["profile"],
+            overrides=list(options["overrides"]),
+            port=args.port,
+            resume_from=resume,
+        )
+        raise runner._restated(exc, f"{exc}; or resume with: lipro resume {path}") from exc
     if not quiet:
         print_summary(summary)
     return 0
+
+
+def cmd_resume(args: argparse.Namespace) -> int:
+    """``lipro resume FILE``: continue a stopped job from its record, exactly as it was."""
+    import types
+
+    from lipro_core import jobrecord
+
+    record = jobrecord.read(args.record, force=args.force)
+    again = types.SimpleNamespace(
+        quiet=getattr(args, "quiet", False),
+        verbose=getattr(args, "verbose", False),
+        model=record["model"],
+        tech=record["technology"],
+        define=[f"{k}={v}" for k, v in (record.get("params") or {}).items()],
+        profile=record.get("profile"),
+        set=list(record.get("overrides") or []),
+        port=args.port or record["port"],
+        output=None,
+        layers=None,
+        resume_from=int(record["resume_from"]),
+    )
+    return cmd_run(again)
 
 
 def cmd_plugins(args: argparse.Namespace) -> int:

@@ -410,9 +410,14 @@ def _execute(job: Run, progress: Progress | None) -> dict:
         if isinstance(exc, KeyboardInterrupt):
             cancelled = Cancelled(f"stopped by {stopped_by(exc)} {where}")
             cancelled.exit_code = getattr(exc, "exit_code", Cancelled.exit_code)
+            if job.machine and resume < job.layers.stop:
+                cancelled.resume_from = resume
             raise cancelled from None
         if isinstance(exc, LiproError) and done:
-            raise _restated(exc, f"{exc} (stopped {where})") from exc
+            restated = _restated(exc, f"{exc} (stopped {where})")
+            if job.machine and resume < job.layers.stop:
+                restated.resume_from = resume
+            raise restated from exc
         raise
     finally:
         planner.stop()

@@ -10,7 +10,7 @@ from lipro_core import cli, profiles
 from lipro_core.testing import HookSet, RecordingSink, box_mesh, installed
 from lipro_core.testing.box import box_plugin
 
-COMMANDS = ["run", "plugins", "params", "profiles", "settings", "stop"]
+COMMANDS = ["run", "resume", "plugins", "params", "profiles", "settings", "stop"]
 
 POST = """\
 from lipro_core import *
@@ -201,8 +201,10 @@ def test_ctrl_c_during_a_job_exits_130_with_one_line(capsys, cube):
     with installed(plugin, "box2"):
         rc, out, err = lipro(capsys, "run", "--tech", "box2", cube, "--port", "p")
     assert rc == 130 and out == ""
+    record = cube.with_name("cube.lipro-job.json")
     assert err == (
-        "lipro: error: stopped by Ctrl-C after 0 of 20 layers; resume with --resume-from 0\n"
+        "lipro: error: stopped by Ctrl-C after 0 of 20 layers; resume with --resume-from 0; "
+        f"or resume with: lipro resume {record}\n"
     )
     assert Interrupting.instances[-1].events[-1] == ("abort", "interrupted (Ctrl-C)")
 

@@ -385,7 +385,9 @@ def test_one_resume_number_the_first_layer_the_printer_did_not_finish(
     port = "sim"
     status, err = lipro(capfd, "run", "--tech", "fff", cube, "--port", port)
     assert status == 130
-    said = [line.rsplit("--resume-from ", 1)[1] for line in err if "--resume-from" in line]
+    said = [
+        line.split("--resume-from ", 1)[1].split(";")[0] for line in err if "--resume-from" in line
+    ]
     assert len(said) == 1, err
     executed = len(marlin.last_printer().job_log())  # numbered lines, in order
     assert layer_of[executed - 1] < stop_at  # nothing of layer N ran
