@@ -8,9 +8,9 @@ from pathlib import Path
 
 import pytest
 from lipro_sim import marlin
+from test_safety import ctrl_c_at_layer
 
 from lipro_core import cli
-from lipro_core.printer import LineSender
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 
@@ -29,20 +29,9 @@ def lipro(capsys, *argv):
     return rc, out, err
 
 
-def stop_at(monkeypatch, layer):
-    real = LineSender.send
-
-    def send(self, line):
-        if line == f";LAYER:{layer}":
-            raise KeyboardInterrupt
-        return real(self, line)
-
-    monkeypatch.setattr(LineSender, "send", send)
-
-
 def test_a_stopped_job_resumes_from_its_record(capsys, monkeypatch, part):
     job = ["run", "--tech", "fff", part, "-D", "size=4", "--set", "layer_height=0.25"]
-    stop_at(monkeypatch, 6)
+    ctrl_c_at_layer(monkeypatch, 6)
     rc, out, err = lipro(capsys, *job, "--port", "sim")
     record = part.with_name("cube.lipro-job.json")
     assert rc == 130
@@ -71,7 +60,7 @@ def test_a_stopped_job_resumes_from_its_record(capsys, monkeypatch, part):
 
 
 def test_a_changed_model_is_refused_unless_forced(capsys, monkeypatch, part):
-    stop_at(monkeypatch, 3)
+    ctrl_c_at_layer(monkeypatch, 3)
     assert lipro(capsys, "run", "--tech", "fff", part, "--port", "sim")[0] == 130
     monkeypatch.undo()
     record = part.with_name("cube.lipro-job.json")

@@ -353,6 +353,18 @@ def test_a_dlp_end_template_outside_the_volume_is_refused_before_anything_is_sho
     assert rec.projectors == [] and marlin.last_printer() is None
 
 
+def ctrl_c_at_layer(monkeypatch, layer: int) -> None:
+    """A Ctrl-C just as the first line of ``layer`` is about to be sent to the printer."""
+    real_send = LineSender.send
+
+    def send(self, line):
+        if line == f";LAYER:{layer}":
+            raise KeyboardInterrupt
+        return real_send(self, line)
+
+    monkeypatch.setattr(LineSender, "send", send)
+
+
 def _layer_of_each_line(gcode: list[str]) -> list[int]:
     """For each line a printer is sent (comments and blank lines left out), its layer: -1
     before ``;LAYER:0``, N from ``;LAYER:N`` to the next marker."""
@@ -374,16 +386,8 @@ def test_one_resume_number_the_first_layer_the_printer_did_not_finish(
     gcode = tmp_path / "cube.gcode"
     assert lipro(capfd, "run", "--tech", "fff", cube, "-o", gcode)[0] == 0
     layer_of = _layer_of_each_line(gcode.read_text().splitlines())
-    real_send = LineSender.send
-
-    def send(self, line):
-        if line == f";LAYER:{stop_at}":
-            raise KeyboardInterrupt
-        return real_send(self, line)
-
-    monkeypatch.setattr(LineSender, "send", send)
-    port = "sim"
-    status, err = lipro(capfd, "run", "--tech", "fff", cube, "--port", port)
+    ctrl_c_at_layer(monkeypatch, stop_at)
+    status, err = lipro(capfd, "run", "--tech", "fff", cube, "--port", "sim")
     assert status == 130
     said = [
         line.split("--resume-from ", 1)[1].split(";")[0] for line in err if "--resume-from" in line
