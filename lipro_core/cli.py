@@ -279,7 +279,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return exc.code if isinstance(exc.code, int) else 0
     except LiproError as exc:
         if debug:
-            traceback.print_exc()
+            # a P3D script's own traceback (its file and line first), else LIPRO's
+            shown = getattr(exc, "script_traceback", "") or traceback.format_exc()
+            print(shown.rstrip("\n"), file=sys.stderr)
         print(f"lipro: error: {exc}", file=sys.stderr)
         return exc.exit_code
     except BrokenPipeError:  # `lipro plugins | head`: the reader left; say nothing more

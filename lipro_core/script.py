@@ -42,6 +42,17 @@ def _script_line(tb, filename: str) -> int | None:
     return line
 
 
+def script_traceback(exc: BaseException, script: str) -> str:
+    """The traceback of ``exc`` from the script's own frames on (the sandbox's frames left
+    out), so the user's file and line come first; for ``--debug``."""
+    import traceback
+
+    frames = traceback.extract_tb(exc.__traceback__)
+    first = next((i for i, f in enumerate(frames) if f.filename == script), 0)
+    lines = ["Traceback (most recent call last):\n", *traceback.format_list(frames[first:])]
+    return "".join(lines + traceback.format_exception_only(type(exc), exc))
+
+
 def _first_line(text: str) -> str:
     return text.strip().splitlines()[0] if text.strip() else ""
 
@@ -63,7 +74,8 @@ def _run_script(path: str, label: str, overrides: dict, validate: bool, memory_m
         code = compile(Path(script).read_bytes(), script, "exec", dont_inherit=True)
     except SyntaxError as exc:
         where = f", line {exc.lineno}" if exc.lineno else ""
-        return ("error", "model", f"{label}{where}: {type(exc).__name__}: {exc.msg}", "")
+        shown = "".join(traceback.format_exception_only(type(exc), exc))  # file, line, caret
+        return ("error", "model", f"{label}{where}: {type(exc).__name__}: {exc.msg}", shown)
     except ValueError as exc:  # e.g. null bytes
         return ("error", "model", f"{label}: not a Python script ({exc})", "")
     env: dict[str, Any] = {"__name__": "__lipro__", "__file__": script, "__builtins__": builtins}
@@ -72,7 +84,7 @@ def _run_script(path: str, label: str, overrides: dict, validate: bool, memory_m
     except BaseException as exc:  # noqa: BLE001 - the script's failure becomes one message
         line = _script_line(exc.__traceback__, script)
         where = f"{label}, line {line}" if line else label
-        tb = traceback.format_exc()
+        tb = script_traceback(exc, script)
         if isinstance(exc, SystemExit) and exc.code in (None, 0):
             pass  # exit() / sys.exit(0): the script ended early; use what it built
         elif isinstance(exc, SystemExit):
