@@ -165,7 +165,9 @@ def cmd_settings(args: argparse.Namespace) -> int:
 
     tech = plugins.technology(args.tech)
     schema = profiles.schema_for(tech)
-    values = profiles.resolve(tech, args.profile, args.set) if (args.profile or args.set) else None
+    used = args.profile if args.profile is not None else tech.default_profile
+    show = used is not None or args.set
+    values = profiles.resolve(tech, args.profile, args.set) if show else None
     if args.json:
         data = [dict(dataclasses.asdict(s), range=s.range_text()) for s in schema.values()]
         if values is not None:
@@ -180,6 +182,10 @@ def cmd_settings(args: argparse.Namespace) -> int:
             row.append(_fmt_value(values[s.name]))
         rows.append((*row, s.range_text(), s.help))
     head = ["name", "type", "unit", "default"] + (["value"] if values is not None else [])
+    if used is not None and not getattr(args, "quiet", False):
+        how = "given with --profile" if args.profile is not None else "the default"
+        more = " and --set" if args.set else ""
+        print(f"value column: profile {used} ({how}, as `lipro run` uses it){more}\n")
     table(rows, (*head, "range", "help"))
     return 0
 
