@@ -51,6 +51,12 @@ def check(settings: Settings) -> None:
             f"setting 'bed_size': {settings['bed_size']!r} must be two numbers [x, y] in mm"
         )
     speeds = ("print_speed", "first_layer_speed", "external_perimeter_speed", "infill_speed")
+    for key in ("external_perimeter_speed", "infill_speed"):  # 0 = print_speed
+        if 0 < settings[key] < 1:  # slower gives F0 in G-code (whole mm/min)
+            raise SettingsError(
+                f"setting {key!r}: {settings[key]:g} mm/s is too slow to print; use at least "
+                "1 mm/s, or 0 for print_speed"
+            )
     for key in (*speeds, "travel_speed", "retract_speed"):
         if settings[key] > settings["max_speed"]:
             raise SettingsError(
