@@ -21,11 +21,13 @@ from lipro_core.commands import (
     cmd_params,
     cmd_plugins,
     cmd_profiles,
+    cmd_resume,
     cmd_run,
     cmd_settings,
     cmd_stop,
 )
 from lipro_core.errors import LiproError, SettingsError
+from lipro_core.lifeline import stopped_by, termination_stops
 
 
 class UsageError(LiproError):
@@ -172,6 +174,18 @@ def build_parser() -> Parser:
         "--resume-from", type=int, metavar="N", help="restart a stopped job at layer N"
     )
 
+    p = command(
+        "resume",
+        cmd_resume,
+        "continue a stopped machine job from its record",
+        "Continue a job that stopped on a machine, from the record it left "
+        "(MODEL-STEM.lipro-job.json): the same model, parameters, profile, settings and port, "
+        "from the first layer the printer did not complete. Refused if the model file changed.",
+    )
+    p.add_argument("record", metavar="FILE", help="the job record (.lipro-job.json)")
+    p.add_argument("--force", action="store_true", help="resume even if the model changed")
+    p.add_argument("--port", metavar="PORT", help="another port than the record's")
+
     command(
         "plugins",
         cmd_plugins,
@@ -204,9 +218,17 @@ def build_parser() -> Parser:
         "List a technology's settings: name, type, unit, default, range and help; with "
         "--profile/--set also the resolved values.",
     )
-    p.add_argument("--tech", required=True, metavar="TECH")
-    p.add_argument("--profile", metavar="NAME|FILE")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    p.add_argument("--tech", required=True, metavar="TECH", help="technology (see `lipro plugins`)")
+    p.add_argument(
+        "--profile", metavar="NAME|FILE", help="show the values of this profile (name or .toml)"
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="show the values with this override; repeatable",
+    )
     p.add_argument("--json", action="store_true", help="print JSON")
 
     p = command(
@@ -215,7 +237,12 @@ def build_parser() -> Parser:
         "emergency stop (M112) a printer",
         "Send M112 (emergency stop) to the printer on PORT.",
     )
-    p.add_argument("--port", required=True, metavar="PORT")
+    p.add_argument(
+        "--port",
+        required=True,
+        metavar="PORT",
+        help="the printer: serial device, pyserial URL, or `sim`",
+    )
 
     from lipro_core import export, plugins
 
@@ -261,24 +288,26 @@ def main(argv: Sequence[str] | None = None) -> int:
         _configure_logging(args)
         if getattr(args, "func", None) is None:
             raise UsageError("no command given; try `lipro --help`")
-        with notices.shown(quiet=getattr(args, "quiet", False)):
+        with notices.shown(quiet=getattr(args, "quiet", False)), termination_stops():
             return int(args.func(args) or 0)
     except SystemExit as exc:  # --help and --version
         return exc.code if isinstance(exc.code, int) else 0
     except LiproError as exc:
         if debug:
-            traceback.print_exc()
+            # a P3D script's own traceback (its file and line first), else LIPRO's
+            shown = getattr(exc, "script_traceback", "") or traceback.format_exc()
+            print(shown.rstrip("\n"), file=sys.stderr)
         print(f"lipro: error: {exc}", file=sys.stderr)
         return exc.exit_code
     except BrokenPipeError:  # `lipro plugins | head`: the reader left; say nothing more
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 1
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         if debug:
             traceback.print_exc()
-        print("lipro: error: interrupted (Ctrl-C)", file=sys.stderr)
-        return 130
+        print(f"lipro: error: interrupted ({stopped_by(exc)})", file=sys.stderr)
+        return getattr(exc, "exit_code", 130)
     except Exception as exc:
         if debug:
             traceback.print_exc()

@@ -26,7 +26,8 @@ import numpy as np
 from lipro_core import checks, plugins, profiles
 from lipro_core.errors import Cancelled, LiproError, ModelError, SettingsError
 from lipro_core.job import Job
-from lipro_core.placement import place
+from lipro_core.lifeline import stopped_by
+from lipro_core.placement import describe, orient, place
 from lipro_core.progress import Progress
 from lipro_core.settings import Settings
 from lipro_core.technology import Sink, Technology, Totals
@@ -149,14 +150,24 @@ def choose_sink(tech: Technology, port: str | None = None, output: str | None = 
                 f"technology {tech.name!r} drives machines through the sink {tech.port_sink!r}, "
                 f"which is not installed; installed sinks: {', '.join(sorted(available)) or 'none'}"
             )
-        return available[tech.port_sink]
+        sink = available[tech.port_sink]
+        if not sink.accepts(tech):
+            raise SettingsError(
+                f"technology {tech.name!r} names the sink {sink.name!r} for --port, but that "
+                f"sink is for {sink.fit()}"
+            )
+        return sink
     assert output is not None
-    usable = [s for s in available.values() if s.suffixes and s.needs <= tech.outputs]
+    usable = [s for s in available.values() if s.suffixes and s.accepts(tech)]
     best = max(usable, key=lambda s: _suffix_match(s, output), default=None)
     if best is None or _suffix_match(best, output) == 0:
         valid = sorted({x for s in usable for x in s.suffixes})
+        other = max(available.values(), key=lambda s: _suffix_match(s, output), default=None)
+        why = ""
+        if other is not None and _suffix_match(other, output):
+            why = f" (the sink {other.name!r} writes it, for {other.fit()})"
         raise SettingsError(
-            f"-o {output}: technology {tech.name!r} cannot write that kind of file; "
+            f"-o {output}: technology {tech.name!r} cannot write that kind of file{why}; "
             f"valid suffixes: {', '.join(valid) or 'none'}"
         )
     return best
@@ -197,7 +208,7 @@ def setup(
     model = _load_model(model_path, params)
     check_components(model, settings)
     volume = np.asarray(technology.build_volume(settings), dtype=float)
-    model = place(model, volume, bool(settings.get("center", True)))
+    model = place(orient(model, settings), volume, bool(settings.get("center", True)))
     job = technology.start(model, settings)
     count = job.layer_count
     if count <= 0:
@@ -317,7 +328,7 @@ class Planner(threading.Thread):
 
 def _reason(exc: BaseException) -> str:
     if isinstance(exc, KeyboardInterrupt):
-        return "interrupted (Ctrl-C)"
+        return f"interrupted ({stopped_by(exc)})"
     if isinstance(exc, LiproError):
         return str(exc)
     return f"internal error: {type(exc).__name__}: {exc}"
@@ -331,6 +342,15 @@ def _restated(exc: LiproError, message: str) -> LiproError:
         new = LiproError(message)
     new.exit_code = exc.exit_code
     return new
+
+
+def _resume_point(job: Run, done: int, stopped: Any) -> int:
+    """Where to resume a stopped job: the sink's ``resume_from`` (a printer's first layer not
+    completely executed) when its ``abort`` gives one, else the first layer not written."""
+    resume = job.layers.start + done
+    if isinstance(stopped, Mapping) and stopped.get("resume_from") is not None:
+        resume = min(resume, max(job.layers.start, int(stopped["resume_from"])))
+    return resume
 
 
 #: gc thresholds while a job runs: planning makes millions of short-lived lists (pyclipper
@@ -383,19 +403,27 @@ def _execute(job: Run, progress: Progress | None) -> dict:
         planner.cancel.set()
         progress.finish()
         reason, done = _reason(exc), totals.layers
+        stopped = None
         try:
             if opened:
-                job.sink.abort(reason)
+                stopped = job.sink.abort(reason)
         except Exception as abort_exc:
             log.error("aborting %s failed too: %s", job.sink.target, abort_exc)
-        resume = job.layers.start + done
+        resume = _resume_point(job, done, stopped)
         where = f"after {done} of {len(job.layers)} layers"
-        if job.machine and done < len(job.layers):
+        if job.machine and resume < job.layers.stop:
             where += f"; resume with --resume-from {resume}"
         if isinstance(exc, KeyboardInterrupt):
-            raise Cancelled(f"stopped by Ctrl-C {where}") from None
+            cancelled = Cancelled(f"stopped by {stopped_by(exc)} {where}")
+            cancelled.exit_code = getattr(exc, "exit_code", Cancelled.exit_code)
+            if job.machine and resume < job.layers.stop:
+                cancelled.resume_from = resume
+            raise cancelled from None
         if isinstance(exc, LiproError) and done:
-            raise _restated(exc, f"{exc} (stopped {where})") from exc
+            restated = _restated(exc, f"{exc} (stopped {where})")
+            if job.machine and resume < job.layers.stop:
+                restated.resume_from = resume
+            raise restated from exc
         raise
     finally:
         planner.stop()
@@ -404,6 +432,7 @@ def _execute(job: Run, progress: Progress | None) -> dict:
         "technology": job.technology.name,
         ("port" if job.machine else "output"): job.sink.target,
         "layers": totals.layers,
+        **({"placement": describe(job.settings)} if describe(job.settings) else {}),
         **job.technology.summary(totals, job.settings),
     }
     result.update(summary)

@@ -137,11 +137,13 @@ class Technology:
         Keys end in a unit suffix (``UNIT_SUFFIXES``). The default gives the estimated
         time, the material volume in ml (1 ml = 1000 mm³), the ``SHARED_TOTALS`` info keys
         (FFF: filament in m, mass in g) and every info key that itself ends in a unit suffix.
+        What the layers do not have (no time, no material: a laser) is left out.
         """
-        out = {
-            "estimated_time_s": round(totals.time, 1),
-            "material_ml": round(totals.material / 1000.0, 3),
-        }
+        out = {}
+        if totals.time:
+            out["estimated_time_s"] = round(totals.time, 1)
+        if totals.material:
+            out["material_ml"] = round(totals.material / 1000.0, 3)
         for key, (name, factor, decimals) in SHARED_TOTALS.items():
             if key in totals.info:
                 out[name] = round(totals.info[key] * factor, decimals)
@@ -159,6 +161,8 @@ class Sink:
     name      id (``printer``, ``gcode``, ``sl1``, ``projector``...)
     suffixes  output file suffixes it writes (``-o part.gcode``); empty for machines
     needs     the LayerPlan contents it consumes, a subset of Technology.outputs
+    technologies  the technology names whose plans it understands (None: any technology
+              whose ``outputs`` include ``needs``); ``accepts(technology)`` applies both
 
     The runner calls ``open()`` once, then ``write()`` for every layer in
     order, then ``close()``; on a fault or Ctrl-C it calls ``abort()`` instead
@@ -170,6 +174,20 @@ class Sink:
     description: ClassVar[str] = ""
     suffixes: ClassVar[tuple[str, ...]] = ()
     needs: ClassVar[frozenset[str]] = frozenset()
+    technologies: ClassVar[frozenset[str] | None] = None
+
+    @classmethod
+    def accepts(cls, technology: Technology) -> bool:
+        """Whether this sink can take ``technology``'s plans (the runner offers it only then)."""
+        named = cls.technologies is None or technology.name in cls.technologies
+        return named and cls.needs <= technology.outputs
+
+    @classmethod
+    def fit(cls) -> str:
+        """What the sink accepts, for messages and ``lipro plugins``."""
+        if cls.technologies is not None:
+            return "technology " + ", ".join(sorted(cls.technologies))
+        return "plans with " + ", ".join(sorted(cls.needs)) if cls.needs else "any technology"
 
     def __init__(self, target: str, technology: Technology, settings: Settings, model: Model):
         self.target = target

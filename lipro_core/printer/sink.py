@@ -78,6 +78,8 @@ class PrinterSink(Sink):
 
     def summary(self) -> dict:
         s = self.sender.stats if self.sender else None
+        # a virtual printer's wall-clock time says nothing (the estimate is the print time)
+        simulated = getattr(getattr(self.sender, "port", None), "simulated", False)
         return {
             "port": self.target,
             "lines": s.lines if s else 0,
@@ -85,19 +87,21 @@ class PrinterSink(Sink):
             "resent_lines": s.resent_lines if s else 0,
             "errors": s.errors if s else 0,
             "pokes": s.pokes if s else 0,
-            "time_s": round(time.monotonic() - self._started, 3),
+            **({} if simulated else {"time_s": round(time.monotonic() - self._started, 3)}),
             "last_layer": self.last_layer,
         }
 
     @property
     def resume_from(self) -> int:
-        """The first layer not fully acknowledged (what ``--resume-from`` should get)."""
+        """The first layer not fully acknowledged, so not completely executed by the printer
+        (what ``--resume-from`` should get; docs/printer.md says why it is safe)."""
         if self.last_layer is not None:
             return self.last_layer + 1
         return self.first_layer or 0
 
     def abort(self, reason: str) -> dict:
-        """Make the printer safe if it still answers; log and return the resume point.
+        """Make the printer safe if it still answers; log it and return the resume point
+        (``resume_from``, which the runner's one message names).
 
         When the port never opened (or no printer answered) nothing of the job was sent, so
         nothing is sent now and the message says just that.
@@ -120,10 +124,7 @@ class PrinterSink(Sink):
                 else "the printer did not confirm the safe-stop commands: check it now, "
                 "its heaters may still be on"
             )
-            message = (
-                f"printer job stopped ({reason}); {state}; "
-                f"resume with --resume-from {self.resume_from}"
-            )
+            message = f"printer job stopped ({reason}); {state}"
             log.warning(message)
         return {
             **self.summary(),
@@ -148,7 +149,9 @@ class PrinterSink(Sink):
             except MachineError:
                 skipped.append(line)
         try:
-            return self.sender.send_now(allowed, timeout=self.abort_timeout), skipped
+            confirmed = self.sender.send_now(allowed, timeout=self.abort_timeout)
+            self._note_acknowledged()  # the lines in flight, acknowledged before those
+            return confirmed, skipped
         finally:
             self.sender.close()
 
