@@ -103,15 +103,16 @@ def test_a_profile_may_say_yes(word):
 
 def test_a_percentage_below_one_warns_through_the_command(tmp_path, cube):
     lipro = str(Path(sys.executable).with_name("lipro"))
-    done = subprocess.run(
-        [lipro, "run", "--tech", "fff", str(cube), "-o", str(tmp_path / "c.gcode"), "-q"]
+    done = subprocess.run(  # not -q: a warning is shown unless -q
+        [lipro, "run", "--tech", "fff", str(cube), "-o", str(tmp_path / "c.gcode")]
         + ["--set", "infill_density=0.5"],
         capture_output=True,
         text=True,
     )
     assert done.returncode == 0
-    assert "setting 'infill_density' (from --set): 0.5 % infill density; did you mean 50?" in (
-        done.stderr
+    assert (
+        "lipro: warning: setting 'infill_density' (from --set): 0.5 % infill density; "
+        "did you mean 50?\n" in done.stderr
     )
     quiet = subprocess.run(
         [lipro, "run", "--tech", "fff", str(cube), "-o", str(tmp_path / "c.gcode"), "-q"]

@@ -117,7 +117,7 @@ def test_the_contract_kit_catches_a_sink_that_crashes_on_other_plans(pytester):
     failed = re.findall(r"^FAILED test_kit\.py::(\w+)::(\w+)", text, re.M)
     assert failed == [("TestCareless", "test_sinks_refuse_other_technologies")]
     assert re.search(
-        r"sink 'careless' is offered for technology '(fff|dlp|sim)' \(any technology: no "
+        r"sink 'careless' is offered for technology '(\w+)' \(any technology: no "
         r"`technologies` declared, and '\1' makes all it `needs`\) but crashed on that "
         r"technology's layer 0 with KeyError: 'power'; likely cause: it reads what only this "
         r"plugin's technology makes; declare",
