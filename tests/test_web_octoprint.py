@@ -80,7 +80,8 @@ def test_prusaslicer_upload_with_print_true_starts_the_print(live):
         seen.add(job["state"])
         if job["state"] == "Printing":
             assert job["job"]["file"]["name"] == "cube.gcode"
-            assert 0.0 <= job["progress"]["completion"] < 100.0
+            # 100 while the end sequence is still going out (OctoPrint reports it so too)
+            assert 0.0 <= job["progress"]["completion"] <= 100.0
             state = live.get("/api/printer").json["state"]
             assert state["flags"]["printing"] is (state["text"] == "Printing")
             seen.add("printer " + state["text"])
