@@ -72,6 +72,14 @@ class Job:
         """The LayerPlans of ``layers`` (default all), in order, lazily."""
         return self.technology.plan(self, None if layers is None else _as_range(layers))
 
+    def layer(self, k: int) -> LayerPlan:
+        """Layer ``k`` planned on its own (a preview's, not a print's: a print plans in order)."""
+        plans = self.plan(range(k, k + 1))
+        try:
+            return next(iter(plans))
+        finally:
+            getattr(plans, "close", lambda: None)()
+
     def prologue(self) -> list[str]:
         """Machine commands sent once before the first layer."""
         return list(self.technology.prologue(self))

@@ -114,3 +114,12 @@ def test_the_script_namespace():
     assert namespace["LIPRO"] is p3d and namespace["sweep"] is p3d.sweep
     assert {"sweep", "param", "UNION", "np", "ModelError"} <= names
     assert "hookimpl" not in names and lipro_core.LIPRO is p3d
+
+
+def test_layer_plans_one_layer_as_the_whole_plan_does(job):
+    whole = list(job.plan())
+    alone = job.layer(3)
+    # the same layer (only the travel in from the layer before may differ)
+    assert (alone.index, alone.z) == (whole[3].index, whole[3].z)
+    assert alone.material == pytest.approx(whole[3].material, rel=1e-9)
+    assert sorted(p.kind for p in alone.paths) == sorted(p.kind for p in whole[3].paths)

@@ -87,11 +87,7 @@ class LayerSource:
         if k in self._plans:
             self._plans.move_to_end(k)
             return self._plans[k]
-        plans = self.job.plan(range(k, k + 1))
-        try:
-            layer = next(iter(plans))
-        finally:
-            getattr(plans, "close", lambda: None)()
+        layer = self.job.layer(k)
         self._plans[k] = layer
         while len(self._plans) > CACHE:
             self._plans.popitem(last=False)
