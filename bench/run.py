@@ -24,6 +24,7 @@ import json
 import os
 import platform
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -47,7 +48,11 @@ RASTER_CASES = {
     "2560x1440 aa4": ("prusa-sl1", ["antialias=4"]),
 }
 SCALE_WINDOW = (10.0, 14.0)  # z window (mm) whose layers the FFF scaling run plans
-GROUPS = ("load", "slice", "fff", "raster", "sl1", "scaling")
+GROUPS = ("load", "slice", "fff", "raster", "sl1", "scaling", "bigstl", "interactive", "pi")
+#: The large-STL jobs (issue 20): ultimaker2go at 0.2 mm, 5 shells, 30 % (peers the same).
+BIG_SET = ["layer_height=0.2", "perimeters=5", "infill_density=30"]
+#: One core of a Raspberry Pi: every "pi" run is pinned to CPU 0 with one FFF process.
+PIN = ["taskset", "-c", "0"]
 
 
 # --------------------------------------------------------------------------- child side
@@ -180,8 +185,8 @@ def stage_fff(spec: dict) -> dict:
     from lipro_core import runner
 
     t0 = time.perf_counter()
-    run = runner.prepare(spec["model"], "fff", spec.get("params"), FFF_PROFILE, FFF_SET,
-                         output=spec["output"])  # fmt: skip
+    run = runner.prepare(spec["model"], "fff", spec.get("params"), FFF_PROFILE,
+                         spec.get("set", FFF_SET), output=spec["output"])  # fmt: skip
     t1 = time.perf_counter()
     comp, printer = [], []
     first = None
@@ -296,8 +301,8 @@ def stage_sl1(spec: dict) -> dict:
     from lipro_core import runner
 
     t0 = time.perf_counter()
-    summary = runner.run(spec["model"], "dlp", spec.get("params"), "prusa-sl1", ["antialias=4"],
-                         output=spec["output"])  # fmt: skip
+    summary = runner.run(spec["model"], "dlp", spec.get("params"), "prusa-sl1",
+                         ["antialias=4", *spec.get("set", [])], output=spec["output"])  # fmt: skip
     return {
         "total_s": time.perf_counter() - t0,
         "layers": summary.get("layers"),
@@ -305,8 +310,16 @@ def stage_sl1(spec: dict) -> dict:
     }
 
 
+def stage_interactive(spec: dict) -> dict:
+    """The workshop's in-process stages (bench_workshop.py --stages): medians in ms."""
+    import bench_workshop
+
+    return bench_workshop.stage_figures(quiet=True)
+
+
 STAGES = {f.__name__[6:]: f for f in (stage_load, stage_sweeps, stage_slice, stage_fff,
-                                      stage_fffwindow, stage_raster, stage_sl1)}  # fmt: skip
+                                      stage_fffwindow, stage_raster, stage_sl1,
+                                      stage_interactive)}  # fmt: skip
 
 
 def child(name: str, spec: dict) -> None:
@@ -340,7 +353,21 @@ def machine() -> dict:
         "versions": versions,
         "loadavg_start": os.getloadavg(),
         "date": dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M UTC"),
+        "commit": _commit(),
     }
+
+
+def _commit() -> str:
+    """The checkout's commit (short hash, "+" if it has uncommitted changes), or "unknown"."""
+    try:
+        git = ["git", "-C", str(ROOT)]
+        rev = subprocess.run([*git, "rev-parse", "--short", "HEAD"], capture_output=True,
+                             text=True, check=True).stdout.strip()  # fmt: skip
+        dirty = subprocess.run([*git, "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True).stdout.strip()  # fmt: skip
+        return rev + ("+" if dirty else "")
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
 
 
 def export_stl(path: Path, params: dict | None, out: Path) -> int:
@@ -365,6 +392,7 @@ class Bench:
         self.work = work
         self.rec: dict[str, dict] = {}
         self.verbose = verbose
+        self.facts: dict[str, dict] = {}  # what a group made (e.g. the large STLs' sizes)
 
     def _store(self, key: str, kind: str, run: dict | None, error: str | None) -> None:
         r = self.rec.setdefault(key, {"kind": kind, "runs": [], "errors": []})
@@ -379,9 +407,10 @@ class Bench:
             )
             print(f"  {key:28s} {brief}", flush=True)
 
-    def lipro(self, key: str, stage: str, spec: dict) -> None:
-        cmd = [sys.executable, str(Path(__file__).resolve()), "--stage", stage,
-               "--spec", json.dumps(spec)]  # fmt: skip
+    def lipro(self, key: str, stage: str, spec: dict, pin: bool = False) -> None:
+        """One LIPRO stage in a child process; ``pin``: on CPU 0 only (``taskset -c 0``)."""
+        cmd = [*(PIN if pin else ()), sys.executable, str(Path(__file__).resolve()),
+               "--stage", stage, "--spec", json.dumps(spec)]  # fmt: skip
         m = peers.measure(cmd, cwd=str(self.work))
         if m.rc != 0:
             lines = [ln for ln in m.stderr.strip().splitlines() if ln.strip()]
@@ -456,14 +485,35 @@ def main() -> None:
         t0 = time.perf_counter()
         run_groups(b, groups, args, work, stl, stl50, cura, prusa)
         info["bench_wall_s"] = round(time.perf_counter() - t0, 1)
+        info["made"] = b.facts
         res = {"machine": info, "settings": settings_text(), "results": b.medians(),
                "runs": b.rec}  # fmt: skip
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "results.json").write_text(json.dumps(res, indent=1, default=str) + "\n")
-    (out / "results.md").write_text(markdown(res))
+    text = markdown(res)
+    (out / "results.md").write_text(text)
+    if out == HERE and set(groups) == set(GROUPS):
+        write_docs(DOCS, text)
+        print(f"updated the results in {DOCS}")
     print(f"wrote {out / 'results.md'} and {out / 'results.json'} "
           f"({info['bench_wall_s']:.0f} s)")  # fmt: skip
+
+
+DOCS = ROOT / "docs" / "benchmarks.md"
+#: docs/benchmarks.md's results lie between these two lines; a full run rewrites them.
+DOCS_BEGIN = "<!-- results: written by `make bench` (bench/run.py); edits here are lost -->"
+DOCS_END = "<!-- end of results -->"
+
+
+def write_docs(path: Path, results_md: str) -> None:
+    """Put results.md, its headings one level down and without its title, into ``path``."""
+    body = results_md.split("\n", 1)[1].strip()
+    body = "\n".join("#" + ln if ln.startswith("## ") else ln for ln in body.splitlines())
+    doc = path.read_text()
+    head, rest = doc.split(DOCS_BEGIN, 1)
+    tail = rest.split(DOCS_END, 1)[1]
+    path.write_text(f"{head}{DOCS_BEGIN}\n\n{body}\n\n{DOCS_END}{tail}")
 
 
 def settings_text() -> dict:
@@ -487,10 +537,25 @@ def _ratio(a, b) -> str:
     return f"{a / b:.2f}" if ok else "–"
 
 
-def aims(med) -> list[str]:
-    """The per-stage aims the issues state (2, 3, 5, 6), against this run's medians."""
+def aims(r: dict) -> list[str]:
+    """Every aim the issues state (3, 5, 6 and 20), against this run's medians ``r``."""
+
+    def med(key: str) -> dict:
+        return r.get(key, {}).get("median", {})
+
+    def ratio(a: str, b: str, q: str) -> float | None:
+        x, y = med(a).get(q), med(b).get(q)
+        return x / y if x and y else None
+
+    def scaled(label: str) -> float | None:
+        a, b = _per_crossing(med(f"scale {label}")), _per_crossing(med("scale x1"))
+        return a / b if a and b else None
+
     sp, fp = med("slice p3d"), med("fff p3d")
     full = fp.get("load_s", 0) + fp["plan_gcode_s"] if fp else None
+    ia = med("interactive")
+    big = [k for k in r if k.startswith("big ") and not k.endswith("CuraEngine")]
+    # (label, this run, aim, scale for printing, unit); every aim is "at most" but the last
     rows = [
         ("slicing per layer, median (issue 3)", sp.get("layer_median_s"), 5e-3, 1e3, "ms"),
         ("first Section after the load (issue 3)", sp.get("first_s"), 50e-3, 1e3, "ms"),
@@ -501,12 +566,39 @@ def aims(med) -> list[str]:
          fp.get("tree_pss_mb", fp.get("rss_mb")), 120, 1, "MiB"),
         *((f"DLP raster per layer, {c} (issue 6)", med(f"raster {c}").get("layer_median_s"),
            15e-3, 1e3, "ms") for c in RASTER_CASES),
+        *((f"SL1 export, {m}: wall / PrusaSlicer's (issue 20)",
+           ratio(f"sl1 {m}", "sl1 PrusaSlicer", "wall_s"), 0.5, 1, "×") for m in ("p3d", "stl")),
+        *((f"G-code, {m}: {q} time / CuraEngine's (issue 20)",
+           ratio(f"fff {m}", "fff CuraEngine", key), aim, 1, "×")
+          for m in ("p3d", "stl")
+          for q, key, aim in (("wall", "wall_s", 0.33), ("CPU", "cpu_s", 0.6))),
+        *((f"{key[4:]} to G-code: {label} / CuraEngine's (issue 20)",
+           ratio(key, f"{key} CuraEngine", q), aim, 1, "×")
+          for key in big for label, q, aim in (("wall", "wall_s", 1.0),
+                                               ("peak PSS", "tree_pss_mb", 1.5))),
+        ("mask change → first-layer Section (issue 20)", ia.get("first_section_ms"), 100, 1, "ms"),
+        ("one layer's FFF plan for preview, median (issue 20)",
+         ia.get("layer_median_ms"), 30, 1, "ms"),
+        ("one layer's FFF plan for preview, worst (issue 20)",
+         ia.get("layer_worst_ms"), 100, 1, "ms"),
+        *((f"slicing time per crossing, {label} / 1× (issue 20: time ∝ crossings)",
+           scaled(label), 1.1, 1, "×") for label in ("tri x16", "layers x4")),
     ]  # fmt: skip
     out = ["", "## Aims from the issues", "", "| aim | this run | aim | met |", "|---|---|---|---|"]
     for label, got, aim, k, unit in rows:
-        met = "–" if got is None else ("yes" if got < aim else "no")
-        out.append(f"| {label} | {_f(got, k, 2)} {unit} | < {aim * k:g} {unit} | {met} |")
+        met = "–" if got is None else ("yes" if got <= aim else "no")
+        out.append(f"| {label} | {_f(got, k, 2)} {unit} | ≤ {aim * k:g} {unit} | {met} |")
+    head = med("pi fff p3d").get("headroom_min")
+    met = "–" if head is None else ("yes" if head >= 100 else "no")
+    out.append(f"| one core: the tightest layer's print time / its planning (issue 20) | "
+               f"{_f(head, 1, 0)} × | ≥ 100 × | {met} |")  # fmt: skip
     return out
+
+
+def _per_crossing(x: dict) -> float | None:
+    """CPU seconds of slicing per triangle-layer crossing of a scaling run, or None."""
+    t = x.get("total_cpu_s", x.get("total_s"))
+    return t / x["crossings"] if t and x.get("crossings") else None
 
 
 def markdown(res: dict) -> str:
@@ -523,7 +615,8 @@ def markdown(res: dict) -> str:
     out = [
         "# LIPRO benchmark results",
         "",
-        f"Generated by `python bench/run.py` on {m['date']} in {m['bench_wall_s']:.0f} s. "
+        f"Generated by `python bench/run.py` at commit {m.get('commit', 'unknown')} on "
+        f"{m['date']} in {m['bench_wall_s']:.0f} s. "
         "Every figure is the median of n runs, each in a fresh process; LIPRO and peer runs "
         "alternate. The machine was shared with other work (load average "
         f"{m['loadavg_start'][0]:.1f} at the start), so compare the ratios and CPU times "
@@ -666,6 +759,64 @@ def markdown(res: dict) -> str:
             out.append(f"| SL1 export {key[4:]}, whole process: {_f(x.get('wall_s'))} s "
                        f"(in-process {_f(x.get('total_s'))} s) | {x.get('layers')} | | | "
                        f"{_f(x.get('rss_mb'), 1, 0)} |")  # fmt: skip
+    big = [k for k in r if k.startswith("big ") and not k.endswith("CuraEngine")]
+    if big:
+        out += ["", "## Large STLs to G-code", "",
+                f"ultimaker2go, {' '.join(BIG_SET)}; CuraEngine at the same settings. Whole "
+                "processes, medians of alternating runs; memory is the peak of the process "
+                "tree's summed PSS (LIPRO plans in two processes, CuraEngine in one with "
+                "threads).", "",
+                "| STL | faces | MB | run | n | wall, s | CPU, s | peak PSS, MiB | "
+                "LIPRO/CuraEngine wall | CPU | PSS |", "|---" * 11 + "|"]  # fmt: skip
+        for key in big:
+            made = m.get("made", {}).get(key, {})
+            a = med(key)
+            for run_key in (key, f"{key} CuraEngine"):
+                x = med(run_key)
+                if not x:
+                    continue
+                qs = ("wall_s", "cpu_s", "tree_pss_mb")
+                ratios = (
+                    ["", "", ""] if run_key == key else [_ratio(a.get(q), x.get(q)) for q in qs]
+                )
+                who = "LIPRO" if run_key == key else "CuraEngine"
+                cols = [key[4:], made.get("faces", "–"), _f(made.get("mb"), 1, 1), who,
+                        n(run_key), _f(x.get("wall_s")), _f(x.get("cpu_s")),
+                        _f(x.get("tree_pss_mb"), 1, 0), *ratios]  # fmt: skip
+                out.append("| " + " | ".join(map(str, cols)) + " |")
+    ia, pi = med("interactive"), med("pi interactive")
+    if ia or pi:
+        out += ["", "## Interactive previews (the workshop, in-process)", "",
+                "`bench/bench_workshop.py --stages` in a child process: the impeller, a mask "
+                "change (blades) in the script's kept child; wall time, ms, median of the "
+                "stage's own runs, then the median of n such processes. One core: the same "
+                "pinned with `taskset -c 0`.", "",
+                "| stage | 2 cores | one core |", "|---|---|---|"]  # fmt: skip
+        for name in dict.fromkeys([*ia, *pi]):
+            if name.endswith("_ms"):
+                label = name[:-3].replace("_", " ")
+                out.append(f"| {label} | {_f(ia.get(name), 1, 1)} | {_f(pi.get(name), 1, 1)} |")
+    pf, ps = med("pi fff p3d"), med("pi sl1 p3d")
+    if pf or ps:
+        f2, s2 = med("fff p3d"), med("sl1 p3d")
+        out += ["", "## One core (a Raspberry Pi's budget)", "",
+                "The same jobs pinned to CPU 0 (`taskset -c 0`), FFF with `workers=1`; beside "
+                "them the 2-core runs of this report.", "",
+                "| job | one core: wall, s | CPU, s | 2 cores: wall, s | one core / 2 cores |",
+                "|---|---|---|---|---|"]  # fmt: skip
+        for label, x, y in (("FFF impeller.p3d, whole process", pf, f2),
+                            ("SL1 impeller.p3d, whole process", ps, s2)):  # fmt: skip
+            if x:
+                out.append(
+                    f"| {label} | {_f(x.get('wall_s'))} | {_f(x.get('cpu_s'))} | "
+                    f"{_f(y.get('wall_s'))} | {_ratio(x.get('wall_s'), y.get('wall_s'))} |"
+                )
+        if pf:
+            out += ["", f"One core, FFF: the tightest layer (layer {pf.get('headroom_min_layer')})"
+                    f" prints {_f(pf.get('headroom_min'), 1, 0)}× longer than it takes to plan; "
+                    f"the longest wait, layer {pf.get('worst_layer')}, is "
+                    f"{_f(pf.get('layer_worst_s'), 1e3, 0)} ms for "
+                    f"{_f(pf.get('worst_layer_print_s'), 1, 1)} s of printing."]  # fmt: skip
     out += ["", "## Scaling (all-layer slicing of impeller.p3d)", "",
             "Triangles are multiplied by splitting each into 4 at its edge midpoints (the shape "
             "is unchanged); layers by thinner layers. A crossing is one triangle whose z-range "
@@ -682,13 +833,13 @@ def markdown(res: dict) -> str:
         if not x:
             continue
         t, t1 = x.get("total_cpu_s", x["total_s"]), base.get("total_cpu_s", base.get("total_s"))
-        per = t / x["crossings"] * 1e6 if x.get("crossings") else None
+        per = _per_crossing(x) * 1e6 if _per_crossing(x) else None
         out.append(f"| {label} | {x['triangles']} | {x['layers']} | {x['crossings']} | "
                    f"{_f(t)} | {_f(per)} | {_ratio(t, t1)}"
                    f" | {_ratio(x['triangles'], base.get('triangles'))} | "
                    f"{_ratio(x['crossings'], base.get('crossings'))} | "
                    f"{_f(med(f'scale fff {label}').get('layer_median_s'), 1e3, 1)} |")  # fmt: skip
-    out += aims(med)
+    out += aims(r)
     out += ["", "## Raspberry Pi budget (FFF, impeller.p3d)", ""]
     fff_runs = sorted(
         res["runs"].get("fff p3d", {}).get("runs", []), key=lambda x: x["headroom_min"]
@@ -760,6 +911,34 @@ def run_groups(b: Bench, groups, args, work: Path, stl: Path, stl50: Path, cura,
             if r < args.peer_runs and prusa:
                 out = work / "prusa.sl1"
                 b.peer("sl1 PrusaSlicer", peers.prusa_sla(prusa, stl50, out), out)
+    if "bigstl" in groups:
+        print("large STLs to G-code (LIPRO, CuraEngine alternating)", flush=True)
+        import bench_bigstl
+
+        for name, write in bench_bigstl.SPHERES.items():
+            path = work / "big.stl"
+            b.facts[f"big {name}"] = {"faces": write(path), "mb": path.stat().st_size / 1e6}
+            spec = {"model": str(path), "set": BIG_SET, "output": str(work / "big.gcode")}
+            for r in range(max(min(args.runs, 3), args.peer_runs)):
+                if r < min(args.runs, 3):
+                    b.lipro(f"big {name}", "fff", spec)
+                if r < args.peer_runs and cura:
+                    out = work / "cura.gcode"
+                    cmd = peers.cura_fff(cura, path, out, 0.2)
+                    b.peer(f"big {name} CuraEngine", cmd, out, peers.cura_env(cura))
+            path.unlink()
+    if "interactive" in groups:
+        print("interactive previews (the workshop's stages, in-process)", flush=True)
+        for _ in range(min(args.runs, 3)):
+            b.lipro("interactive", "interactive", {})
+    if "pi" in groups:
+        print("one core: taskset -c 0, workers=1", flush=True)
+        for _ in range(min(args.runs, 3)):
+            b.lipro("pi fff p3d", "fff", {"model": p3d, "set": [*FFF_SET, "workers=1"],
+                                          "output": str(work / "l.gcode")}, pin=True)  # fmt: skip
+            b.lipro("pi sl1 p3d", "sl1", {"model": p3d, "params": SMALL,
+                                          "output": str(work / "l.sl1")}, pin=True)  # fmt: skip
+            b.lipro("pi interactive", "interactive", {}, pin=True)
     if "scaling" in groups:
         print("scaling: triangles x1/x4/x16, layers x2/x4", flush=True)
         cases = [("x1", 0, 0.1), ("tri x4", 1, 0.1), ("tri x16", 2, 0.1),

@@ -67,3 +67,41 @@ def test_measure_reads_exit_code_and_peak_rss(tmp_path):
     assert m.rc == 0
     assert m.rss_mb >= 64
     assert peers.measure([sys.executable, "-c", "raise SystemExit(3)"], cwd=str(tmp_path)).rc == 3
+
+
+def test_write_docs_replaces_only_the_results_between_the_marks(tmp_path):
+    doc = tmp_path / "benchmarks.md"
+    doc.write_text(f"# B\n\nprose\n\n{run.DOCS_BEGIN}\n\nold figures\n\n{run.DOCS_END}\n\nafter\n")
+    run.write_docs(doc, "# LIPRO benchmark results\n\nGenerated.\n\n## Aims\n\n| a |\n")
+    assert doc.read_text() == (
+        f"# B\n\nprose\n\n{run.DOCS_BEGIN}\n\nGenerated.\n\n### Aims\n\n| a |\n\n"
+        f"{run.DOCS_END}\n\nafter\n"
+    )
+
+
+def _medians(**runs):
+    return {k.replace("_", " "): {"kind": "lipro", "n": 3, "median": v} for k, v in runs.items()}
+
+
+def test_aims_compare_ratios_to_the_peers_and_the_one_core_headroom():
+    r = _medians(
+        sl1_p3d={"wall_s": 3.0},
+        sl1_PrusaSlicer={"wall_s": 7.0},
+        fff_p3d={"wall_s": 1.0, "cpu_s": 3.0, "load_s": 0.1, "plan_gcode_s": 0.8},
+        fff_CuraEngine={"wall_s": 3.5, "cpu_s": 6.0},
+        pi_fff_p3d={"headroom_min": 90.0},
+    )
+    r["big uv sphere"] = {"kind": "lipro", "n": 3, "median": {"wall_s": 4.0, "tree_pss_mb": 400}}
+    r["big uv sphere CuraEngine"] = {"kind": "peer", "n": 3,
+                                     "median": {"wall_s": 5.0, "tree_pss_mb": 200}}  # fmt: skip
+    cells = [ln.strip("| ").split(" | ") for ln in run.aims(r) if ln.startswith("| ")]
+    rows = {c[0]: tuple(c[1:]) for c in cells}
+    assert rows["SL1 export, p3d: wall / PrusaSlicer's (issue 20)"] == ("0.43 ×", "≤ 0.5 ×", "yes")
+    assert rows["SL1 export, stl: wall / PrusaSlicer's (issue 20)"][2] == "–"
+    assert rows["G-code, p3d: wall time / CuraEngine's (issue 20)"] == ("0.29 ×", "≤ 0.33 ×", "yes")
+    assert rows["G-code, p3d: CPU time / CuraEngine's (issue 20)"] == ("0.50 ×", "≤ 0.6 ×", "yes")
+    assert rows["uv sphere to G-code: wall / CuraEngine's (issue 20)"][2] == "yes"
+    peak = "uv sphere to G-code: peak PSS / CuraEngine's (issue 20)"
+    assert rows[peak] == ("2.00 ×", "≤ 1.5 ×", "no")
+    tight = "one core: the tightest layer's print time / its planning (issue 20)"
+    assert rows[tight] == ("90 ×", "≥ 100 ×", "no")
