@@ -311,10 +311,21 @@ def stage_sl1(spec: dict) -> dict:
 
 
 def stage_interactive(spec: dict) -> dict:
-    """The workshop's in-process stages (bench_workshop.py --stages): medians in ms."""
+    """The workshop's figures (bench_workshop.py): ``{name: value}`` and ``aims`` by name.
+
+    ``spec["args"]``: bench_workshop's arguments (``--all``: the in-process stages, then a
+    real server and Chromium; ``--stages --pinned``: the stages on one CPU, workers=1).
+    """
     import bench_workshop
 
-    return bench_workshop.stage_figures(quiet=True)
+    bench_workshop.RUNS = spec.get("runs", 5)
+    figures = bench_workshop.main(spec["args"])
+    out: dict = {"aims": {}}
+    for name, f in figures.items():
+        unit = next(iter(f))  # aim() stores the value under its unit first
+        out[name] = f[unit]
+        out["aims"][name] = [f["aim"], unit]
+    return out
 
 
 STAGES = {f.__name__[6:]: f for f in (stage_load, stage_sweeps, stage_slice, stage_fff,
@@ -553,7 +564,7 @@ def aims(r: dict) -> list[str]:
 
     sp, fp = med("slice p3d"), med("fff p3d")
     full = fp.get("load_s", 0) + fp["plan_gcode_s"] if fp else None
-    ia = med("interactive")
+    ia, pi = med("interactive"), med("pi interactive")
     big = [k for k in r if k.startswith("big ") and not k.endswith("CuraEngine")]
     # (label, this run, aim, scale for printing, unit); every aim is "at most" but the last
     rows = [
@@ -576,11 +587,9 @@ def aims(r: dict) -> list[str]:
            ratio(key, f"{key} CuraEngine", q), aim, 1, "×")
           for key in big for label, q, aim in (("wall", "wall_s", 1.0),
                                                ("peak PSS", "tree_pss_mb", 1.5))),
-        ("mask change → first-layer Section (issue 20)", ia.get("first_section_ms"), 100, 1, "ms"),
-        ("one layer's FFF plan for preview, median (issue 20)",
-         ia.get("layer_median_ms"), 30, 1, "ms"),
-        ("one layer's FFF plan for preview, worst (issue 20)",
-         ia.get("layer_worst_ms"), 100, 1, "ms"),
+        *((f"{who}{name} (issues 17, 20)", x.get(name), *x["aims"][name][:1], 1,
+           x["aims"][name][1]) for who, x in (("", ia), ("one core: ", pi))
+          for name in x.get("aims", {}) if x["aims"][name][0]),
         *((f"slicing time per crossing, {label} / 1× (issue 20: time ∝ crossings)",
            scaled(label), 1.1, 1, "×") for label in ("tri x16", "layers x4")),
     ]  # fmt: skip
@@ -786,16 +795,19 @@ def markdown(res: dict) -> str:
                 out.append("| " + " | ".join(map(str, cols)) + " |")
     ia, pi = med("interactive"), med("pi interactive")
     if ia or pi:
-        out += ["", "## Interactive previews (the workshop, in-process)", "",
-                "`bench/bench_workshop.py --stages` in a child process: the impeller, a mask "
-                "change (blades) in the script's kept child; wall time, ms, median of the "
-                "stage's own runs, then the median of n such processes. One core: the same "
-                "pinned with `taskset -c 0`.", "",
-                "| stage | 2 cores | one core |", "|---|---|---|"]  # fmt: skip
-        for name in dict.fromkeys([*ia, *pi]):
-            if name.endswith("_ms"):
-                label = name[:-3].replace("_", " ")
-                out.append(f"| {label} | {_f(ia.get(name), 1, 1)} | {_f(pi.get(name), 1, 1)} |")
+        out += ["", "## Interactive previews (the workshop)", "",
+                "`bench/bench_workshop.py --all` in a child process: its in-process stages "
+                "(a mask change of the impeller in the script's kept child, one layer's FFF "
+                "plan), then a real `lipro serve` and, when installed, Chromium (mask change "
+                "to the 3D preview ready, slider to the layer drawn, page load, assets). Each "
+                "figure is the median of the script's own runs, then the median of n such "
+                "processes. One core: `--stages --pinned` under `taskset -c 0`, workers=1.",
+                "", "| figure | 2 cores | one core | aim |", "|---|---|---|---|"]  # fmt: skip
+        aims_of = {**pi.get("aims", {}), **ia.get("aims", {})}
+        for name, (limit, unit) in aims_of.items():
+            bound = f"≤ {limit:g} {unit}" if limit else ""
+            out.append(f"| {name} | {_f(ia.get(name), 1, 1)} | {_f(pi.get(name), 1, 1)} | "
+                       f"{bound} |")  # fmt: skip
     pf, ps = med("pi fff p3d"), med("pi sl1 p3d")
     if pf or ps:
         f2, s2 = med("fff p3d"), med("sl1 p3d")
@@ -930,7 +942,7 @@ def run_groups(b: Bench, groups, args, work: Path, stl: Path, stl50: Path, cura,
     if "interactive" in groups:
         print("interactive previews (the workshop's stages, in-process)", flush=True)
         for _ in range(min(args.runs, 3)):
-            b.lipro("interactive", "interactive", {})
+            b.lipro("interactive", "interactive", {"args": ["--all"]})
     if "pi" in groups:
         print("one core: taskset -c 0, workers=1", flush=True)
         for _ in range(min(args.runs, 3)):
@@ -938,7 +950,7 @@ def run_groups(b: Bench, groups, args, work: Path, stl: Path, stl50: Path, cura,
                                           "output": str(work / "l.gcode")}, pin=True)  # fmt: skip
             b.lipro("pi sl1 p3d", "sl1", {"model": p3d, "params": SMALL,
                                           "output": str(work / "l.sl1")}, pin=True)  # fmt: skip
-            b.lipro("pi interactive", "interactive", {}, pin=True)
+            b.lipro("pi interactive", "interactive", {"args": ["--stages", "--pinned"]}, pin=True)
     if "scaling" in groups:
         print("scaling: triangles x1/x4/x16, layers x2/x4", flush=True)
         cases = [("x1", 0, 0.1), ("tri x4", 1, 0.1), ("tri x16", 2, 0.1),

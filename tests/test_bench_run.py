@@ -94,6 +94,16 @@ def test_aims_compare_ratios_to_the_peers_and_the_one_core_headroom():
     r["big uv sphere"] = {"kind": "lipro", "n": 3, "median": {"wall_s": 4.0, "tree_pss_mb": 400}}
     r["big uv sphere CuraEngine"] = {"kind": "peer", "n": 3,
                                      "median": {"wall_s": 5.0, "tree_pss_mb": 200}}  # fmt: skip
+    r["interactive"] = {
+        "kind": "lipro",
+        "n": 3,
+        "median": {"a far layer": 42.0, "aims": {"a far layer": [30, "ms"]}},
+    }
+    r["pi interactive"] = {
+        "kind": "lipro",
+        "n": 3,
+        "median": {"a far layer": 29.0, "aims": {"a far layer": [30, "ms"]}},
+    }
     cells = [ln.strip("| ").split(" | ") for ln in run.aims(r) if ln.startswith("| ")]
     rows = {c[0]: tuple(c[1:]) for c in cells}
     assert rows["SL1 export, p3d: wall / PrusaSlicer's (issue 20)"] == ("0.43 ×", "≤ 0.5 ×", "yes")
@@ -103,5 +113,7 @@ def test_aims_compare_ratios_to_the_peers_and_the_one_core_headroom():
     assert rows["uv sphere to G-code: wall / CuraEngine's (issue 20)"][2] == "yes"
     peak = "uv sphere to G-code: peak PSS / CuraEngine's (issue 20)"
     assert rows[peak] == ("2.00 ×", "≤ 1.5 ×", "no")
+    assert rows["a far layer (issues 17, 20)"] == ("42.00 ms", "≤ 30 ms", "no")
+    assert rows["one core: a far layer (issues 17, 20)"] == ("29.00 ms", "≤ 30 ms", "yes")
     tight = "one core: the tightest layer's print time / its planning (issue 20)"
     assert rows[tight] == ("90 ×", "≥ 100 ×", "no")
