@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 
 import pytest
-from lipro_sim import marlin
+from lipro_sim import ports
 from test_safety import ctrl_c_at_layer
 
 from lipro_core import cli
@@ -23,7 +23,7 @@ def part(tmp_path):
 
 
 def lipro(capsys, *argv):
-    marlin._last.clear()
+    ports._last.clear()
     rc = cli.main([str(a) for a in argv])
     out, err = capsys.readouterr()
     return rc, out, err
@@ -52,11 +52,11 @@ def test_a_stopped_job_resumes_from_its_record(capsys, monkeypatch, part):
     rc, out, err = lipro(capsys, "resume", record)
     assert (rc, err) == (0, "")
     assert f"layers: {16 - resume}\n" in out  # the same 16 layers of 0.25 mm, from `resume`
-    resumed = marlin.last_printer().job_log()
+    resumed = ports.last_printer().job_log()
     rc, _, _ = lipro(capsys, *job, "--port", "sim", "--resume-from", resume)
-    assert rc == 0 and marlin.last_printer().job_log() == resumed  # exactly the expert's way
+    assert rc == 0 and ports.last_printer().job_log() == resumed  # exactly the expert's way
     rc, _, _ = lipro(capsys, "run", "--tech", "fff", part, "--port", "sim", "--resume-from", resume)
-    assert marlin.last_printer().job_log() != resumed  # retyped without the settings: other layers
+    assert ports.last_printer().job_log() != resumed  # retyped without the settings: other layers
 
 
 def test_a_changed_model_is_refused_unless_forced(capsys, monkeypatch, part):

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
-from lipro_sim import marlin
+from lipro_sim import ports
 
 from lipro_core import cli
 from lipro_core.testing import box_mesh
@@ -454,12 +454,12 @@ def test_bad_input_through_the_lipro_command(case, results, world):
 @pytest.mark.parametrize("case", [c for c in CASES if c.port], ids=[c.id for c in CASES if c.port])
 def test_bad_input_sends_nothing_to_a_printer(case, world, capsys):
     _, names, _ = world
-    marlin._last.clear()
+    ports._last.clear()
     args = [_fill(a, names) for a in case.args] + ["--port", "sim"]
     status = cli.main(args)
     _, err = capsys.readouterr()
     assert status not in (0, 1) and err.splitlines()[-1].startswith("lipro: error: "), err
-    printer = marlin.last_printer()
+    printer = ports.last_printer()
     if printer is not None:
         assert [cmd for _, cmd in printer.log if not cmd.startswith("M110")] == []
         assert printer.state.nozzle_target == printer.state.bed_target == 0.0

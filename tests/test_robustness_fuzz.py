@@ -30,7 +30,8 @@ from hypothesis import strategies as st
 from lipro_fff.clip import to_region
 from lipro_fff.infill import fill
 from lipro_fff.perimeters import perimeters
-from lipro_sim.marlin import Faults, VirtualMarlin
+from lipro_sim.faults import Faults
+from lipro_sim.marlin import VirtualMarlin
 from shapely.geometry import LinearRing, LineString, Polygon
 
 from lipro_core import plugins, profiles

@@ -17,9 +17,11 @@ import time
 
 import pytest
 from lipro_fff.technology import ABORT_LIFT
-from lipro_sim import marlin
+from lipro_sim import ports
 from lipro_sim import projector as sim_projector
-from lipro_sim.marlin import Faults, PtyServer, VirtualMarlin
+from lipro_sim.faults import Faults
+from lipro_sim.marlin import VirtualMarlin
+from lipro_sim.ports import PtyServer
 
 from lipro_core import cli
 from lipro_core.errors import SettingsError
@@ -50,7 +52,7 @@ def short_abort_waits(monkeypatch):
 
 
 def lipro(capfd, *argv):
-    marlin._last.clear()
+    ports._last.clear()
     status = cli.main([str(a) for a in argv])
     out, err = capfd.readouterr()
     assert "Traceback" not in out + err
@@ -90,7 +92,7 @@ def assert_fff_safe(printer, commands_before_abort):
 def test_a_fatal_printer_error_mid_job_stops_sending(capfd, cube):
     """Marlin halts itself (kill(): heaters and motors off); LIPRO sends nothing after it."""
     status, err = lipro(capfd, "run", "--tech", "fff", cube, "--port", "sim:?fatal=250")
-    printer = marlin.last_printer()
+    printer = ports.last_printer()
     assert status == 3 and len(err) == 2
     assert "the printer did not confirm the safe-stop commands: check it now" in err[0]
     assert err[-1].startswith("lipro: error: the printer reported a fatal error: 'Thermal Runaway")
@@ -112,7 +114,7 @@ def test_a_fatal_printer_error_mid_job_stops_sending(capfd, cube):
 def test_a_fault_while_planning_makes_the_printer_safe(capfd, cube, exc, status, says):
     with installed(fail_at(3, exc), "fault"):
         code, err = lipro(capfd, "run", "--tech", "fff", cube, "--port", "sim")
-    printer = marlin.last_printer()
+    printer = ports.last_printer()
     assert code == status and len(err) <= 3 and says in err[-1]
     if status != 1:
         assert "after 3 of 10 layers; resume with --resume-from 3" in err[-1]
@@ -133,7 +135,7 @@ def test_ctrl_c_in_the_middle_of_a_layer_makes_the_printer_safe(capfd, cube, mon
 
     monkeypatch.setattr(LineSender, "send", send)
     status, err = lipro(capfd, "run", "--tech", "fff", cube, "--port", "sim")
-    printer = marlin.last_printer()
+    printer = ports.last_printer()
     assert status == 130 and len(err) <= 3
     assert err[-1].startswith("lipro: error: stopped by Ctrl-C after ")
     job = printer.job_log()
@@ -146,7 +148,7 @@ def test_a_lost_connection_is_reported_with_the_resume_point(capfd, cube):
     assert status == 3 and len(err) <= 3
     assert "lost the connection to the printer" in err[-1]
     assert "resume with --resume-from " in err[-1]
-    assert len(marlin.last_printer().job_log()) == 299
+    assert len(ports.last_printer().job_log()) == 299
 
 
 def _run_on_pty(cube_path, server, *extra):
@@ -232,7 +234,7 @@ def test_lipro_stop_on_a_missing_port_is_one_line(capfd):
 def test_bad_templates_are_refused_before_the_port_opens(capfd, cube, setting, says):
     status, err = lipro(capfd, "run", "--tech", "fff", cube, "--port", "sim", "--set", setting)
     assert status == 3 and len(err) == 1 and says in err[0]
-    assert marlin.last_printer() is None  # the port was never opened
+    assert ports.last_printer() is None  # the port was never opened
 
 
 def test_a_nan_bed_size_cannot_switch_the_volume_check_off(capfd, cube):
@@ -253,7 +255,7 @@ def test_a_nan_bed_size_cannot_switch_the_volume_check_off(capfd, cube):
         "end_gcode=G0 X5000 F3000",
     )
     assert status in (2, 3) and len(err) == 1 and "nan" in err[0]
-    assert marlin.last_printer() is None
+    assert ports.last_printer() is None
 
 
 # ---- DLP ------------------------------------------------------------------------------
@@ -302,7 +304,7 @@ class Recorder:
 
     @staticmethod
     def _stage_log() -> int:
-        printer = marlin.last_printer()
+        printer = ports.last_printer()
         return len(printer.log) if printer else 0
 
 
@@ -311,7 +313,7 @@ def test_ctrl_c_during_an_exposure_blanks_the_projector_before_the_stage_stops(
 ):
     rec = Recorder(monkeypatch, interrupt_on_frame=3)
     status, err = lipro(capfd, "run", "--tech", "dlp", cube, "--port", "sim", *DLP)
-    printer, (proj,) = marlin.last_printer(), rec.projectors
+    printer, (proj,) = ports.last_printer(), rec.projectors
     assert status == 130 and len(err) <= 3 and "stopped by Ctrl-C after 2 of 20 layers" in err[-1]
     assert len(proj.frames) == 3 and not proj.is_lit and proj.closed
     assert proj.frames[-1].duration is not None
@@ -328,7 +330,7 @@ def test_a_fatal_stage_error_leaves_the_projector_dark(capfd, cube, monkeypatch)
     (proj,) = rec.projectors
     assert status == 3 and len(err) <= 3 and "fatal error" in err[-1]
     assert not proj.is_lit and proj.closed and rec.events[-1][0] == "blank"
-    assert marlin.last_printer().state.halted
+    assert ports.last_printer().state.halted
 
 
 def test_a_dlp_template_outside_the_volume_is_refused_before_anything_is_shown(
@@ -339,7 +341,7 @@ def test_a_dlp_template_outside_the_volume_is_refused_before_anything_is_shown(
         capfd, "run", "--tech", "dlp", cube, "--port", "sim", *DLP, "--set", "start_gcode=G1 Z900"
     )
     assert status == 3 and len(err) == 1 and "refused 'G1 Z900'" in err[0]
-    assert rec.projectors == [] and marlin.last_printer() is None
+    assert rec.projectors == [] and ports.last_printer() is None
 
 
 def test_a_dlp_end_template_outside_the_volume_is_refused_before_anything_is_shown(
@@ -350,7 +352,7 @@ def test_a_dlp_end_template_outside_the_volume_is_refused_before_anything_is_sho
         capfd, "run", "--tech", "dlp", cube, "--port", "sim", *DLP, "--set", "end_gcode=G1 Z900"
     )
     assert status == 3 and "refused 'G1 Z900'" in err[-1]
-    assert rec.projectors == [] and marlin.last_printer() is None
+    assert rec.projectors == [] and ports.last_printer() is None
 
 
 def ctrl_c_at_layer(monkeypatch, layer: int) -> None:
@@ -397,7 +399,7 @@ def test_one_resume_number_the_first_layer_the_printer_did_not_finish(
         line.split("--resume-from ", 1)[1].split(";")[0] for line in err if "--resume-from" in line
     ]
     assert len(said) == 1, err
-    executed = len(marlin.last_printer().job_log())  # numbered lines, in order
+    executed = len(ports.last_printer().job_log())  # numbered lines, in order
     assert layer_of[executed - 1] < stop_at  # nothing of layer N ran
     unfinished = layer_of[executed]  # the layer of the first line not executed
     assert int(said[0]) == unfinished, err

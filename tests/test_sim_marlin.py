@@ -2,7 +2,9 @@
 
 import pytest
 import serial
-from lipro_sim.marlin import Faults, VirtualMarlin, VirtualPort, open_sim_port
+from lipro_sim.faults import Faults
+from lipro_sim.marlin import VirtualMarlin
+from lipro_sim.ports import VirtualPort, open_sim_port
 
 from lipro_core.errors import SettingsError
 from lipro_core.printer.gcode import frame

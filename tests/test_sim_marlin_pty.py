@@ -8,7 +8,9 @@ import time
 
 import pytest
 import serial
-from lipro_sim.marlin import Faults, PtyServer, VirtualMarlin
+from lipro_sim.faults import Faults
+from lipro_sim.marlin import VirtualMarlin
+from lipro_sim.ports import PtyServer
 
 from lipro_core.errors import MachineError
 from lipro_core.printer import LineSender, frame

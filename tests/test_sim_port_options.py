@@ -1,7 +1,7 @@
 """``sim:?realtime=1`` reaches the virtual projector through the hook and is no printer fault."""
 
 import pytest
-from lipro_sim.marlin import Faults
+from lipro_sim.faults import Faults
 
 from lipro_core import plugins
 from lipro_core.errors import SettingsError

@@ -3,7 +3,9 @@
 import time
 
 import pytest
-from lipro_sim.marlin import Faults, VirtualMarlin, VirtualPort, open_sim_port
+from lipro_sim.faults import Faults
+from lipro_sim.marlin import VirtualMarlin
+from lipro_sim.ports import VirtualPort, open_sim_port
 
 from lipro_core.errors import MachineError
 from lipro_core.printer import LineSender, frame, strip_comment

@@ -4,7 +4,7 @@ import threading
 
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from lipro_sim.marlin import open_sim_port
+from lipro_sim.ports import open_sim_port
 
 from lipro_core.errors import MachineError
 from lipro_core.printer import LineSender, strip_comment

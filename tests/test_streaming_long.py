@@ -1,7 +1,7 @@
 """A long run: >100,000 lines to the virtual printer with a fault every few hundred lines."""
 
 import pytest
-from lipro_sim.marlin import open_sim_port
+from lipro_sim.ports import open_sim_port
 
 from lipro_core.printer import LineSender, strip_comment
 

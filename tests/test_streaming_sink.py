@@ -4,7 +4,7 @@ import logging
 
 import numpy as np
 import pytest
-from lipro_sim import marlin
+from lipro_sim import ports
 
 from lipro_core.errors import MachineError
 from lipro_core.printer import PrinterSink, emergency_stop, open_port, strip_comment
@@ -59,20 +59,20 @@ def test_job_streams_identically_with_faults():
     plans = list(layers())
     sink, summary = run("sim:?checksum_error=97&lost_ok=700&resend_every=301&busy=211", plans)
     job = commands(PROLOGUE) + [c for p in plans for c in commands(p.gcode)] + EPILOGUE
-    assert marlin.last_printer().job_log() == job
+    assert ports.last_printer().job_log() == job
     assert summary["lines"] == len(job) and summary["last_layer"] == 19
     assert summary["resends"] == len(job) // 97 + len(job) // 301
     assert summary["pokes"] == len(job) // 700
-    state = marlin.last_printer().state
+    state = ports.last_printer().state
     assert state.homed and state.nozzle_target == 0.0 and not state.motors
 
 
 def test_bad_start_gcode_is_refused_before_the_port_opens():
-    marlin._last.clear()
+    ports._last.clear()
     sink = FastSink("sim", Dummy(), SETTINGS, model=None)
     with pytest.raises(MachineError, match=r"start G-code line 2: refused 'M104 S300'.*260"):
         sink.open(["M140 S60", "M104 S300", "G28"])
-    assert marlin.last_printer() is None
+    assert ports.last_printer() is None
 
 
 def test_bad_layer_is_refused_before_any_of_its_lines_is_sent():
@@ -90,7 +90,7 @@ def test_bad_layer_is_refused_before_any_of_its_lines_is_sent():
     with pytest.raises(MachineError, match=r"layer 3 line 3: refused 'G1 X250 Y50 E1'"):
         sink.write(bad)
     sink.sender.wait_idle()
-    assert marlin.last_printer().job_log()[-1] == commands(plans[-1].gcode)[-1]
+    assert ports.last_printer().job_log()[-1] == commands(plans[-1].gcode)[-1]
     summary = sink.abort("refused layer 3")
     assert summary["resume_from"] == 3 and summary["safe"]
 
@@ -111,7 +111,7 @@ def test_abort_makes_the_printer_safe_and_reports_the_resume_point(caplog):
     sink.sender.wait_idle()
     with caplog.at_level(logging.WARNING, logger="lipro.printer"):
         summary = sink.abort("Ctrl-C")
-    printer = marlin.last_printer()
+    printer = ports.last_printer()
     assert [c for _, c in printer.log][-len(ABORT) :] == ABORT
     assert printer.state.nozzle_target == 0.0 and printer.state.bed_target == 0.0
     assert printer.state.z == pytest.approx(11.0)  # layer 4 top (1.0) + 10 mm lift
@@ -152,7 +152,7 @@ def test_ctrl_c_in_the_middle_of_a_layer_then_abort():
         sink.write(plans[2])
     port.readline = real
     summary = sink.abort("Ctrl-C")
-    printer = marlin.last_printer()
+    printer = ports.last_printer()
     assert summary["safe"] and summary["resume_from"] == 2
     assert [c for _, c in printer.log][-len(ABORT) :] == ABORT
     done = printer.job_log()
@@ -161,7 +161,7 @@ def test_ctrl_c_in_the_middle_of_a_layer_then_abort():
 
 def test_emergency_stop_sends_m112():
     emergency_stop("sim")
-    printer = marlin.last_printer()
+    printer = ports.last_printer()
     assert printer.state.halted and "M112" in printer.wire_in
 
 

@@ -163,7 +163,7 @@ def dlp_paused(tmp_path):
 
 
 def test_dlp_pause_blanks_and_lifts_then_exposes_every_layer(dlp_paused):
-    from lipro_sim.marlin import last_printer
+    from lipro_sim.ports import last_printer
     from lipro_sim.projector import last_projector
 
     live, paused = dlp_paused
@@ -178,7 +178,7 @@ def test_dlp_pause_blanks_and_lifts_then_exposes_every_layer(dlp_paused):
 
 
 def test_dlp_emergency_stop_darkens_the_projector_and_halts_the_stage(dlp_paused):
-    from lipro_sim.marlin import last_printer
+    from lipro_sim.ports import last_printer
     from lipro_sim.projector import last_projector
 
     live, paused = dlp_paused
@@ -214,7 +214,7 @@ def test_a_job_with_an_island_has_the_one_islands_warning(printers):
 def test_a_dlp_cancel_darkens_the_projector_within_the_exposure_then_stops_the_stage(tmp_path):
     """On a projector in real time (``sim:?realtime=1``) the first layer is lit for the
     bottom exposure (35 s); cancel ends it at once: dark, then the stage's safe stop."""
-    from lipro_sim.marlin import last_printer
+    from lipro_sim.ports import last_printer
     from lipro_sim.projector import last_projector
 
     from lipro_core import plugins, profiles

@@ -13,7 +13,9 @@ import urllib.request
 from pathlib import Path
 
 import uvicorn
-from lipro_sim.marlin import Faults, PtyServer, VirtualMarlin
+from lipro_sim.faults import Faults
+from lipro_sim.marlin import VirtualMarlin
+from lipro_sim.ports import PtyServer
 from lipro_web.app import create_app
 from lipro_web.config import Printer
 from lipro_web.server import Server

@@ -30,7 +30,7 @@ def lipro_sinks():
 def lipro_open_port(url, settings):
     if not _is_sim(url):
         return None
-    from lipro_sim.marlin import open_sim_port
+    from lipro_sim.ports import open_sim_port
 
     return open_sim_port(url, settings)
 

@@ -31,6 +31,6 @@ def add_sim_printer(subparsers: Any) -> None:
 
 
 def _sim_printer(args: Any) -> int:
-    from lipro_sim.marlin import run_command
+    from lipro_sim.ports import run_command
 
     return run_command(args)

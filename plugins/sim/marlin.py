@@ -1,122 +1,32 @@
 """A virtual Marlin printer: strict serial protocol, a machine state, a log, injected faults.
 
-``open_sim_port("sim:?checksum_error=120&lost_ok=500", settings)`` gives an in-process
-serial-like object (``write``, ``readline``, ``in_waiting``, ``timeout``, ``close``);
-``lipro sim-printer`` serves the same printer on a pseudo-terminal that pyserial and other
-hosts open by path. The printer checks line numbers and checksums as Marlin does, answers
-``ok`` / ``Resend:`` / ``busy:`` / temperature reports, simulates heating and motion time
-(simulated, so nothing sleeps unless a fault asks for real delays), and logs every command
-it executes, once, in order (``printer.job_log()``), for tests to compare with the job.
-
-Faults (fields of ``Faults``, also URL query keys) are given as a period ``N`` (hits every
-line number that is a multiple of N) or a list ``120,450`` of line numbers; each fires once
-per line number.
+``VirtualMarlin`` is the firmware: feed it bytes with ``receive``, collect its answers with
+``pop_ready``. It checks line numbers and checksums as Marlin does, answers ``ok`` /
+``Resend:`` / ``busy:`` / temperature reports, simulates heating and motion time (simulated,
+so nothing sleeps unless a fault asks for real delays), and logs every command it executes,
+once, in order (``printer.job_log()``), for tests to compare with the job. What goes wrong
+is ``lipro_sim.faults.Faults``; how a host reaches it (in process, or on a pseudo-terminal)
+is ``lipro_sim.ports``.
 """
 
 from __future__ import annotations
 
-import contextlib
 import math
-import os
 import threading
 import time
 from collections import deque
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from functools import reduce
 from operator import xor
 from typing import Any
-from urllib.parse import parse_qsl, urlsplit
 
-from lipro_core.plugin import SettingsError
+from lipro_sim.faults import SPEC_FIELDS, Faults, hits
+
 from lipro_core.printer.gcode import GcodeError, parse
-from lipro_core.settings import parse_bool
-
-Spec = int | tuple[int, ...]
 
 AMBIENT = 20.0
 #: Simulated seconds between keep-alive reports while M109/M190 wait.
 REPORT_INTERVAL = 2.0
-
-
-#: ``sim:?...`` keys that are options of the virtual machine rather than faults
-#: (``realtime=1``: the virtual projector really waits out each exposure).
-PORT_OPTIONS = ("realtime",)
-
-
-@dataclass
-class Faults:
-    """What goes wrong, and when (line numbers as a period or an explicit tuple)."""
-
-    checksum_error: Spec = 0  # the line arrives corrupted: Error + Resend + ok
-    resend_every: Spec = 0  # the printer asks again for a line it dropped: Resend + ok
-    resend_no_ok: Spec = 0  # Error + Resend with no ok after it (other firmware)
-    double_resend: Spec = 0  # Resend + ok sent twice for one line
-    lost_ok: Spec = 0  # executed, but the ok never arrives
-    no_line_number: Spec = 0  # "Error:No Line Number with checksum" + ok, no Resend
-    busy: Spec = 0  # executing takes a while: busy_count "busy:" lines before the ok
-    slow_ack: Spec = 0  # the ok comes after slow_ack_delay real seconds
-    garbage: Spec = 0  # a line of noise before the ok
-    fatal: Spec = 0  # the printer halts on this line with "Error:<fatal_message>"
-    disconnect_after: int = 0  # the connection drops after this many numbered lines
-    busy_count: int = 3
-    busy_interval: float = 0.0  # real seconds between busy lines
-    slow_ack_delay: float = 0.02
-    short_writes: int = 0  # accept at most this many bytes per write() call (0 = all)
-    ok_after_resend: bool = True  # False: firmware never sends ok after Resend
-    heat_rate: float = 5.0  # °C per simulated second
-    banner: bool = True
-    fatal_message: str = "Thermal Runaway, system stopped! Heater_ID: 0"
-
-    @classmethod
-    def from_query(cls, query: str) -> Faults:
-        """Faults from ``checksum_error=120&lost_ok=500,900&busy_interval=0.1``."""
-        kinds = {f.name: f for f in fields(cls)}
-        aliases = {"resend": "resend_every", "disconnect": "disconnect_after"}
-        values: dict[str, Any] = {}
-        for key, text in parse_qsl(query, keep_blank_values=True):
-            if key in PORT_OPTIONS:
-                continue  # read by the virtual projector, not a printer fault
-            name = aliases.get(key, key)
-            if name not in kinds:
-                raise SettingsError(f"unknown sim printer fault {key!r}; valid: {', '.join(kinds)}")
-            default = kinds[name].default
-            try:
-                if isinstance(default, str):
-                    values[name] = text
-                elif isinstance(default, bool):
-                    values[name] = parse_bool(text)
-                elif isinstance(default, float):
-                    values[name] = float(text)
-                elif name in _SPEC_FIELDS and "," in text:
-                    values[name] = tuple(int(x) for x in text.split(",") if x.strip())
-                else:
-                    values[name] = int(text)
-            except ValueError:
-                kind = type(default).__name__
-                raise SettingsError(
-                    f"sim printer fault {key}={text!r}: expected {kind} (or a list of line numbers)"
-                ) from None
-        return cls(**values)
-
-
-_SPEC_FIELDS = (
-    "checksum_error",
-    "resend_every",
-    "resend_no_ok",
-    "double_resend",
-    "lost_ok",
-    "no_line_number",
-    "busy",
-    "slow_ack",
-    "garbage",
-    "fatal",
-)
-
-
-def _hits(spec: Spec, n: int) -> bool:
-    if isinstance(spec, tuple):
-        return n in spec
-    return spec > 0 and n > 0 and n % spec == 0
 
 
 @dataclass
@@ -164,7 +74,7 @@ class VirtualMarlin:
         self.wire_in: deque[str] = deque(maxlen=2000)  # last lines received, as sent
         self.wire_out: deque[str] = deque(maxlen=2000)  # last lines answered
         self._fired: set[tuple[str, int]] = set()
-        self._active = {name for name in _SPEC_FIELDS if getattr(self.faults, name)}
+        self._active = {name for name in SPEC_FIELDS if getattr(self.faults, name)}
         self._rx = b""
         self._out: deque[tuple[float, bytes]] = deque()
         self._out_time = 0.0
@@ -275,7 +185,7 @@ class VirtualMarlin:
         if name not in self._active:
             return False
         spec = getattr(self.faults, name)
-        if _hits(spec, n) and (name, n) not in self._fired:
+        if hits(spec, n) and (name, n) not in self._fired:
             self._fired.add((name, n))
             return True
         return False
@@ -501,167 +411,3 @@ _HANDLERS: dict[str, Any] = {
     "M900": lambda printer, p, n: None,
     "T0": lambda printer, p, n: None,
 }
-
-
-class VirtualPort:
-    """In-process serial-like connection to a VirtualMarlin (what ``--port sim`` opens)."""
-
-    simulated = True  # the printer sink leaves the wall-clock time out of the summary
-
-    def __init__(self, printer: VirtualMarlin, timeout: float | None = 1.0):
-        self.printer = printer
-        self.timeout = timeout
-        self.is_open = True
-        self.written = 0
-
-    def _check(self) -> None:
-        if self.printer.disconnected:
-            import serial
-
-            raise serial.SerialException("device disconnected (virtual printer cable pulled)")
-        if not self.is_open:
-            import serial
-
-            raise serial.PortNotOpenError()
-
-    def write(self, data: bytes) -> int:
-        self._check()
-        data = bytes(data)
-        limit = self.printer.faults.short_writes
-        if limit and len(data) > limit:
-            data = data[:limit]
-        self.printer.receive(data)
-        self.written += len(data)
-        return len(data)
-
-    def readline(self) -> bytes:
-        printer = self.printer
-        deadline = None if self.timeout is None else time.monotonic() + self.timeout
-        with printer._lock:
-            while True:
-                self._check()
-                now = time.monotonic()
-                ready = printer._out[0][0] if printer._out else None
-                if ready is not None and ready <= now:
-                    return printer._out.popleft()[1]
-                wake = ready if ready is not None else deadline
-                if deadline is not None and (wake is None or wake > deadline):
-                    wake = deadline
-                if deadline is not None and now >= deadline:
-                    return b""
-                printer._lock.wait(None if wake is None else max(0.0, wake - now))
-
-    @property
-    def in_waiting(self) -> int:
-        return self.printer.pending_bytes()
-
-    def flush(self) -> None:
-        pass
-
-    def reset_input_buffer(self) -> None:
-        with self.printer._lock:
-            self.printer._out.clear()
-
-    def close(self) -> None:
-        self.is_open = False
-
-
-_last: list[VirtualMarlin] = []
-
-
-def last_printer() -> VirtualMarlin | None:
-    """The virtual printer most recently opened with ``open_sim_port`` (for tests)."""
-    return _last[-1] if _last else None
-
-
-def open_sim_port(url: str, settings: Any = None) -> VirtualPort:
-    """A VirtualPort for ``sim`` or ``sim:?fault=N&...``."""
-    query = urlsplit(url).query if "?" in url else ""
-    printer = VirtualMarlin(Faults.from_query(query))
-    _last[:] = [printer]
-    return VirtualPort(printer)
-
-
-class PtyServer:
-    """Serve a VirtualMarlin on a pseudo-terminal; ``path`` is what a host opens."""
-
-    def __init__(self, printer: VirtualMarlin):
-        import tty
-
-        self.printer = printer
-        self._master, self._slave = os.openpty()
-        tty.setraw(self._slave)
-        self.path = os.ttyname(self._slave)
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
-
-    def start(self) -> PtyServer:
-        self._thread = threading.Thread(
-            target=self.serve_forever, daemon=True, name="lipro-sim-printer"
-        )
-        self._thread.start()
-        return self
-
-    def serve_forever(self) -> None:
-        import select
-
-        printer = self.printer
-        while not self._stop.is_set():
-            nxt = printer.next_ready()
-            wait = 0.05 if nxt is None else min(0.05, max(0.0, nxt - time.monotonic()))
-            readable, _, _ = select.select([self._master], [], [], wait)
-            if readable:
-                try:
-                    data = os.read(self._master, 65536)
-                except OSError:
-                    data = b""
-                if data:
-                    printer.receive(data)
-            if printer.disconnected:
-                self._close_master()
-                return
-            for chunk in printer.pop_ready():
-                with contextlib.suppress(OSError):
-                    os.write(self._master, chunk)
-
-    def _close_master(self) -> None:
-        if self._master >= 0:
-            os.close(self._master)
-            self._master = -1
-
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2)
-        self._close_master()
-        if self._slave >= 0:
-            os.close(self._slave)
-            self._slave = -1
-
-
-def _stop_on_sigterm(signum: int, frame: Any) -> None:
-    raise KeyboardInterrupt
-
-
-def run_command(args: Any) -> int:
-    """``lipro sim-printer``: serve a virtual printer until Ctrl-C or SIGTERM."""
-    import signal
-
-    printer = VirtualMarlin(Faults.from_query(args.faults.lstrip("?")))
-    server = PtyServer(printer).start()
-    signal.signal(signal.SIGTERM, _stop_on_sigterm)  # `kill PID` stops it cleanly too
-    # A shell starts a background job (`lipro sim-printer &`) with SIGINT ignored, and Python
-    # keeps that: restore Ctrl-C / `kill -INT PID` (before the path is printed).
-    signal.signal(signal.SIGINT, signal.default_int_handler)
-    try:
-        print(server.path, flush=True)
-        while True:
-            time.sleep(0.5)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        server.stop()
-        if args.log:
-            with open(args.log, "w", encoding="utf-8") as fh:
-                fh.writelines(cmd + "\n" for _, cmd in printer.log)
-    return 0
