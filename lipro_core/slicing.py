@@ -9,8 +9,9 @@ boundary: a layer is printed when more than half of it is inside the part.
 The triangles are kept sorted by their lowest z (an interval index in the
 spirit of Minetto et al.'s slicing): a layer at height h looks at the triangles
 with ``zmin < h`` found by ``searchsorted`` and keeps those with ``zmax >= h``.
-For speed the layers are cut from one merged index of all components
-(``_Merged``, one stable argsort): one vectorised cut and chaining per layer
+For speed the layers are cut from one index of all components (``_Index``, one
+stable argsort of int32 face numbers; the mesh's own arrays, not a copy of its
+triangles): one vectorised cut and chaining per layer
 instead of one per component, with each ring labelled by its component, so
 Algorithm 1 still sees every component's own rings. The first layer cut is
 found by a scan instead, so a changed model shows its first layer before the
@@ -19,6 +20,7 @@ sort is paid.
 
 from __future__ import annotations
 
+import itertools
 import math
 import warnings
 from collections import OrderedDict
@@ -99,59 +101,71 @@ class Zone:
 
 
 class _Index:
-    """One component's triangles with their zmin and zmax (in the mesh's order)."""
+    """All components' triangles in one interval index (one cut per layer for the model).
 
-    def __init__(self, mesh, op: int):
-        self.vertices = np.asarray(mesh.vertices, dtype=np.float64)
-        self.faces = np.asarray(mesh.faces, dtype=np.int64).reshape(-1, 3)
-        tz = self.vertices[:, 2][self.faces]
-        self.zmin, self.zmax = tz.min(axis=1), tz.max(axis=1)
-        self.lo = float(self.zmin.min()) if len(self.faces) else math.inf
-        self.hi = float(self.zmax.max()) if len(self.faces) else -math.inf
-        self.op = op
-        self.warned = False
-
-
-class _Merged:
-    """All components' triangles in one index (one cut per layer for the whole model).
-
-    Faces are offset into one shared vertex array and stably sorted by zmin, so each
-    component's faces keep their own order and its rings come out exactly as a cut of
-    that component alone would give them; ``label`` names the component of each face.
-    The sort waits for the second layer: the first (a model just changed, its first
-    layer shown) takes its triangles from a scan of all of them, in the same order.
+    One component's vertices and faces are used as they are (no copy); several are joined
+    into one vertex array, each one's faces offset by its first vertex, in PL order. The
+    faces themselves are never reordered: ``order`` (int32 while it fits) lists them stably
+    sorted by zmin, next to their zmin and zmax in that order, so each component's faces
+    keep their own order and its rings come out exactly as a cut of that component alone
+    would give them; a face's component is found from ``starts`` (its first face). The sort
+    waits for the second layer: the first (a model just changed, its first layer shown)
+    takes its triangles from a scan of all of them, in the same order.
     """
 
-    def __init__(self, parts: list[_Index]):
-        offsets = np.cumsum([0] + [len(ix.vertices) for ix in parts])
-        self.vertices = np.concatenate([ix.vertices for ix in parts]).reshape(-1, 3)
-        self.faces = np.concatenate(
-            [ix.faces + o for ix, o in zip(parts, offsets[:-1], strict=True)]
-        ).reshape(-1, 3)
-        self.label = np.repeat(np.arange(len(parts)), [len(ix.faces) for ix in parts])
-        self.zmin = np.concatenate([ix.zmin for ix in parts])
-        self.zmax = np.concatenate([ix.zmax for ix in parts])
-        self.sorted = self.scanned = False
+    def __init__(self, meshes: list):
+        if len(meshes) == 1:
+            self.vertices = np.asarray(meshes[0].vertices, dtype=np.float64).reshape(-1, 3)
+            self.faces = np.asarray(meshes[0].faces, dtype=np.int64).reshape(-1, 3)
+        else:
+            offsets = np.cumsum([0] + [len(m.vertices) for m in meshes])
+            self.vertices = np.concatenate([m.vertices for m in meshes]).reshape(-1, 3)
+            faces = [np.asarray(m.faces).reshape(-1, 3) for m in meshes]
+            self.faces = np.concatenate([f + o for f, o in zip(faces, offsets, strict=False)])
+        self.starts = np.cumsum([0] + [len(m.faces) for m in meshes])
+        z = self.vertices[:, 2]
+        self.zmin = z[self.faces[:, 0]]
+        self.zmax = self.zmin.copy()
+        for k in (1, 2):
+            zk = z[self.faces[:, k]]
+            np.minimum(self.zmin, zk, out=self.zmin)
+            np.maximum(self.zmax, zk, out=self.zmax)
+        spans = list(itertools.pairwise(self.starts.tolist()))
+        #: each component's lowest and highest z (inf and -inf without faces)
+        self.lo = [float(self.zmin[i:j].min()) if j > i else math.inf for i, j in spans]
+        self.hi = [float(self.zmax[i:j].max()) if j > i else -math.inf for i, j in spans]
+        self.order: np.ndarray | None = None
+        self.scanned = False
+
+    @property
+    def sorted(self) -> bool:
+        """Whether the faces are sorted (after the second layer asked for)."""
+        return self.order is not None
 
     def _sort(self) -> None:
         order = np.argsort(self.zmin, kind="stable")
-        self.faces, self.label = self.faces[order], self.label[order]
         self.zmin, self.zmax = self.zmin[order], self.zmax[order]
-        self.sorted = True
+        self.order = order.astype(np.int32) if len(order) < 1 << 31 else order
+
+    def labels(self, faces: np.ndarray) -> np.ndarray:
+        """The component of each of the face numbers ``faces``."""
+        if len(self.starts) == 2:
+            return np.zeros(len(faces), dtype=np.int64)
+        return np.searchsorted(self.starts, faces, "right") - 1
 
     def at(self, h: float) -> tuple[np.ndarray, np.ndarray]:
         """(faces, labels) of the triangles that can cross the plane h, in zmin order."""
         c = h - EPS
-        if not self.sorted:
+        if self.order is None:
             if not self.scanned:
                 self.scanned = True
                 hit = np.flatnonzero((self.zmin < c) & (self.zmax >= c))
                 hit = hit[np.argsort(self.zmin[hit], kind="stable")]
-                return self.faces.take(hit, axis=0), self.label.take(hit)
+                return self.faces.take(hit, axis=0), self.labels(hit)
             self._sort()
         n = int(np.searchsorted(self.zmin, c, "left"))
-        hit = np.flatnonzero(self.zmax[:n] >= c)  # take(): 2-D masks index slowly
-        return self.faces.take(hit, axis=0), self.label.take(hit)
+        hit = self.order[np.flatnonzero(self.zmax[:n] >= c)]  # take(): 2-D masks index slowly
+        return self.faces.take(hit, axis=0), self.labels(hit)
 
 
 class Slicer:
@@ -186,21 +200,21 @@ class Slicer:
         comps = list(getattr(model, "components", ()))
         if not comps:
             raise ModelError("the model has no components to slice")
-        self._index = []
+        self._ops: list[int] = []
         for i, c in enumerate(comps):
             op = c.op
             if op not in COMPONENT_OPS or isinstance(op, bool):
                 raise ModelError(f"component {i} has operation {op!r}; use 1, -1, 2 or 0")
             if i == 0 and op != UNION:
                 raise ModelError(f"component 0 has operation {op}; the first must be a union (1)")
-            self._index.append(_Index(c.mesh, int(op)))
+            self._ops.append(int(op))
         self._lattices = [(i, c.mesh) for i, c in enumerate(comps) if lattices.of(c.mesh)]
         self._own = _zoned(comps)
         self.layers = Layers(self.layer_height, self.first_layer_height)
-        tops = [ix.hi for ix in self._index if ix.op == UNION]
-        self.z_max = max(tops)
+        self._all = _Index([c.mesh for c in comps])
+        self._warned: set[int] = set()
+        self.z_max = max(hi for hi, op in zip(self._all.hi, self._ops, strict=True) if op == UNION)
         self._n = self.layers.count(self.z_max)
-        self._all = _Merged(self._index)
         self._cache: OrderedDict[int, tuple[Section, list[Zone]]] = OrderedDict()
 
     def __len__(self) -> int:
@@ -253,7 +267,7 @@ class Slicer:
         h = self.cut_z(k)
         faces, labels = self._all.at(h)
         rings, ring_label, open_label = cut_labelled(self._all.vertices, faces, labels, h)
-        per: list[list[np.ndarray]] = [[] for _ in self._index]
+        per: list[list[np.ndarray]] = [[] for _ in self._ops]
         for r, i in zip(rings, ring_label.tolist(), strict=True):
             per[i].append(r)
         for i in sorted(set(open_label.tolist())):  # (np.unique would import numpy.ma)
@@ -263,16 +277,15 @@ class Slicer:
             per[i], walls = lattices.of(mesh).layer(mesh, per[i], h, self.resolution)
             lines[i] = tuple(walls)
         zones = [
-            Zone(i, tuple(per[i]), own, lines.get(i, ()), self._index[i].op == MODIFY)
+            Zone(i, tuple(per[i]), own, lines.get(i, ()), self._ops[i] == MODIFY)
             for i, own in self._own
             if per[i]
         ]
-        return combine(((per[i], ix.op) for i, ix in enumerate(self._index)), h, k), zones
+        return combine(((per[i], op) for i, op in enumerate(self._ops)), h, k), zones
 
     def _warn_open(self, i: int, h: float) -> None:
-        ix = self._index[i]
-        if not ix.warned:
-            ix.warned = True
+        if i not in self._warned:
+            self._warned.add(i)
             warnings.warn(
                 f"component {i} is not a closed mesh: open chains of its cut were dropped "
                 "(its layers lose area where the mesh is open)",

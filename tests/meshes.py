@@ -159,3 +159,32 @@ def sphere_patch(segments: int = 36, bands=range(6, 11), meridians=range(4)) -> 
     return [
         segments * (1 + 2 * i) + k * segments + j for i in bands for j in meridians for k in (0, 1)
     ]
+
+
+def icosphere(r: float, subdivisions: int = 2, center=(0.0, 0.0, 0.0)) -> Mesh:
+    """An icosahedron whose faces are split in four ``subdivisions`` times, the vertices
+    pushed onto the sphere: 20 · 4^subdivisions faces (8 gives 1,310,720), outward."""
+    g = (1.0 + 5.0**0.5) / 2.0
+    v = np.array(
+        [(-1, g, 0), (1, g, 0), (-1, -g, 0), (1, -g, 0), (0, -1, g), (0, 1, g),
+         (0, -1, -g), (0, 1, -g), (g, 0, -1), (g, 0, 1), (-g, 0, -1), (-g, 0, 1)],
+        dtype=np.float64,
+    )  # fmt: skip
+    f = np.array(
+        [(0, 11, 5), (0, 5, 1), (0, 1, 7), (0, 7, 10), (0, 10, 11), (1, 5, 9), (5, 11, 4),
+         (11, 10, 2), (10, 7, 6), (7, 1, 8), (3, 9, 4), (3, 4, 2), (3, 2, 6), (3, 6, 8),
+         (3, 8, 9), (4, 9, 5), (2, 4, 11), (6, 2, 10), (8, 6, 7), (9, 8, 1)],
+        dtype=np.int64,
+    )  # fmt: skip
+    for _ in range(subdivisions):
+        e = np.sort(f[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+        edges, mid = np.unique(e, axis=0, return_inverse=True)
+        m = mid.reshape(-1, 3) + len(v)  # midpoints of edges (a, b), (b, c), (c, a)
+        v = np.vstack([v, (v[edges[:, 0]] + v[edges[:, 1]]) / 2])
+        a, b, c = f.T
+        ab, bc, ca = m.T
+        f = np.concatenate(
+            [np.c_[a, ab, ca], np.c_[ab, b, bc], np.c_[ca, bc, c], np.c_[ab, bc, ca]]
+        )
+    v = v / np.linalg.norm(v, axis=1)[:, None] * r + np.asarray(center, dtype=float)
+    return Mesh(v, f)

@@ -10,7 +10,7 @@ from meshes import box, concat, reversed_faces, sphere_patch, uv_sphere, without
 
 from lipro_core.errors import ModelError
 from lipro_core.geometry.mesh import Mesh, MeshWarning, load_stl
-from lipro_core.geometry.repair import RepairReport, repair
+from lipro_core.geometry.repair import RepairReport, repair, repair_welded, welded
 from lipro_core.testing import box_mesh
 
 SPHERE = uv_sphere(10.0)  # 36 x 18: 1224 faces, as the sphere
@@ -185,13 +185,43 @@ def test_vertices_a_little_apart_are_welded_far_from_the_origin():
 
 
 def test_exact_copies_are_one_point_with_their_first_and_last_index():
-    from lipro_core.geometry.repair import _exact_copies
+    from lipro_core.geometry.weld import exact_copies
 
     v = np.array(
         [[1, 2, 3], [0.0, 0, 0], [1, 2, 3], [-0.0, 0, 0], [1, 2, 3 + 1e-12], [0.0, 0, 0]],
         dtype=float,
     )
-    first, last, copy = _exact_copies(v)
-    # points in the order of their first index; -0.0 and 0.0 are one; 1e-12 apart is not
-    assert first.tolist() == [0, 1, 4] and last.tolist() == [2, 5, 4]
-    assert copy.tolist() == [0, 1, 0, 1, 2, 1]
+    for points in (v, v.astype(np.float32)):  # 1e-12 apart is one point in float32
+        first, last, copy = exact_copies(points)
+        # points in the order of their first index; -0.0 is not 0.0 here (the weld joins them)
+        if points.dtype == np.float64:
+            assert first.tolist() == [0, 1, 3, 4] and last.tolist() == [2, 5, 3, 4]
+            assert copy.tolist() == [0, 1, 0, 2, 3, 1]
+        else:
+            assert first.tolist() == [0, 1, 3] and last.tolist() == [4, 5, 3]
+            assert copy.tolist() == [0, 1, 0, 2, 0, 1]
+
+
+def test_a_hash_collision_falls_back_to_the_exact_grouping(monkeypatch):
+    from lipro_core.geometry import weld
+
+    v = np.array([[1, 2, 3], [4, 5, 6], [1, 2, 3], [7, 8, 9]], dtype=np.float32)
+    monkeypatch.setattr(weld, "_hashed", lambda p: np.zeros(len(p), dtype=np.uint64))
+    first, last, copy = weld.exact_copies(v)
+    assert first.tolist() == [0, 1, 3] and last.tolist() == [2, 1, 3]
+    assert copy.tolist() == [0, 1, 0, 2]
+
+
+def test_signed_zeros_and_float32_corners_weld_as_the_float64_mesh():
+    # copies of the vertices at z = 0 written as -0.0 in some faces
+    corners = soup(SPHERE).triangles.copy()
+    corners[..., 2] -= corners[..., 2].min()
+    zero = corners[..., 2] == 0.0
+    corners[..., 2][zero & (np.arange(len(corners))[:, None] % 2 == 0)] = -0.0
+    assert np.signbit(corners[..., 2][zero]).any() and not np.signbit(corners[..., 2][zero]).all()
+    want, report = repair(Mesh(corners.reshape(-1, 3), np.arange(3 * 1224).reshape(-1, 3)))
+    assert report == RepairReport(welded=3 * 1224 - 614) and len(want.vertices) == 614
+    w32 = welded(corners.astype(np.float32).reshape(-1, 3))
+    got, report32 = repair_welded(w32)
+    assert report32 == report and np.array_equal(got.faces, want.faces)
+    np.testing.assert_array_equal(got.vertices, want.vertices.astype(np.float32).astype(float))

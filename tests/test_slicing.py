@@ -9,7 +9,7 @@ import pytest
 
 from lipro_core.errors import ModelError, SettingsError
 from lipro_core.section import OpenMeshWarning, cut
-from lipro_core.slicing import Slicer, _Index, _Merged
+from lipro_core.slicing import Slicer, _Index
 
 
 def model(*pairs):
@@ -75,7 +75,7 @@ def test_intersection_with_a_component_off_the_layer_is_empty():
 
 def test_index_returns_exactly_the_crossing_triangles():
     mesh = M.twisted(M.ngon(3, 12), 5.0, 90, 20)
-    merged = _Merged([_Index(mesh, 1)])
+    merged = _Index([mesh])
     tz = mesh.vertices[mesh.faces][:, :, 2]
     for h in (0.0, 0.1, 0.25, 2.5, 4.999, 5.0, 6.0):
         got, labels = merged.at(h)

@@ -9,7 +9,7 @@ import pytest
 
 from lipro_core.section import EPS, combine, cut, cut_labelled, xsect
 from lipro_core.section.cut import link, successors
-from lipro_core.slicing import Slicer, _Index, _Merged
+from lipro_core.slicing import Slicer, _Index
 
 
 def model(*parts):
@@ -26,20 +26,21 @@ def parts():
     )
 
 
-def crossing(ix, h):
-    """The component's triangles that can cross the plane h, in its own (zmin) order."""
-    return ix.faces[(ix.zmin < h - EPS) & (ix.zmax >= h - EPS)]
+def crossing(mesh, h):
+    """The mesh's triangles that can cross the plane h, in its own order."""
+    tz = mesh.vertices[mesh.faces][:, :, 2]
+    return mesh.faces[(tz.min(axis=1) < h - EPS) & (tz.max(axis=1) >= h - EPS)]
 
 
 def test_labelled_cut_gives_each_mesh_its_own_rings_in_order():
-    ixs = [_Index(m, op) for m, op in parts()]
-    merged = _Merged(ixs)
+    meshes = [m for m, _ in parts()]
+    merged = _Index(meshes)
     for h in (0.05, 2.5, 4.0, 5.0, 7.77, 9.999):
         faces, labels = merged.at(h)
         rings, ring_label, open_label = cut_labelled(merged.vertices, faces, labels, h)
         assert len(open_label) == 0
-        for i, ix in enumerate(ixs):
-            alone, n_open = cut(ix.vertices, crossing(ix, h), h)
+        for i, mesh in enumerate(meshes):
+            alone, n_open = cut(mesh.vertices, crossing(mesh, h), h)
             mine = [r for r, lab in zip(rings, ring_label, strict=True) if lab == i]
             assert n_open == 0 and len(mine) == len(alone)
             for a, b in zip(mine, alone, strict=True):

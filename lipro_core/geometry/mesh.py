@@ -11,6 +11,10 @@ import numpy as np
 
 from lipro_core.errors import ModelError
 
+#: faces per block where a per-face measure needs the corners' coordinates (bounds the
+#: temporary arrays to a few MB however large the mesh)
+CHUNK = 1 << 16
+
 
 class MeshWarning(UserWarning):
     """A mesh was usable but repaired or suspicious (zero-area faces, open edges)."""
@@ -78,8 +82,7 @@ class Mesh:
     def _validated(self, source: str, dropped: int) -> Mesh:
         mesh = self
         if len(self.faces):
-            t = self.triangles
-            area2 = np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1)
+            area2 = twice_areas(self.vertices, self.faces)
             diag = float(np.linalg.norm(np.ptp(self.vertices, axis=0))) or 1.0
             keep = area2 > 2e-12 * diag * diag
             if not keep.all():
@@ -125,10 +128,7 @@ class Mesh:
 
     @property
     def area(self) -> float:
-        t = self.triangles
-        return float(
-            np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1).sum() / 2
-        )
+        return float(twice_areas(self.vertices, self.faces).sum() / 2)
 
     @property
     def bounds(self) -> np.ndarray:
@@ -194,6 +194,16 @@ class Mesh:
         m.save(str(path), mode=Mode.ASCII if ascii else Mode.BINARY)
 
 
+def twice_areas(v: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """Twice the area of each face (the norm of its edges' cross product), ``CHUNK`` faces
+    at a time."""
+    out = np.empty(len(f))
+    for i in range(0, len(f), CHUNK):
+        t = v[f[i : i + CHUNK]]
+        out[i : i + CHUNK] = np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1)
+    return out
+
+
 def _unique_rows(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Sorted unique rows of a 2D array and the inverse index (faster than np.unique(axis=0))."""
     if not len(a):
@@ -234,9 +244,7 @@ def load_stl(path: str | os.PathLike) -> Mesh:
             )
         if n == 0:
             raise ModelError(f"{p}: the STL file has no triangles")
-        # straight into numpy: 50-byte records of normal, three corners, attribute
-        records = np.fromfile(p, dtype=_STL_RECORD, count=n, offset=84)
-        return repaired(records["corners"].astype(np.float64), str(p))
+        return repaired(_binary_corners(p, n), str(p))
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -245,21 +253,38 @@ def load_stl(path: str | os.PathLike) -> Mesh:
         raise ModelError(f"{p}: not a readable STL file ({exc})") from None
     if len(m.vectors) == 0:
         raise ModelError(f"{p}: the STL file has no triangles")
-    return repaired(np.asarray(m.vectors, dtype=np.float64), str(p))
+    return repaired(np.asarray(m.vectors), str(p))
+
+
+def _binary_corners(path: Path, n: int) -> np.ndarray:
+    """The (n, 3, 3) float32 corners of a binary STL's n records, read straight into numpy
+    ``CHUNK`` records at a time (the normals and attributes are never all in memory)."""
+    corners = np.empty((n, 3, 3), dtype="<f4")
+    with open(path, "rb") as fh:
+        fh.seek(84)
+        for i in range(0, n, CHUNK):
+            corners[i : i + CHUNK] = np.fromfile(fh, dtype=_STL_RECORD, count=min(CHUNK, n - i))[
+                "corners"
+            ]
+    return corners
 
 
 def repaired(triangles: np.ndarray, source: str) -> Mesh:
-    """The mesh of an (N, 3, 3) triangle soup from a file, repaired; one MeshWarning
-    (``source: repaired: ...``) says what was done (``lipro_core.geometry.repair``)."""
-    from lipro_core.geometry.repair import repair
+    """The mesh of an (N, 3, 3) triangle soup from a file (float32 as STL stores it, or
+    float64), repaired; one MeshWarning (``source: repaired: ...``) says what was done
+    (``lipro_core.geometry.repair``). Once welded, the soup is no longer held here."""
+    from lipro_core.geometry.repair import repair_welded, welded
 
-    tri = triangles.reshape(-1, 3, 3)
-    if not np.isfinite(tri).all():
-        bad = int(np.argwhere(~np.isfinite(tri))[0][0])
+    finite = np.isfinite(triangles.reshape(-1, 9)).all(axis=1)
+    if not finite.all():
+        bad = int(np.argmin(finite))
         raise ModelError(f"{source}: triangle {bad} has a NaN or infinite coordinate")
-    mesh, report = repair(Mesh(tri.reshape(-1, 3), np.arange(len(tri) * 3).reshape(-1, 3)))
-    if not len(mesh.faces):
+    del finite
+    mesh = welded(triangles.reshape(-1, 3))
+    del triangles  # the caller passes its only reference: the soup is freed here
+    fixed, report = repair_welded(mesh)
+    if not len(fixed.faces):
         raise ModelError(f"{source}: the mesh has no faces with a non-zero area")
     if report.changed:
         warnings.warn(f"{source}: {report.summary()}", MeshWarning, stacklevel=3)
-    return mesh
+    return fixed

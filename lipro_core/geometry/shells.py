@@ -1,0 +1,121 @@
+"""A mesh's edges and shells: which faces share an edge, the connected shells, their
+consistent orientation and the edges no other face of a shell shares.
+
+An edge slot is ``3 · face + k``, the edge from corner k to corner k + 1 (mod 3). All of
+it is vectorised numpy on the (m, 3) vertex indices.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from lipro_core.geometry.weld import first_in, union
+
+
+def edge_keys(f: np.ndarray) -> np.ndarray:
+    """One int64 per edge slot: the undirected edge (vertex pair), ordered as the pairs."""
+    n = int(f.max()) + 1 if f.size else 1
+    keys = np.empty((len(f), 3), dtype=np.int64)
+    for k in range(3):
+        a, b = f[:, k], f[:, (k + 1) % 3]
+        keys[:, k] = np.minimum(a, b) * n + np.maximum(a, b)
+    return keys.reshape(-1)
+
+
+def _groups(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(order, group starts, group sizes) of the equal values of ``keys``, sorted."""
+    order = np.argsort(keys, kind="stable")
+    s = keys[order]
+    new = np.ones(len(s), dtype=bool)
+    new[1:] = s[1:] != s[:-1]
+    del s
+    start = np.flatnonzero(new)
+    return order, start, np.diff(np.append(start, len(keys)))
+
+
+def first_of_each(rows: np.ndarray) -> np.ndarray:
+    """Mask of the first occurrence of each distinct row of sorted vertex triples."""
+    if not len(rows):
+        return np.zeros(0, dtype=bool)
+    if rows.max() < 1 << 21:
+        first = first_in((rows[:, 0] << 42) | (rows[:, 1] << 21) | rows[:, 2])
+    else:
+        _, inverse = np.unique(rows, axis=0, return_inverse=True)
+        first = first_in(inverse.reshape(-1))
+    return first == np.arange(len(rows))
+
+
+def adjacency(f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per face and edge slot k: the neighbour across it (-1: none, or the edge is not
+    shared by exactly two faces) and whether both run that edge the same way."""
+    order, start, size = _groups(edge_keys(f))
+    pair = start[size == 2]
+    del start, size
+    a, b = order[pair], order[pair + 1]
+    del order, pair
+    nb = np.full(3 * len(f), -1, dtype=np.int64)
+    nb[a], nb[b] = b // 3, a // 3
+    tail = f.reshape(-1)  # slot 3i + k starts at corner k of face i
+    same = tail[a] == tail[b]
+    par = np.zeros(3 * len(f), dtype=bool)
+    par[a], par[b] = same, same
+    return nb.reshape(-1, 3), par.reshape(-1, 3)
+
+
+def components(nb: np.ndarray) -> np.ndarray:
+    """Shell label of each face: the smallest face number of its shell."""
+    a = np.repeat(np.arange(len(nb)), 3)
+    b = nb.reshape(-1)
+    once = b > a  # each shared edge once
+    return union(len(nb), a[once], b[once])
+
+
+def orientation(nb: np.ndarray, par: np.ndarray, label: np.ndarray) -> np.ndarray:
+    """Which faces to flip so that each shell agrees with its first face: a breadth-first
+    walk from every shell's first face at once, one level per step."""
+    m = len(nb)
+    flip = np.zeros(m, dtype=bool)
+    seen = np.zeros(m, dtype=bool)
+    stamp = np.zeros(m, dtype=np.int64)
+    front = np.flatnonzero(label == np.arange(m))
+    seen[front] = True
+    while len(front):
+        nxt = nb[front].reshape(-1)
+        want = (par[front] ^ flip[front][:, None]).reshape(-1)
+        ok = nxt >= 0
+        nxt, want = nxt[ok], want[ok]
+        new = ~seen[nxt]
+        nxt, want = nxt[new], want[new]
+        stamp[nxt] = np.arange(len(nxt))  # the last of repeated faces wins: dedup in O(k)
+        last = stamp[nxt] == np.arange(len(nxt))
+        nxt, want = nxt[last], want[last]
+        flip[nxt] = want
+        seen[nxt] = True
+        front = nxt
+    return flip
+
+
+def flip_faces(f: np.ndarray, which: np.ndarray) -> None:
+    """Reverse the faces ``which`` (a mask) in place: corners 1 and 2 exchanged."""
+    rows = np.flatnonzero(which)
+    f[rows, 1], f[rows, 2] = f[rows, 2], f[rows, 1]
+
+
+def once(f: np.ndarray, label: np.ndarray) -> np.ndarray:
+    """Edge slots whose edge is used by no other face of the same shell (in the order of
+    their edges, or of their slots where some edge has more than two faces)."""
+    keys = edge_keys(f)
+    order, start, size = _groups(keys)
+    alone = order[start[size == 1]]
+    many = start[size > 2]  # edges of more than two faces: in several shells, maybe once each
+    if not len(many):
+        return alone
+    slots = np.concatenate([order[a : a + n] for a, n in zip(many, size[size > 2], strict=True)])
+    key = keys[slots]
+    per = np.lexsort((key, label[slots // 3]))
+    k, lab = key[per], label[slots // 3][per]
+    new = np.ones(len(k), dtype=bool)
+    new[1:] = (k[1:] != k[:-1]) | (lab[1:] != lab[:-1])
+    first = np.flatnonzero(new)
+    single = first[np.diff(np.append(first, len(k))) == 1]
+    return np.sort(np.concatenate([alone, slots[per[single]]]))
