@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from lipro_core.geometry.weld import first_in, union
+from lipro_core.geometry.weld import first_in, index_sort, run_starts, union
 
 
 def edge_keys(f: np.ndarray) -> np.ndarray:
@@ -23,13 +23,16 @@ def edge_keys(f: np.ndarray) -> np.ndarray:
 
 
 def _groups(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(order, group starts, group sizes) of the equal values of ``keys``, sorted."""
-    order = np.argsort(keys, kind="stable")
-    s = keys[order]
-    new = np.ones(len(s), dtype=bool)
-    new[1:] = s[1:] != s[:-1]
+    """(order, group starts, group sizes) of the equal values of ``keys`` (stably sorted)."""
+    top = int(keys.max()) if len(keys) else 0
+    fast = index_sort(keys, max(1, top.bit_length()))
+    if fast is None:
+        order = np.argsort(keys, kind="stable")
+        s = keys[order]
+    else:
+        s, order = fast
+    start = np.flatnonzero(run_starts(s))
     del s
-    start = np.flatnonzero(new)
     return order, start, np.diff(np.append(start, len(keys)))
 
 
