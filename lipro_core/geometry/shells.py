@@ -67,10 +67,9 @@ def adjacency(f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def components(nb: np.ndarray) -> np.ndarray:
     """Shell label of each face: the smallest face number of its shell."""
-    a = np.repeat(np.arange(len(nb)), 3)
-    b = nb.reshape(-1)
-    once = b > a  # each shared edge once
-    return union(len(nb), a[once], b[once])
+    face = np.arange(len(nb))
+    pairs = [(np.flatnonzero(col > face), col[col > face]) for col in nb.T]  # each edge once
+    return union(len(nb), *(np.concatenate(side) for side in zip(*pairs, strict=True)))
 
 
 def orientation(nb: np.ndarray, par: np.ndarray, label: np.ndarray) -> np.ndarray:
@@ -78,6 +77,8 @@ def orientation(nb: np.ndarray, par: np.ndarray, label: np.ndarray) -> np.ndarra
     walk from every shell's first face at once, one level per step."""
     m = len(nb)
     flip = np.zeros(m, dtype=bool)
+    if not par.any():  # consistent already (a clean mesh): the walk would flip nothing
+        return flip
     seen = np.zeros(m, dtype=bool)
     stamp = np.zeros(m, dtype=np.int64)
     front = np.flatnonzero(label == np.arange(m))
