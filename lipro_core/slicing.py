@@ -24,7 +24,7 @@ import itertools
 import math
 import warnings
 from collections import OrderedDict
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -105,15 +105,17 @@ class _Index:
 
     One component's vertices and faces are used as they are (no copy); several are joined
     into one vertex array, each one's faces offset by its first vertex, in PL order. The
-    faces themselves are never reordered: ``order`` (int32 while it fits) lists them stably
-    sorted by zmin, next to their zmin and zmax in that order, so each component's faces
-    keep their own order and its rings come out exactly as a cut of that component alone
-    would give them; a face's component is found from ``starts`` (its first face). The sort
-    waits for the second layer: the first (a model just changed, its first layer shown)
-    takes its triangles from a scan of all of them, in the same order.
+    faces themselves are never reordered. ``layer(k)`` (the cut planes ``heights``) takes
+    layer k's triangles from a table sorted once: ``members`` lists, layer by layer
+    (from ``first[k]`` to ``first[k + 1]``, int32), the faces with zmin < h <= zmax, each
+    layer's stably sorted by zmin, so each component's faces keep their own order and its
+    rings come out exactly as a cut of that component alone would give them; a face's
+    component is found from ``starts`` (its first face). The table waits for the second
+    layer: the first (a model just changed, its first layer shown) takes its triangles from
+    a scan of all of them, in the same order. ``at(h)`` does the same for any plane.
     """
 
-    def __init__(self, meshes: list):
+    def __init__(self, meshes: list, heights: Sequence[float] = ()):
         if len(meshes) == 1:
             self.vertices = np.asarray(meshes[0].vertices, dtype=np.float64).reshape(-1, 3)
             self.faces = np.asarray(meshes[0].faces, dtype=np.int64).reshape(-1, 3)
@@ -123,29 +125,36 @@ class _Index:
             faces = [np.asarray(m.faces).reshape(-1, 3) for m in meshes]
             self.faces = np.concatenate([f + o for f, o in zip(faces, offsets, strict=False)])
         self.starts = np.cumsum([0] + [len(m.faces) for m in meshes])
-        z = self.vertices[:, 2]
-        self.zmin = z[self.faces[:, 0]]
-        self.zmax = self.zmin.copy()
-        for k in (1, 2):
-            zk = z[self.faces[:, k]]
-            np.minimum(self.zmin, zk, out=self.zmin)
-            np.maximum(self.zmax, zk, out=self.zmax)
+        self.zmin, self.zmax = self._ranges()
         spans = list(itertools.pairwise(self.starts.tolist()))
         #: each component's lowest and highest z (inf and -inf without faces)
         self.lo = [float(self.zmin[i:j].min()) if j > i else math.inf for i, j in spans]
         self.hi = [float(self.zmax[i:j].max()) if j > i else -math.inf for i, j in spans]
-        self.order: np.ndarray | None = None
+        self.order: np.ndarray | None = None  # at(h)'s: faces by zmin
         self.scanned = False
+        self.planes(heights)
+
+    def planes(self, heights: Sequence[float]) -> None:
+        """Set the cut planes of ``layer(k)`` (increasing heights)."""
+        self.heights = np.asarray(heights, dtype=np.float64)
+        self.members: np.ndarray | None = None  # layer(k)'s table
+        self.first = np.zeros(len(self.heights) + 1, dtype=np.int64)
+
+    def _ranges(self) -> tuple[np.ndarray, np.ndarray]:
+        """Each face's lowest and highest z."""
+        z = self.vertices[:, 2]
+        zmin = z[self.faces[:, 0]]
+        zmax = zmin.copy()
+        for k in (1, 2):
+            zk = z[self.faces[:, k]]
+            np.minimum(zmin, zk, out=zmin)
+            np.maximum(zmax, zk, out=zmax)
+        return zmin, zmax
 
     @property
     def sorted(self) -> bool:
-        """Whether the faces are sorted (after the second layer asked for)."""
-        return self.order is not None
-
-    def _sort(self) -> None:
-        order = np.argsort(self.zmin, kind="stable")
-        self.zmin, self.zmax = self.zmin[order], self.zmax[order]
-        self.order = order.astype(np.int32) if len(order) < 1 << 31 else order
+        """Whether the sort by zmin was paid (not after the first layer alone)."""
+        return self.order is not None or self.members is not None
 
     def labels(self, faces: np.ndarray) -> np.ndarray:
         """The component of each of the face numbers ``faces``."""
@@ -153,19 +162,60 @@ class _Index:
             return np.zeros(len(faces), dtype=np.int64)
         return np.searchsorted(self.starts, faces, "right") - 1
 
+    def _taken(self, hit: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return self.faces.take(hit, axis=0), self.labels(hit)  # take(): masks index slowly
+
+    def _scan(self, c: float) -> np.ndarray:
+        """The faces with zmin < c <= zmax, stably sorted by zmin, from all of them."""
+        hit = np.flatnonzero((self.zmin < c) & (self.zmax >= c))
+        return hit[np.argsort(self.zmin[hit], kind="stable")]
+
     def at(self, h: float) -> tuple[np.ndarray, np.ndarray]:
         """(faces, labels) of the triangles that can cross the plane h, in zmin order."""
         c = h - EPS
+        if self.zmin is None:
+            self.zmin, self.zmax = self._ranges()
         if self.order is None:
             if not self.scanned:
                 self.scanned = True
-                hit = np.flatnonzero((self.zmin < c) & (self.zmax >= c))
-                hit = hit[np.argsort(self.zmin[hit], kind="stable")]
-                return self.faces.take(hit, axis=0), self.labels(hit)
-            self._sort()
+                return self._taken(self._scan(c))
+            order = np.argsort(self.zmin, kind="stable")
+            self.zmin, self.zmax = self.zmin[order], self.zmax[order]
+            self.order = order.astype(np.int32) if len(order) < 1 << 31 else order
         n = int(np.searchsorted(self.zmin, c, "left"))
-        hit = self.order[np.flatnonzero(self.zmax[:n] >= c)]  # take(): 2-D masks index slowly
-        return self.faces.take(hit, axis=0), self.labels(hit)
+        return self._taken(self.order[np.flatnonzero(self.zmax[:n] >= c)])
+
+    def layer(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """``at(heights[k])`` from the table (built on the second layer asked for)."""
+        if self.members is None:
+            if not self.scanned:
+                self.scanned = True
+                return self._taken(self._scan(self.heights[k] - EPS))
+            self._table()
+        return self._taken(self.members[self.first[k] : self.first[k + 1]])
+
+    def _table(self) -> None:
+        """``members`` and ``first``: each face listed under every layer it can cross."""
+        c = self.heights - EPS
+        order = np.argsort(self.zmin, kind="stable")
+        lo = np.searchsorted(c, self.zmin[order], "right")  # first layer with zmin < c
+        hi = np.searchsorted(c, self.zmax[order], "right")  # first layer with zmax < c
+        self.zmin = self.zmax = None  # at(h) computes them again if it is called
+        count = hi - lo
+        some = count > 0
+        face, lo, count = order[some], lo[some], count[some]
+        del order, hi, some
+        size = len(face) < 1 << 31 and int(count.sum()) < 1 << 31
+        kind = np.int32 if size else np.int64
+        face = face.astype(kind)
+        # entry e of face i is layer lo_i + (e - first entry of i), faces in zmin order
+        layer = np.repeat((lo - (np.cumsum(count) - count)).astype(kind), count)
+        layer += np.arange(len(layer), dtype=kind)
+        by_layer = np.argsort(
+            layer.astype(np.uint16) if len(c) <= 1 << 16 else layer, kind="stable"
+        )
+        self.members = np.repeat(face, count)[by_layer]
+        self.first[1:] = np.cumsum(np.bincount(layer, minlength=len(c)))
 
 
 class Slicer:
@@ -215,6 +265,7 @@ class Slicer:
         self._warned: set[int] = set()
         self.z_max = max(hi for hi, op in zip(self._all.hi, self._ops, strict=True) if op == UNION)
         self._n = self.layers.count(self.z_max)
+        self._all.planes([self.layers.cut_z(k) for k in range(self._n)])
         self._cache: OrderedDict[int, tuple[Section, list[Zone]]] = OrderedDict()
 
     def __len__(self) -> int:
@@ -265,7 +316,7 @@ class Slicer:
 
     def _compute(self, k: int) -> tuple[Section, list[Zone]]:
         h = self.cut_z(k)
-        faces, labels = self._all.at(h)
+        faces, labels = self._all.layer(k)
         rings, ring_label, open_label = cut_labelled(self._all.vertices, faces, labels, h)
         per: list[list[np.ndarray]] = [[] for _ in self._ops]
         for r, i in zip(rings, ring_label.tolist(), strict=True):

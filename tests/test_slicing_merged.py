@@ -47,6 +47,25 @@ def test_labelled_cut_gives_each_mesh_its_own_rings_in_order():
                 np.testing.assert_array_equal(a, b)
 
 
+def test_the_layer_table_gives_each_layer_the_scans_faces_in_order():
+    meshes = [m for m, _ in parts()]
+    heights = [0.05 + 0.25 * k for k in range(44)] + [12.0]  # 12.0: above every face
+    table, scan = _Index(meshes, heights), _Index(meshes, heights)
+    table.layer(0)  # the first layer asked for is a scan; the table comes with the second
+    sizes = []
+    for k, h in enumerate(heights):
+        faces, labels = table.layer(k)
+        want_faces, want_labels = scan.at(h)
+        np.testing.assert_array_equal(faces, want_faces)
+        np.testing.assert_array_equal(labels, want_labels)
+        tz = table.vertices[faces][:, :, 2]
+        assert ((tz.min(axis=1) < h - EPS) & (tz.max(axis=1) >= h - EPS)).all()
+        sizes.append(len(faces))
+    assert table.sorted and table.members.dtype == np.int32
+    assert sizes[-1] == 0 and min(sizes[:-1]) > 0
+    assert table.first[-1] == sum(sizes) == len(table.members)
+
+
 def test_slicer_sections_equal_xsect_of_the_component_meshes():
     ps = parts()
     s = Slicer(model(*ps), 0.25)
