@@ -225,3 +225,15 @@ def test_signed_zeros_and_float32_corners_weld_as_the_float64_mesh():
     got, report32 = repair_welded(w32)
     assert report32 == report and np.array_equal(got.faces, want.faces)
     np.testing.assert_array_equal(got.vertices, want.vertices.astype(np.float32).astype(float))
+
+
+def test_index_sort_is_a_stable_argsort_and_refuses_what_does_not_fit():
+    from lipro_core.geometry.weld import dense, first_in, index_sort
+
+    key = np.random.default_rng(20).integers(0, 1000, 5000)  # many repeats: stability counts
+    s, order = index_sort(key, 10)
+    np.testing.assert_array_equal(order, np.argsort(key, kind="stable"))
+    np.testing.assert_array_equal(s, np.sort(key))
+    assert index_sort(key, 52) is None  # 52 bits + 13 for 5000 indices > 64
+    assert first_in(np.array([7, 3, 7, 3, 9, 7])).tolist() == [0, 1, 0, 1, 4, 0]
+    assert dense(np.array([4, 0, 4, 2, 0])).tolist() == [2, 0, 2, 1, 0]
