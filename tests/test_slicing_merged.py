@@ -9,7 +9,7 @@ import pytest
 
 from lipro_core.section import EPS, combine, cut, cut_labelled, xsect
 from lipro_core.section.cut import link, successors
-from lipro_core.slicing import Slicer, _Index, _Merged
+from lipro_core.slicing import Slicer, _Index
 
 
 def model(*parts):
@@ -26,24 +26,44 @@ def parts():
     )
 
 
-def crossing(ix, h):
-    """The component's triangles that can cross the plane h, in its own (zmin) order."""
-    return ix.faces[(ix.zmin < h - EPS) & (ix.zmax >= h - EPS)]
+def crossing(mesh, h):
+    """The mesh's triangles that can cross the plane h, in its own order."""
+    tz = mesh.vertices[mesh.faces][:, :, 2]
+    return mesh.faces[(tz.min(axis=1) < h - EPS) & (tz.max(axis=1) >= h - EPS)]
 
 
 def test_labelled_cut_gives_each_mesh_its_own_rings_in_order():
-    ixs = [_Index(m, op) for m, op in parts()]
-    merged = _Merged(ixs)
+    meshes = [m for m, _ in parts()]
+    merged = _Index(meshes)
     for h in (0.05, 2.5, 4.0, 5.0, 7.77, 9.999):
         faces, labels = merged.at(h)
         rings, ring_label, open_label = cut_labelled(merged.vertices, faces, labels, h)
         assert len(open_label) == 0
-        for i, ix in enumerate(ixs):
-            alone, n_open = cut(ix.vertices, crossing(ix, h), h)
+        for i, mesh in enumerate(meshes):
+            alone, n_open = cut(mesh.vertices, crossing(mesh, h), h)
             mine = [r for r, lab in zip(rings, ring_label, strict=True) if lab == i]
             assert n_open == 0 and len(mine) == len(alone)
             for a, b in zip(mine, alone, strict=True):
                 np.testing.assert_array_equal(a, b)
+
+
+def test_the_layer_table_gives_each_layer_the_scans_faces_in_order():
+    meshes = [m for m, _ in parts()]
+    heights = [0.05 + 0.25 * k for k in range(44)] + [12.0]  # 12.0: above every face
+    table, scan = _Index(meshes, heights), _Index(meshes, heights)
+    table.layer(0)  # the first layer asked for is a scan; the table comes with the second
+    sizes = []
+    for k, h in enumerate(heights):
+        faces, labels = table.layer(k)
+        want_faces, want_labels = scan.at(h)
+        np.testing.assert_array_equal(faces, want_faces)
+        np.testing.assert_array_equal(labels, want_labels)
+        tz = table.vertices[faces][:, :, 2]
+        assert ((tz.min(axis=1) < h - EPS) & (tz.max(axis=1) >= h - EPS)).all()
+        sizes.append(len(faces))
+    assert table.sorted and table.members.dtype == np.int32
+    assert sizes[-1] == 0 and min(sizes[:-1]) > 0
+    assert table.first[-1] == sum(sizes) == len(table.members)
 
 
 def test_slicer_sections_equal_xsect_of_the_component_meshes():
