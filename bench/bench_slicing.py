@@ -3,11 +3,14 @@
 Model 1 (numpy only): a finely tessellated tube, minus a vertical bore inside
 its wall, union a twisted square post in the middle, 0.1 mm layers. Model 2:
 examples/impeller.p3d at 50 mm diameter and 24 mm height (14 components, 22k
-triangles), 0.05 mm layers as bench_dlp.py slices it. Prints, per model,
+triangles), 0.05 mm layers as bench_dlp.py slices it. Models 3 and 4: a 40 mm UV
+sphere of 32k triangles, clean (its winding is trusted: the fast cut), and with 30 %
+of its faces reversed and no repair (cut orientation-free, lipro_core.section.shells),
+0.1 mm layers. Prints, per model,
 medians of several runs of: index build + first Section ("time to first
 layer"), all Sections, and the median per layer.
 
-    python bench/bench_slicing.py [--runs 5] [--model tube|impeller|all]
+    python bench/bench_slicing.py [--runs 5] [--model tube|impeller|sphere|flipped|all]
                                   [--png docs/slicing_section.png]
 
 ``--png`` also draws the tube's middle-layer Section (docs/slicing.md).
@@ -46,6 +49,13 @@ def model() -> SimpleNamespace:
     return SimpleNamespace(components=comps)
 
 
+def sphere(flipped: bool) -> SimpleNamespace:
+    ball = meshes.uv_sphere(20.0, segments=180, rings=90, center=(0.0, 0.0, 20.0))
+    if flipped:
+        ball = meshes.reversed_faces(ball, int(0.3 * len(ball.faces)))
+    return SimpleNamespace(components=[SimpleNamespace(mesh=ball, op=1)])
+
+
 def impeller():
     from lipro_core import model as models
 
@@ -56,12 +66,20 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--layer-height", type=float, help="default 0.1 (tube), 0.05 (impeller)")
-    ap.add_argument("--model", choices=("tube", "impeller", "all"), default="all")
+    ap.add_argument(
+        "--model", choices=("tube", "impeller", "sphere", "flipped", "all"), default="all"
+    )
     ap.add_argument("--png", help="draw the tube's middle-layer Section to this PNG file")
     args = ap.parse_args()
-    for name in ("tube", "impeller") if args.model == "all" else (args.model,):
-        m = model() if name == "tube" else impeller()
-        lh = args.layer_height or (0.1 if name == "tube" else 0.05)
+    models = {
+        "tube": model,
+        "impeller": impeller,
+        "sphere": lambda: sphere(False),
+        "flipped": lambda: sphere(True),
+    }
+    for name in models if args.model == "all" else (args.model,):
+        m = models[name]()
+        lh = args.layer_height or (0.05 if name == "impeller" else 0.1)
         slicer = bench(name, m, lh, args.runs)
         if args.png and name == "tube":
             draw(slicer.section(len(slicer) // 2), args.png)

@@ -40,6 +40,7 @@ from lipro_core.section import (
     combine,
     cut_labelled,
 )
+from lipro_core.section.shells import loose_shells
 
 
 @dataclass(frozen=True)
@@ -110,6 +111,7 @@ class _Index:
         self.hi = float(self.zmax.max()) if len(self.faces) else -math.inf
         self.op = op
         self.warned = False
+        self.shells = loose_shells(self.faces)  # faces cut orientation-free (None: none)
 
 
 class _Merged:
@@ -131,27 +133,48 @@ class _Merged:
         self.label = np.repeat(np.arange(len(parts)), [len(ix.faces) for ix in parts])
         self.zmin = np.concatenate([ix.zmin for ix in parts])
         self.zmax = np.concatenate([ix.zmax for ix in parts])
+        self.shells = None  # loose_shells of each part, numbered apart
+        if any(ix.shells is not None for ix in parts):
+            foff = np.cumsum([0] + [len(ix.faces) for ix in parts])
+            self.shells = np.concatenate(
+                [
+                    np.full(len(ix.faces), -1)
+                    if ix.shells is None
+                    else np.where(ix.shells < 0, -1, ix.shells + o)
+                    for ix, o in zip(parts, foff[:-1], strict=True)
+                ]
+            )
         self.sorted = self.scanned = False
 
     def _sort(self) -> None:
         order = np.argsort(self.zmin, kind="stable")
         self.faces, self.label = self.faces[order], self.label[order]
         self.zmin, self.zmax = self.zmin[order], self.zmax[order]
+        if self.shells is not None:
+            self.shells = self.shells[order]
         self.sorted = True
 
     def at(self, h: float) -> tuple[np.ndarray, np.ndarray]:
         """(faces, labels) of the triangles that can cross the plane h, in zmin order."""
+        return self.crossing(h)[:2]
+
+    def crossing(self, h: float) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """``at`` and the loose shell of each of those faces (None: all sealed)."""
+        hit = self.hits(h)
+        shells = None if self.shells is None else self.shells.take(hit)
+        return self.faces.take(hit, axis=0), self.label.take(hit), shells  # take(): 2-D is slow
+
+    def hits(self, h: float) -> np.ndarray:
+        """Indices (in the current order) of the triangles that can cross the plane h."""
         c = h - EPS
         if not self.sorted:
             if not self.scanned:
                 self.scanned = True
                 hit = np.flatnonzero((self.zmin < c) & (self.zmax >= c))
-                hit = hit[np.argsort(self.zmin[hit], kind="stable")]
-                return self.faces.take(hit, axis=0), self.label.take(hit)
+                return hit[np.argsort(self.zmin[hit], kind="stable")]
             self._sort()
         n = int(np.searchsorted(self.zmin, c, "left"))
-        hit = np.flatnonzero(self.zmax[:n] >= c)  # take(): 2-D masks index slowly
-        return self.faces.take(hit, axis=0), self.label.take(hit)
+        return np.flatnonzero(self.zmax[:n] >= c)
 
 
 class Slicer:
@@ -251,8 +274,10 @@ class Slicer:
 
     def _compute(self, k: int) -> tuple[Section, list[Zone]]:
         h = self.cut_z(k)
-        faces, labels = self._all.at(h)
-        rings, ring_label, open_label = cut_labelled(self._all.vertices, faces, labels, h)
+        faces, labels, shells = self._all.crossing(h)
+        rings, ring_label, open_label = cut_labelled(
+            self._all.vertices, faces, labels, h, shells=shells
+        )
         per: list[list[np.ndarray]] = [[] for _ in self._index]
         for r, i in zip(rings, ring_label.tolist(), strict=True):
             per[i].append(r)

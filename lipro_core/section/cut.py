@@ -18,7 +18,7 @@ import warnings
 import numpy as np
 
 from lipro_core.geometry.mesh import Mesh
-from lipro_core.geometry.polygons import spans
+from lipro_core.geometry.polygons import signed_areas, spans
 
 #: Vertices this close below the plane count as on it (mm).
 EPS = 1e-9
@@ -51,15 +51,28 @@ def dissect(mesh, z: float) -> list[np.ndarray]:
 
 
 def cut(
-    vertices: np.ndarray, faces: np.ndarray, h: float, eps: float = EPS
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    h: float,
+    eps: float = EPS,
+    shells: np.ndarray | None = None,
 ) -> tuple[list[np.ndarray], int]:
-    """Vectorised plane cut of the triangles ``faces``: (closed rings, open chain count)."""
-    rings, _, open_seg, _ = _cut(vertices, faces, h, eps)
+    """Vectorised plane cut of the triangles ``faces``: (closed rings, open chain count).
+
+    ``shells`` (per face, ``lipro_core.section.shells.loose_shells``) names the faces whose
+    winding is not trusted: those are cut orientation-free (``_loose``); None trusts all.
+    """
+    rings, _, open_seg, _ = _cut(vertices, faces, h, eps, shells)
     return rings, len(open_seg)
 
 
 def cut_labelled(
-    vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray, h: float, eps: float = EPS
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    labels: np.ndarray,
+    h: float,
+    eps: float = EPS,
+    shells: np.ndarray | None = None,
 ) -> tuple[list[np.ndarray], np.ndarray, np.ndarray]:
     """``cut`` of several meshes at once: (rings, label of each ring, label of each open chain).
 
@@ -70,7 +83,7 @@ def cut_labelled(
     """
     faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
     labels = np.asarray(labels)
-    rings, ring_seg, open_seg, seg_face = _cut(vertices, faces, h, eps)
+    rings, ring_seg, open_seg, seg_face = _cut(vertices, faces, h, eps, shells)
     return rings, labels[seg_face[ring_seg]], labels[seg_face[open_seg]]
 
 
@@ -89,11 +102,12 @@ def _edge_tables() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
 _DOWN, _DOWN_END, _UP, _UP_END = _edge_tables()
 
 
-def _cut(vertices, faces, h: float, eps: float):
+def _cut(vertices, faces, h: float, eps: float, shells=None):
     """The crossed triangles' segments, chained.
 
     Returns (rings, first segment of each ring, one segment of each open chain,
-    the face index of each segment).
+    the face index of each segment). Segments of faces with ``shells >= 0`` are
+    chained orientation-free after the others (``_loose``).
     """
     faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
     none = np.zeros(0, dtype=np.int64)
@@ -120,7 +134,92 @@ def _cut(vertices, faces, h: float, eps: float):
     # take(): numpy's fancy indexing of 2-D arrays is several times slower
     xy_lo = vertices.take(lo_s, axis=0)[:, :2]
     pts = xy_lo + t * (vertices.take(hi_s, axis=0)[:, :2] - xy_lo)
-    return (*link(start, end, pts), crossed)
+    loose = None if shells is None else np.asarray(shells)[crossed] >= 0
+    if loose is None or not loose.any():
+        return (*link(start, end, pts), crossed)
+    tight, free = np.flatnonzero(~loose), np.flatnonzero(loose)
+    rings, first, open_seg = link(start[tight], end[tight], pts[tight])
+    # the end point of each loose segment, on the crossed edge lo_e -> hi_e
+    lo_e, hi_e = lo_e[free], hi_e[free]
+    t = np.clip((h - zv[lo_e]) / (zv[hi_e] - zv[lo_e]), 0.0, 1.0)[:, None]
+    xy_lo = vertices.take(lo_e, axis=0)[:, :2]
+    ends = xy_lo + t * (vertices.take(hi_e, axis=0)[:, :2] - xy_lo)
+    more, first2, open2 = _loose(start[free], end[free], pts[free], ends)
+    more = nested(more, np.asarray(shells)[crossed[free[first2]]])
+    return (
+        rings + more,
+        np.concatenate([tight[first], free[first2]]),
+        np.concatenate([tight[open_seg], free[open2]]),
+        crossed,
+    )
+
+
+def _loose(start: np.ndarray, end: np.ndarray, pts: np.ndarray, ends: np.ndarray):
+    """``link`` for segments whose direction means nothing (faces of untrusted winding).
+
+    Each segment is taken both ways (half h < n runs start -> end, half h + n back), a
+    half's successor is the other segment at the edge it arrives on (edges of more than
+    two segments pair them in index order), and pointer jumping gives every directed
+    chain one key: its lowest half on a cycle, its last half on an open chain. A loop is
+    traversed once each way; every segment is turned to the direction of smaller key,
+    which makes the loops consistent, and ``link`` chains them as usual.
+    """
+    n = len(start)
+    node = np.concatenate([start, end])  # half k leaves node[k]
+    order = np.argsort(node, kind="stable")
+    s = node[order]
+    first = np.ones(2 * n, dtype=bool)
+    first[1:] = s[1:] != s[:-1]
+    rank = np.arange(2 * n) - np.maximum.accumulate(np.where(first, np.arange(2 * n), 0))
+    mate = np.where(rank % 2 == 0, np.arange(2 * n) + 1, np.arange(2 * n) - 1)
+    ok = mate < 2 * n
+    ok[ok] = s[mate[ok]] == s[ok]
+    partner = np.full(2 * n, -1, dtype=np.int64)
+    partner[order[ok]] = order[mate[ok]]
+    twin = np.concatenate([np.arange(n, 2 * n), np.arange(n)])
+    nxt = partner[twin]  # half h arrives where its twin leaves
+    idx = np.arange(2 * n)
+    term = nxt < 0
+    p = np.where(term, idx, nxt)
+    lowest = idx.copy()
+    for _ in range(max(1, (2 * n).bit_length())):
+        lowest = np.minimum(lowest, lowest[p])
+        p = p[p]
+    key = np.where(term[p], p + 2 * n, lowest)
+    back = key[n:] < key[:n]
+    return link(
+        np.where(back, end, start), np.where(back, start, end), np.where(back[:, None], ends, pts)
+    )
+
+
+def nested(rings: list[np.ndarray], shell: np.ndarray) -> list[np.ndarray]:
+    """``rings`` oriented by nesting within their shell: a ring inside an even number of
+    the shell's other rings is counter-clockwise (an outer contour), inside an odd
+    number clockwise (a hole)."""
+    shell = np.asarray(shell)
+    depth = np.zeros(len(rings), dtype=np.int64)
+    for s in set(shell.tolist()):
+        mine = np.flatnonzero(shell == s)
+        if len(mine) < 2:
+            continue
+        probe = np.array([rings[i][0] for i in mine])
+        for j in mine:
+            depth[mine] += inside(probe, rings[j]) & (mine != j)
+    ccw = signed_areas(rings) > 0 if rings else []
+    return [
+        r if c == (d % 2 == 0) else r[::-1].copy()
+        for r, c, d in zip(rings, ccw, depth.tolist(), strict=True)
+    ]
+
+
+def inside(points: np.ndarray, ring: np.ndarray) -> np.ndarray:
+    """Whether each point lies inside the closed ring (crossing number)."""
+    a, b = ring, np.roll(ring, -1, axis=0)
+    px, py = points[:, :1], points[:, 1:2]
+    straddle = (a[:, 1] > py) != (b[:, 1] > py)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x = a[:, 0] + (py - a[:, 1]) * (b[:, 0] - a[:, 0]) / (b[:, 1] - a[:, 1])
+    return (np.count_nonzero(straddle & (x > px), axis=1) % 2).astype(bool)
 
 
 def link(start: np.ndarray, end: np.ndarray, pts: np.ndarray):
@@ -131,6 +230,8 @@ def link(start: np.ndarray, end: np.ndarray, pts: np.ndarray):
     ordered by pointer jumping (O(n log n), no per-segment Python loop).
     """
     n = len(start)
+    if not n:
+        return [], np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
     idx = np.arange(n)
     nxt = successors(start, end)
 
