@@ -14,6 +14,10 @@ out there, a part floating above another, features too small for the technology.
   lie below a layer that is made (at that layer): the job stops there and a file is not
   written. Empty layers at the top (a tip too small to make, a fin) are a warning only:
   nothing is printed in mid-air above them.
+
+A layer whose ``info`` has the key ``ABSENT`` is the technology's to report (the sim's
+G-code file check: the file lacks the layer, the model does not): it is neither empty
+nor made here, so it is not blamed on the mesh and never refused as layer 0.
 """
 
 from __future__ import annotations
@@ -35,6 +39,9 @@ POLICIES = ("warn", "error")
 class EmptyLayerWarning(UserWarning):
     """Layers of a job make no material: the part above them is printed in mid-air."""
 
+
+#: ``LayerPlan.info`` key: why a layer has nothing, which its technology reports itself
+ABSENT = "absent"
 
 #: path kinds that do not make the part
 NOT_PART = ("travel", "skirt")
@@ -68,6 +75,8 @@ class LayerWatch:
         """Record one planned layer; raises for an empty layer 0, and with the policy
         ``error`` when a range of empty layers ends below a layer that is made."""
         self.islands.extend(layer.info.get("islands", ()))
+        if layer.info.get(ABSENT):
+            return
         if is_empty(layer):
             if layer.index == 0 and not _has_area(layer):
                 raise ModelError(

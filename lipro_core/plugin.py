@@ -12,6 +12,7 @@ docs/architecture.md; a plugin that needs another technology gets it at run time
 
 from __future__ import annotations
 
+from lipro_core.checks import ABSENT
 from lipro_core.errors import Cancelled, LiproError, MachineError, ModelError, SettingsError
 from lipro_core.hookspecs import hookimpl
 from lipro_core.job import Job
@@ -27,6 +28,7 @@ from lipro_core.templates import render
 from lipro_core.toolpath import LayerPlan, Path
 
 __all__ = [
+    "ABSENT",
     "MACHINE",
     "Cancelled",
     "ExPolygon",

@@ -5,13 +5,16 @@ from __future__ import annotations
 import json
 import math
 import re
+import warnings
 from pathlib import Path
 
+import numpy as np
 import pytest
-from lipro_sim.gcodefile import read_gcode
+from lipro_sim.gcodefile import arc, read_gcode
 from lipro_sim.technology import GcodeCheckWarning, spans
 
 from lipro_core import runner
+from lipro_core.errors import LiproError
 
 pytest.importorskip("lipro_fff.technology")
 
@@ -48,24 +51,46 @@ def test_the_intact_file_covers_every_layer(cube_gcode, tmp_path):
     assert [e["coverage"] for e in layers] == pytest.approx([e["coverage"] for e in own], abs=1e-4)
 
 
-@pytest.mark.filterwarnings("ignore::lipro_core.checks.EmptyLayerWarning")  # the core's own
+def without_layer(gcode: Path, k: int, out: Path) -> Path:
+    """The file with the lines from ``;LAYER:k`` to ``;LAYER:k+1`` removed."""
+    text = gcode.read_text()
+    a, b = text.index(f";LAYER:{k}\n"), text.index(f";LAYER:{k + 1}\n")
+    out.write_text(text[:a] + text[b:])
+    return out
+
+
 def test_a_removed_layer_is_reported_uncovered(cube_gcode, tmp_path):
     intact = check(cube_gcode, tmp_path / "intact.json")
-    text = cube_gcode.read_text()
-    a, b = text.index(";LAYER:5\n"), text.index(";LAYER:6\n")
-    broken = tmp_path / "broken.gcode"
-    broken.write_text(text[:a] + text[b:])
-    with pytest.warns(GcodeCheckWarning) as caught:
+    broken = without_layer(cube_gcode, 5, tmp_path / "broken.gcode")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
         layers = check(broken, tmp_path / "broken.json")
-    messages = [str(w.message) for w in caught if w.category is GcodeCheckWarning]
-    assert messages == [
-        f"{broken}: 1 layer of the model missing from the G-code, left uncovered: layer 5"
+    # one warning, the file's: the model's layer 5 is not empty, so the mesh is not blamed
+    assert [(w.category, str(w.message)) for w in caught] == [
+        (
+            GcodeCheckWarning,
+            f"{broken}: 1 layer of the model missing from the G-code, left uncovered: layer 5",
+        )
     ]
     assert layers[5]["coverage"] == 0.0  # nothing of the file lies on layer 5
     assert layers[5]["uncovered_mm2"] == pytest.approx(400.0, abs=0.05)
     assert layers[5]["material_mm3"] == 0.0
     others = [e for e in layers if e["index"] != 5]
     assert others == [e for e in intact if e["index"] != 5]
+
+
+def test_a_removed_first_layer_is_coverage_0_not_the_empty_first_layer_refusal(
+    cube_gcode, tmp_path
+):
+    broken = without_layer(cube_gcode, 0, tmp_path / "no0.gcode")
+    with pytest.warns(GcodeCheckWarning) as caught:
+        layers = check(broken, tmp_path / "no0.json")
+    assert [str(w.message) for w in caught] == [
+        f"{broken}: 1 layer of the model missing from the G-code, left uncovered: layer 0"
+    ]
+    assert (layers[0]["coverage"], layers[0]["material_mm3"]) == (0.0, 0.0)
+    assert layers[0]["uncovered_mm2"] == pytest.approx(400.0, abs=0.05)
+    assert all(e["coverage"] >= 0.95 for e in layers[1:])
 
 
 def test_layers_by_z_without_markers(cube_gcode, tmp_path):
@@ -119,3 +144,68 @@ def test_widths_from_extrusion(tmp_path):
 def test_layer_spans():
     assert spans([5]) == "layer 5"
     assert spans([2, 3, 4, 9, 12, 13]) == "layers 2–4, 9, 12–13"
+
+
+def bead_lines(path: Path) -> list[tuple]:
+    """(kind, points, closed) of the beads of every layer of a G-code file, points rounded."""
+    return [
+        (p.kind, np.round(p.points, 6).tolist(), p.closed)
+        for layer in read_gcode(path).layers
+        for p in layer.paths(0.2)
+        if p.kind != "travel"
+    ]
+
+
+def test_arcs_are_read_as_chords_in_both_forms(tmp_path):
+    """A quarter turn counter-clockwise by I J, the next quarter by R, then a clockwise
+    full circle: chords of the circle of radius 10 about (10, 0) within ARC_TOLERANCE."""
+    gcode = tmp_path / "arcs.gcode"
+    gcode.write_text(
+        "G90\nM83\nG1 Z0.2\nG1 X20 Y0\n"
+        "G3 X10 Y10 I-10 J0 E1\n"  # (20, 0) -> (10, 10) about (10, 0)
+        "G3 X0 Y0 R10 E1\n"  # -> (0, 0): the centre (10, 0) from R, left of the chord
+        "G17\nG2 X0 Y0 I10 J0 E8\n"  # a full circle clockwise from (0, 0), twice the flow
+    )
+    (layer,) = read_gcode(gcode).layers
+    assert layer.z == 0.2
+    ends = layer.end  # the travel before the first bead belongs to no layer
+    radius = np.hypot(ends[:, 0] - 10, ends[:, 1])
+    assert np.abs(radius - 10).max() < 1e-9  # every chord end on the circle
+    step = 2 * math.acos(1 - 0.002 / 10)  # the chord that deviates ARC_TOLERANCE
+    per_quarter = math.ceil(math.pi / 2 / step)
+    assert len(layer.start) == 2 * per_quarter + math.ceil(2 * math.pi / step)
+    assert layer.material == pytest.approx(10 * math.pi * 1.75**2 / 4)
+    angles = np.degrees(np.arctan2(ends[:, 1], ends[:, 0] - 10))
+    half = 2 * per_quarter
+    assert angles[[per_quarter - 1, half - 1]] == pytest.approx([90, 180])  # CCW: 0 -> 90 -> 180
+    assert np.all(np.diff(np.unwrap(np.radians(angles[half - 1 :]))) < 0)  # then clockwise
+    # the two CCW quarters are one bead (same flow), the full circle another, closed
+    assert [(kind, len(pts), closed) for kind, pts, closed in bead_lines(gcode)] == [
+        ("infill", 1 + half, False),
+        ("infill", len(layer.start) - half, True),
+    ]
+
+
+def test_arc_radius_form_long_way_and_centre_of_a_short_clockwise_arc():
+    long_way = arc(np.array([0.0, 0, 0]), np.array([10.0, 0, 0]), {"R": -5.0}, clockwise=True)
+    short = arc(np.array([0.0, 0, 0]), np.array([10.0, 0, 0]), {"R": 5.0}, clockwise=True)
+    # both about (5, 0): clockwise from (0, 0) goes over the top (y > 0) for half a turn
+    assert np.abs(np.hypot(short[:, 0] - 5, short[:, 1]) - 5).max() < 1e-12
+    assert short[1:-1, 1].min() > 0 and long_way[1:-1, 1].min() > 0  # a half turn either way
+
+
+@pytest.mark.parametrize(
+    ("lines", "reason"),
+    [
+        (["G18", "G2 X10 Z5 I5 K0 E1"], "is an arc in the G18 plane; only XY arcs (G17)"),
+        (["G2 X10 Y0 E1"], "an arc needs its centre as I J, or a radius R and an end"),
+        (["G3 R5 E1"], "an arc needs its centre as I J, or a radius R and an end"),
+    ],
+)
+def test_arcs_that_cannot_be_read_are_refused_naming_the_line(tmp_path, lines, reason):
+    gcode = tmp_path / "bad.gcode"
+    gcode.write_text("\n".join(["G90", "G1 Z0.2", *lines]))
+    with pytest.raises(LiproError) as e:
+        read_gcode(gcode)
+    assert str(e.value).startswith(f"{gcode}:{len(lines) + 2}: {lines[-1]!r}")
+    assert reason in str(e.value)

@@ -2,9 +2,12 @@
 
 Layers are the file's ``;LAYER:n`` markers where it has them (moves before the first
 marker, a priming line, belong to none), else the distinct Z heights of its extruding
-moves, lowest first. Moves are G0/G1 with X Y Z E F words; XYZ absolute (G90) or relative
-(G91), E absolute (M82) or relative (M83, and G91 until M82/M83), ``G92 E`` resets the E
-position. A move extrudes when it goes forward in E and in X/Y; its kind is the
+moves, lowest first. Moves are G0/G1 with X Y Z E F words, and G2/G3 arcs in the XY plane
+(G17), with the centre as I J (offsets from the start) or a radius R (negative: the arc
+longer than half a turn), read as chords within ``ARC_TOLERANCE`` of the arc, Z and E
+shared out along them; an arc in another plane (G18/G19) is refused. XYZ absolute (G90)
+or relative (G91), E absolute (M82) or relative (M83, and G91 until M82/M83), ``G92 E``
+resets the E position. A move extrudes when it goes forward in E and in X/Y; its kind is the
 ``;TYPE:`` comment in force (PrusaSlicer's or Cura's names), ``infill`` without one.
 
 A bead's width comes from the plastic it lays per mm, by the flow model of
@@ -51,6 +54,8 @@ TYPE_KINDS = {
 
 #: two beads in a row are one Path when their plastic per mm differs by less than this
 SAME_FLOW = 0.01
+#: an arc's chords stay this close to it (mm)
+ARC_TOLERANCE = 0.002
 
 _WORD = re.compile(r"([A-Za-z])\s*([-+]?(?:\d+\.?\d*|\.\d+))")
 
@@ -149,6 +154,7 @@ def read_gcode(source: str | FilePath, filament_diameter: float = 1.75) -> Gcode
     xyz_relative = e_relative = False
     layer: int | None = None
     kind = "infill"
+    plane = "G17"
     rows: list[tuple] = []  # (layer, x0, y0, x1, y1, z, filament mm, kind)
     for number, raw in enumerate(text.splitlines(), 1):
         code, _, comment = raw.partition(";")
@@ -164,7 +170,7 @@ def read_gcode(source: str | FilePath, filament_diameter: float = 1.75) -> Gcode
             kind = TYPE_KINDS.get(comment[5:].strip().lower(), "infill")
         words = dict((k.upper(), float(v)) for k, v in _WORD.findall(code))
         command = code.split(maxsplit=1)[0].upper() if code.strip() else ""
-        if command in ("G0", "G1", "G00", "G01"):
+        if command in _MOVES:
             new = pos.copy()
             for i, axis in enumerate("XYZ"):
                 if axis in words:
@@ -173,8 +179,24 @@ def read_gcode(source: str | FilePath, filament_diameter: float = 1.75) -> Gcode
             if "E" in words:
                 de = words["E"] if e_relative else words["E"] - e
                 e = e + de if e_relative else words["E"]
-            rows.append((layer, pos[0], pos[1], new[0], new[1], new[2], de, kind))
+            if _MOVES[command]:
+                if plane != "G17":
+                    raise LiproError(
+                        f"{source}:{number}: {raw.strip()!r} is an arc in the {plane} plane; "
+                        "only XY arcs (G17) can be read: export the file without arcs"
+                    )
+                where = f"{source}:{number}: {raw.strip()!r}"
+                points = arc(pos, new, words, clockwise=_MOVES[command] == "cw", where=where)
+                z = np.linspace(pos[2], new[2], len(points))[1:]
+                share = np.linalg.norm(np.diff(points, axis=0), axis=1)
+                share = share / share.sum() if share.sum() > 0 else np.full(len(share), 0.0)
+                for p, q, zq, part in zip(points[:-1], points[1:], z, share, strict=True):
+                    rows.append((layer, p[0], p[1], q[0], q[1], zq, de * part, kind))
+            else:
+                rows.append((layer, pos[0], pos[1], new[0], new[1], new[2], de, kind))
             pos = new
+        elif command in ("G17", "G18", "G19"):
+            plane = command
         elif command == "G92" and "E" in words:
             e = words["E"]
         elif command in ("M82", "M83"):
@@ -182,6 +204,49 @@ def read_gcode(source: str | FilePath, filament_diameter: float = 1.75) -> Gcode
         elif command in ("G90", "G91"):
             xyz_relative = e_relative = command == "G91"
     return GcodeFile(str(source), _layers(rows, area))
+
+
+#: move commands: straight (None), or an arc clockwise ("cw") or counter-clockwise ("ccw")
+_MOVES = {"G0": None, "G1": None, "G00": None, "G01": None}
+_MOVES |= {"G2": "cw", "G02": "cw", "G3": "ccw", "G03": "ccw"}
+
+
+def arc(
+    start: np.ndarray, end: np.ndarray, words: dict, clockwise: bool, where: str = "arc"
+) -> np.ndarray:
+    """The (n, 2) points of an XY arc from ``start`` to ``end`` (both included), its
+    centre ``I J`` from the start or its radius ``R``; chords within ARC_TOLERANCE.
+    An end equal to the start with I J is a full circle. ``where`` names the line in
+    the LiproError for an arc that has no centre."""
+    s, t = start[:2], end[:2]
+    if "I" in words or "J" in words:
+        c = s + [words.get("I", 0.0), words.get("J", 0.0)]
+    elif "R" in words and np.any(s != t):
+        r, chord = words["R"], t - s
+        d = float(np.hypot(*chord))
+        h = math.sqrt(max(r * r - d * d / 4, 0.0))
+        left = np.array([-chord[1], chord[0]]) / d  # the centre of a short CCW arc
+        c = (s + t) / 2 + left * h * (1 if (r > 0) != clockwise else -1)
+    else:
+        raise LiproError(
+            f"{where}: an arc needs its centre as I J, or a radius R and an end other than "
+            "its start"
+        )
+    a0 = math.atan2(*(s - c)[::-1])
+    a1 = math.atan2(*(t - c)[::-1])
+    sweep = (a0 - a1) % (2 * math.pi) if clockwise else (a1 - a0) % (2 * math.pi)
+    if sweep == 0.0:
+        sweep = 2 * math.pi  # back to the start: a full circle
+    r0, r1 = float(np.hypot(*(s - c))), float(np.hypot(*(t - c)))
+    big = max(r0, r1)
+    step = 2 * math.acos(max(-1.0, 1 - ARC_TOLERANCE / big)) if big > ARC_TOLERANCE else math.pi
+    n = max(1, math.ceil(sweep / step))
+    f = np.linspace(0.0, 1.0, n + 1)
+    angle = a0 + (-sweep if clockwise else sweep) * f
+    radius = r0 + (r1 - r0) * f
+    points = c + radius[:, None] * np.c_[np.cos(angle), np.sin(angle)]
+    points[0], points[-1] = s, t
+    return points
 
 
 def _layers(rows: list[tuple], area: float) -> tuple[GcodeLayer, ...]:

@@ -12,7 +12,7 @@ import numpy as np
 from lipro_sim.deposition import bead_volume, deposition_metrics, path_lengths
 from lipro_sim.gcodefile import read_gcode
 
-from lipro_core.plugin import LayerPlan, Schema, Setting, Settings, Technology
+from lipro_core.plugin import ABSENT, LayerPlan, Schema, Setting, Settings, Technology
 
 if TYPE_CHECKING:
     from lipro_core.plugin import Job, Section
@@ -105,13 +105,14 @@ def file_plan(job: Job, layers: range | None = None) -> Iterator[LayerPlan]:
     for k in range(len(slicer)) if layers is None else layers:
         z, height, section = slicer.top(k), slicer.height(k), slicer.section(k)
         found = gcode.layer(k, z)
+        info: dict = {"section": section}
         if found is None:
             missing.append(k)
             plan = LayerPlan(k, z, height)
+            info[ABSENT] = "missing from the G-code"  # our warning, not the mesh's
         else:
             plan = LayerPlan(k, z, height, paths=found.paths(height), material=found.material)
-        deposition = layer_report(plan, section, settings)
-        yield replace(plan, info={"section": section, "deposition": deposition})
+        yield replace(plan, info={**info, "deposition": layer_report(plan, section, settings)})
     if missing:
         warnings.warn(
             f"{source}: {_count(missing)} of the model missing from the G-code, left uncovered: "
