@@ -162,10 +162,9 @@ def test_kill_9_mid_gcode_file_then_restart_resumes_the_file_at_its_layer(setup,
                layers="0:8")  # fmt: skip
     text = gcode.read_text().splitlines()
     marks = [i for i, line in enumerate(text) if line.startswith(";LAYER:")]  # as the server splits
-    parts = [text[: marks[0]]] + [
-        text[a:b] for a, b in zip(marks, [*marks[1:], len(text)], strict=True)
-    ]
-    assert len(parts) == 9  # the start, then the file's layers 0..7 (the job's layers 1..8)
+    bounds = [0, *marks[1:], len(text)]  # the start goes with layer 0
+    parts = [text[a:b] for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
+    assert len(parts) == 8  # the file's layers 0..7, numbered by their ;LAYER:n
     server = start()
     job_id = server.post("/api/v1/jobs", {"file": "cube8.gcode", "printer": "p1"}).json["id"]
     while server.get(f"/api/v1/jobs/{job_id}").json["layer"] < 4:
@@ -178,19 +177,19 @@ def test_kill_9_mid_gcode_file_then_restart_resumes_the_file_at_its_layer(setup,
     again = start()
     job = again.get(f"/api/v1/jobs/{job_id}").json
     k = job["layer"]
-    assert job["state"] == "interrupted" and 4 <= k < 9
+    assert job["state"] == "interrupted" and 4 <= k < 8
     head = sum((wire(p) for p in parts[:k]), [])
     assert before_restart[: len(head)] == head  # parts 0..k-1 whole, then part of part k
     rest = before_restart[len(head) :]
     assert rest == wire(parts[k])[: len(rest)]
     assert again.post(f"/api/v1/jobs/{job_id}/resume").json["state"] == "queued"
-    assert again.wait(job_id, ("done",), timeout=60)["layer"] == 9
+    assert again.wait(job_id, ("done",), timeout=60)["layer"] == 8
 
-    # where part k-1 left the head: its last X/Y, and Z of the file's layer k-2
+    # where layer k-1 left the head: its last X/Y, and the Z of the file's layer k
     x, y = (float(w[1:]) for w in next(
         line.split()[1:3] for line in reversed(wire(parts[k - 1])) if " X" in line and " Y" in line
     ))  # fmt: skip
-    z_layer = 0.2 * k  # part k is the file's layer k-1: its Z, where the kill left the head
+    z_layer = 0.2 * (k + 1)  # layer k's Z, where the kill left the head
     after = [cmd for n, cmd in pty.printer.log[n_log:] if n is not None and cmd != "M105"]
     assert after[0] == "M110 N0"
     assert after[1:16] == [

@@ -102,7 +102,7 @@ def test_prusaslicer_upload_with_print_true_starts_the_print(live):
     assert executed(pty.printer) == wire(lines)  # every line of the file, once, in order
     ours = live.get("/api/v1/jobs").json
     assert [(j["file"], j["state"], j["layers"]) for j in ours] == [
-        ("prints/cube.gcode", "done", [0, 7])  # the start, then one part per ;LAYER
+        ("prints/cube.gcode", "done", [0, 6])  # layers by ;LAYER:n, the start in layer 0
     ]
     temps = live.get("/api/printer").json["temperature"]
     # the last report (every 2 s): during the first layer (210) or after it (205)
@@ -115,7 +115,7 @@ def test_uploaded_gcode_goes_through_the_guard_before_any_line_is_sent(live):
     r = prusaslicer_upload(live, "bad.gcode", "\n".join(bad).encode(), start=True)
     assert r.status == 422
     assert r.json["error"] == (
-        "bad.gcode part 1 line 2: refused 'G1 X500 Y10 E1': X would go to 500 mm, outside the "
+        "bad.gcode line 4: refused 'G1 X500 Y10 E1': X would go to 500 mm, outside the "
         "build volume X 0..220 mm"
     )
     assert pty.printer.log == []

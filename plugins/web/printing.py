@@ -8,8 +8,8 @@ through the guard) and raises the same one-sentence LiproErrors. A Plan wraps th
 worker thread a few layers ahead; ``plan.changed(settings, params, at)`` is the plan that
 continues the print at layer ``at`` with new values (``job.with_settings``: the same Slicer;
 a params change starts a Job on the new model), or a LiproError saying why it cannot. A
-``.gcode`` file is a ``GcodePlan``: its layers are the file's own (``;LAYER`` comments),
-every line checked by the guard at validation.
+``.gcode`` file is a ``GcodePlan``: its layers are the file's own, numbered by its
+``;LAYER:n`` markers (``layer_parts``), every line checked by the guard at validation.
 """
 
 from __future__ import annotations
@@ -249,8 +249,40 @@ def _first_difference(old: Plan, new: Plan, layers: range) -> int | None:
     return None
 
 
-#: Comments that start a layer in slicers' G-code (LIPRO and Cura ``;LAYER:``, PrusaSlicer).
-_LAYER_MARK = re.compile(r"^;(LAYER:|LAYER_CHANGE)")
+#: A numbered layer marker (LIPRO's and Cura's ``;LAYER:n``), and PrusaSlicer's unnumbered one.
+_LAYER_N = re.compile(r"^;LAYER:\s*(-?\d+)\s*$")
+_LAYER_CHANGE = re.compile(r"^;LAYER_CHANGE")
+
+
+def layer_parts(lines: list[str], name: str) -> tuple[list[list[str]], int]:
+    """A G-code file's lines by layer: (parts, first layer); part k is layer k.
+
+    With ``;LAYER:n`` markers, part n runs from marker n to the next marker, the lines
+    before the first marker (the start) belong to the first one's part, a number the file
+    skips (a layer with nothing, left unmarked) is an empty part and a repeated one goes on
+    with its part; numbers below 0 (Cura's raft) count up from 0 instead. Else with
+    PrusaSlicer's ``;LAYER_CHANGE``, part 0 is the start and part k follows the k-th marker;
+    without any, the file is one part. A marker that goes down is a LiproError naming it.
+    """
+    numbered = [(i, int(m.group(1))) for i, x in enumerate(lines) if (m := _LAYER_N.match(x))]
+    if not numbered:
+        cuts = [i for i, x in enumerate(lines) if _LAYER_CHANGE.match(x)]
+        bounds = [0, *cuts, len(lines)]
+        return [lines[a:b] for a, b in zip(bounds[:-1], bounds[1:], strict=True)], 0
+    shift = max(0, -numbered[0][1])
+    parts: list[list[str]] = [[] for _ in range(numbered[0][1] + shift)]
+    last = -1
+    for (i, n), (j, _) in zip(numbered, [*numbered[1:], (len(lines), 0)], strict=True):
+        n += shift
+        if n < last:
+            raise LiproError(
+                f"{name} line {i + 1}: ;LAYER:{n - shift} comes after ;LAYER:{last - shift}; "
+                "layer markers must go up"
+            )
+        parts.extend([] for _ in range(n + 1 - len(parts)))
+        parts[n].extend(lines[0 if last < 0 else i : j])
+        last = n
+    return parts, numbered[0][1] + shift
 
 
 class GcodePlan(Plan):
@@ -270,23 +302,23 @@ class GcodePlan(Plan):
             text = request.path.read_text(encoding="utf-8", errors="replace")
         except OSError as e:
             raise LiproError(f"{request.path.name}: cannot be read ({e})") from None
-        chunks: list[list[str]] = [[]]
-        for line in text.splitlines():
-            if _LAYER_MARK.match(line) and any(not x.startswith(";") for x in chunks[-1]):
-                chunks.append([])
-            chunks[-1].append(line)
-        guard = Limits.from_settings(technology, settings)
-        for k, chunk in enumerate(chunks):
-            guard.check_all(chunk, f"{request.path.name} part {k}")
-        return cls(request, technology, settings, chunks)
+        lines = text.splitlines()
+        chunks, first = layer_parts(lines, request.path.name)
+        Limits.from_settings(technology, settings).check_all(lines, request.path.name)
+        return cls(request, technology, settings, chunks, first)
 
     def __init__(
-        self, request: Request, technology: Technology, settings: Settings, chunks: list[list[str]]
+        self,
+        request: Request,
+        technology: Technology,
+        settings: Settings,
+        chunks: list[list[str]],
+        first: int = 0,
     ):
         self.request = request
-        self.chunks = chunks
+        self.chunks = chunks  # by layer number (lipro_web.printing.layer_parts)
         self.shift = np.zeros(3)
-        self.layers = range(len(chunks))
+        self.layers = range(first, len(chunks))
         self._technology, self._settings = technology, settings
         self._state: tuple[int, FileState] = (0, FileState())
 
@@ -310,7 +342,7 @@ class GcodePlan(Plan):
                 f"{name} has no layer markers (;LAYER:), so where it stopped is not known; "
                 "slice it again from the layer where it stopped"
             )
-        if layer == 0 or layer >= len(self.chunks):
+        if layer <= self.layers.start or layer >= len(self.chunks):
             return []  # the start again (nothing of the part is made yet), or nothing left
         try:
             top = float(self.limits().volume[1, 2])
