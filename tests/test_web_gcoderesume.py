@@ -1,5 +1,8 @@
 """A G-code file's state at a layer and the lines that restart it there (lipro_web.gcoderesume)."""
 
+import os
+import time
+
 import pytest
 from lipro_web.gcoderesume import FileState, layer_z, restart
 
@@ -151,3 +154,63 @@ def test_an_interrupted_file_resumes_where_the_pause_left_the_head(interrupted):
         "G1 Z0.5 F720", "G1 X41 Y41 E1.9", "M204 P900 T1500",
         "G1 Z0.7", "G1 X42 Y42 E1",
     ]  # fmt: skip
+
+
+def test_an_interrupted_file_that_changed_since_the_job_started_is_refused(interrupted):
+    """The job records the file's size and mtime; a resume finds the file edited."""
+    text = LAYERED + "\n" + "\n".join(LAYER_2 + [";LAYER_CHANGE", "G1 Z0.7", "G1 X42 Y42 E1"])
+    live, job_id, pty = interrupted(text, pause_at=2)
+    path = live.root / "part.gcode"
+    old = path.stat()
+    row = live.get(f"/api/v1/jobs/{job_id}").json
+    path.write_text(text.replace("E1.9", "E2.9"))  # the same size: only the mtime tells
+    os.utime(path, ns=(old.st_atime_ns, old.st_mtime_ns + 2_000_000_000))
+    new = path.stat()
+    n_log = len(pty.printer.log)
+    r = live.post(f"/api/v1/jobs/{job_id}/resume")
+
+    def when(ns: int) -> str:
+        return time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(ns / 1e9))
+
+    assert (r.status, r.json) == (409, {"error": (
+        f"job {job_id} cannot resume: part.gcode changed since the job started "
+        f"({old.st_size} bytes, modified {when(old.st_mtime_ns)}; now {new.st_size} bytes, "
+        f"modified {when(new.st_mtime_ns)}), so its layers may not be the ones printed; "
+        "start it again as a new job"
+    )})  # fmt: skip
+    assert live.get(f"/api/v1/jobs/{job_id}").json["state"] == row["state"] == "interrupted"
+    assert len(pty.printer.log) == n_log  # nothing sent
+    # put back as it was (content and mtime), it resumes
+    path.write_text(text)
+    os.utime(path, ns=(old.st_atime_ns, old.st_mtime_ns))
+    r = live.post(f"/api/v1/jobs/{job_id}/resume")
+    assert r.json.get("state") == "queued", r.json
+    assert live.wait(job_id, ("done",))["layer"] == 4
+
+
+def test_a_database_from_before_the_file_columns_gets_them_and_its_jobs_resume(tmp_path):
+    import sqlite3
+
+    from lipro_web.store import Store
+
+    old = tmp_path / "old.sqlite3"
+    db = sqlite3.connect(old)
+    db.execute(
+        "CREATE TABLE jobs (id INTEGER PRIMARY KEY AUTOINCREMENT, printer TEXT NOT NULL, "
+        "file TEXT NOT NULL, technology TEXT, state TEXT NOT NULL, queue_order REAL, params "
+        "TEXT, settings TEXT, layers TEXT, first INTEGER, stop INTEGER, layer_count INTEGER, "
+        "layer INTEGER, z REAL, pause_at INTEGER, shift TEXT, error TEXT, warnings TEXT, "
+        "created REAL, started REAL, finished REAL, elapsed REAL DEFAULT 0)"
+    )
+    db.execute("INSERT INTO jobs (printer, file, state) VALUES ('p', 'part.gcode', 'interrupted')")
+    db.commit()
+    db.close()
+    store = Store(old)
+    try:
+        job = store.job(1)
+        assert (job["file"], job["file_size"], job["file_mtime_ns"]) == ("part.gcode", None, None)
+        store.update_job(1, file_size=10, file_mtime_ns=5)
+        assert (store.job(1)["file_size"], store.job(1)["file_mtime_ns"]) == (10, 5)
+    finally:
+        store.close()
+    Store(old).close()  # opened again: nothing left to add

@@ -163,6 +163,7 @@ class JobManager:
             warnings=[],
             shift=list(map(float, plan.shift)),
             created=now,
+            **getattr(plan, "file", {}),  # a G-code file's size and mtime (the resume checks)
         )
         self.store.note(job_id, printer, "queued", None)
         with self.cv:  # published before the worker can take it
@@ -204,8 +205,10 @@ class JobManager:
         if row["state"] == "interrupted" and row["file"].lower().endswith(".gcode"):
             plan = self.plan_of(self.printer(row["printer"]), row)  # outside cv: reads the file
             try:
+                plan.unchanged_since(row)
                 plan.resume_prologue(row["layer"], row["z"])
             except LiproError as e:
+                self.plans.pop(job_id, None)  # read again next time: the file may be put back
                 raise Conflict(f"job {job_id} cannot resume: {e}") from None
         with self.cv:
             row = self._row(job_id)

@@ -15,6 +15,7 @@ a params change starts a Job on the new model), or a LiproError saying why it ca
 from __future__ import annotations
 
 import re
+import time
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -299,13 +300,16 @@ class GcodePlan(Plan):
             )
         technology, settings = resolve_settings(request)
         try:
+            stat = request.path.stat()  # before the read: a change while it reads shows later
             text = request.path.read_text(encoding="utf-8", errors="replace")
         except OSError as e:
             raise LiproError(f"{request.path.name}: cannot be read ({e})") from None
         lines = text.splitlines()
         chunks, first = layer_parts(lines, request.path.name)
         Limits.from_settings(technology, settings).check_all(lines, request.path.name)
-        return cls(request, technology, settings, chunks, first)
+        plan = cls(request, technology, settings, chunks, first)
+        plan.file = {"file_size": stat.st_size, "file_mtime_ns": stat.st_mtime_ns}
+        return plan
 
     def __init__(
         self,
@@ -321,6 +325,7 @@ class GcodePlan(Plan):
         self.layers = range(first, len(chunks))
         self._technology, self._settings = technology, settings
         self._state: tuple[int, FileState] = (0, FileState())
+        self.file: dict[str, int] = {}  # its size and mtime (ns) when validated: the job row's
 
     technology = property(lambda self: self._technology)
     settings = property(lambda self: self._settings)
@@ -332,6 +337,22 @@ class GcodePlan(Plan):
 
     def prologue(self) -> list[str]:
         return []
+
+    def unchanged_since(self, recorded: Mapping[str, Any]) -> None:
+        """Raise a LiproError if the file is not the one ``recorded`` (a job row's
+        ``file_size`` and ``file_mtime_ns``, taken when the job was made; a job recorded
+        before they were kept has None and passes)."""
+        size, mtime = recorded.get("file_size"), recorded.get("file_mtime_ns")
+        if size is None or mtime is None:
+            return
+        now = self.file
+        if (now["file_size"], now["file_mtime_ns"]) != (size, mtime):
+            raise LiproError(
+                f"{self.request.path.name} changed since the job started ({size} bytes, "
+                f"modified {_when(mtime)}; now {now['file_size']} bytes, modified "
+                f"{_when(now['file_mtime_ns'])}), so its layers may not be the ones printed; "
+                "start it again as a new job"
+            )
 
     def resume_prologue(self, layer: int, z: float | None) -> list[str]:
         """The file's restart at ``layer`` (lipro_web.gcoderesume), its start again at layer
@@ -378,3 +399,8 @@ class GcodePlan(Plan):
             f"{self.request.path.name}: a G-code file is printed as it is; its settings "
             "cannot change (slice it again)"
         )
+
+
+def _when(mtime_ns: int) -> str:
+    """A file time as the server's local time, to the second."""
+    return time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(mtime_ns / 1e9))

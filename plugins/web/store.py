@@ -21,7 +21,7 @@ CREATE TABLE IF NOT EXISTS jobs (
     technology TEXT, state TEXT NOT NULL, queue_order REAL, params TEXT, settings TEXT,
     layers TEXT, first INTEGER, stop INTEGER, layer_count INTEGER, layer INTEGER, z REAL,
     pause_at INTEGER, shift TEXT, error TEXT, warnings TEXT, created REAL, started REAL,
-    finished REAL, elapsed REAL DEFAULT 0);
+    finished REAL, elapsed REAL DEFAULT 0, file_size INTEGER, file_mtime_ns INTEGER);
 CREATE TABLE IF NOT EXISTS changes (
     id INTEGER PRIMARY KEY AUTOINCREMENT, job INTEGER NOT NULL, layer INTEGER,
     params TEXT, settings TEXT, warnings TEXT, at REAL);
@@ -31,6 +31,10 @@ CREATE TABLE IF NOT EXISTS history (
 """
 
 _JSON = ("params", "settings", "warnings", "shift")
+
+#: Columns added to a table after its first release: (table, column, type). A database made
+#: before them gets them at open (NULL in its rows: a G-code job's file was not recorded).
+ADDED = (("jobs", "file_size", "INTEGER"), ("jobs", "file_mtime_ns", "INTEGER"))
 
 
 class Store:
@@ -45,6 +49,7 @@ class Store:
             self._db.execute("PRAGMA journal_mode=WAL")
             self._db.execute("PRAGMA synchronous=NORMAL")
             self._db.executescript(SCHEMA)
+            migrate(self._db)
 
     def _run(self, sql: str, args: tuple = ()) -> sqlite3.Cursor:
         with self._lock:
@@ -127,6 +132,14 @@ class Store:
     def history(self, job_id: int) -> list[dict]:
         rows = self._run("SELECT * FROM history WHERE job = ? ORDER BY id", (job_id,))
         return [dict(r) for r in rows]
+
+
+def migrate(db: sqlite3.Connection) -> None:
+    """Add the ``ADDED`` columns that a database made by an older server lacks."""
+    for table, column, kind in ADDED:
+        have = {r[1] for r in db.execute(f"PRAGMA table_info({table})")}
+        if column not in have:
+            db.execute(f"ALTER TABLE {table} ADD COLUMN {column} {kind}")
 
 
 def _decoded(row: sqlite3.Row) -> dict:
