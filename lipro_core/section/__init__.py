@@ -8,6 +8,7 @@ One job per module (robustness rules in docs/slicing.md):
 
 * ``types``: ExPolygon and Section;
 * ``cut``: the plane cut of a mesh and the chaining of its segments;
+* ``shells``: which faces' winding the cut trusts (the others are cut orientation-free);
 * ``booleans``: the components' Booleans (``xsect``, ``modify``, ``combine``);
 * ``repair``: a Clipper PolyTree as a valid Section.
 

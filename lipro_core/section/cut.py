@@ -9,6 +9,9 @@
   indices), never by comparing coordinates, so chaining is exact: there is no
   snapping tolerance in the plane (EPS only decides which side of the plane
   a vertex is on).
+* Faces of shells whose winding is not trusted (``shells``, from
+  ``lipro_core.section.shells.loose_shells``) are chained orientation-free and
+  their loops oriented by nesting within their shell (docs/slicing.md).
 """
 
 from __future__ import annotations

@@ -23,9 +23,9 @@ def loose_shells(faces: np.ndarray) -> np.ndarray | None:
     m = len(f)
     if not m:
         return None
-    e = f[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
-    lo, hi = e.min(axis=1), e.max(axis=1)
-    key = lo * (int(f.max()) + 1) + hi
+    a, b = f.ravel(), np.roll(f, -1, axis=1).ravel()  # slot 3i + k: corner k -> k + 1
+    forward = a < b
+    key = np.minimum(a, b) * (int(f.max()) + 1) + np.maximum(a, b)
     order = np.argsort(key, kind="stable")
     k = key[order]
     same = k[1:] == k[:-1]  # sorted neighbours on one edge
@@ -36,8 +36,7 @@ def loose_shells(faces: np.ndarray) -> np.ndarray | None:
     bad = np.zeros(len(k), dtype=bool)  # per sorted slot
     bad[start[size != 2]] = True
     pair = start[size == 2]
-    a, b = order[pair], order[pair + 1]
-    bad[pair[e[a, 0] == e[b, 0]]] = True  # both faces run the edge the same way
+    bad[pair[forward[order[pair]] == forward[order[pair + 1]]]] = True  # run the same way
     if not bad.any():
         return None
     face = order // 3
