@@ -38,6 +38,26 @@ def test_sealed_meshes_are_trusted():
     assert loose_shells(concat(box(0, 0, 0, 1, 1, 1), tube(5, 3, 2)).faces) is None
 
 
+def test_two_sealed_boxes_touching_along_an_edge_stay_trusted():
+    """The shared edge has four faces, two of each box, each pair both ways: sealed."""
+    a, b = box(0, 0, 0, 1, 1, 1), box(1, 1, 0, 2, 2, 1)
+    v = np.vstack([a.vertices, b.vertices])
+    fb = b.faces + len(a.vertices)
+    # weld b's corner column (1, 1, z) onto a's, so the vertical edge is one edge
+    same = {j: i for j in range(len(b.vertices)) for i in range(len(a.vertices))
+            if np.array_equal(b.vertices[j], a.vertices[i])}  # fmt: skip
+    for j, i in same.items():
+        fb[fb == j + len(a.vertices)] = i
+    touching = Mesh(v, np.vstack([a.faces, fb]))
+    assert len(same) == 2
+    assert loose_shells(touching.faces) is None
+    bad = Mesh(v, np.vstack([a.faces, fb[:, ::-1]]))  # b inside out: still consistent
+    assert loose_shells(bad.faces) is None
+    twisted = reversed_faces(Mesh(v, np.vstack([a.faces, fb])), 1, seed=3)
+    shells = loose_shells(twisted.faces)
+    assert shells is not None and len(set(shells.tolist()) - {-1}) == 1
+
+
 def test_loose_shells_names_the_shell_of_every_untrusted_face():
     cube = box(0, 0, 0, 1, 1, 1)
     n = len(cube.faces)

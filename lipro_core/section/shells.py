@@ -1,9 +1,10 @@
 """Which faces' winding the cut can trust: ``loose_shells(faces)``.
 
-A shell is a set of faces connected across shared edges (any edge two or more faces
-use). Its winding is trusted when it is *sealed*: every edge is used by exactly two of
-its faces, in opposite directions (closed, manifold, consistently oriented). The faces
-of every other shell are cut orientation-free (``lipro_core.section.cut``).
+A shell is a set of faces connected across edges that exactly two faces use (as mesh
+repair splits them: a non-manifold edge joins no shells). Its winding is trusted when it
+is *sealed*: every edge of it is used by exactly two of its faces, in opposite directions
+(closed and consistently oriented; two sealed solids touching along an edge stay sealed).
+The faces of every other shell are cut orientation-free (``lipro_core.section.cut``).
 """
 
 from __future__ import annotations
@@ -28,19 +29,30 @@ def loose_shells(faces: np.ndarray) -> np.ndarray | None:
     key = np.minimum(a, b) * (int(f.max()) + 1) + np.maximum(a, b)
     order = np.argsort(key, kind="stable")
     k = key[order]
-    same = k[1:] == k[:-1]  # sorted neighbours on one edge
     new = np.ones(len(k), dtype=bool)
-    new[1:] = ~same
+    new[1:] = k[1:] != k[:-1]  # the first slot of each edge
     start = np.flatnonzero(new)
     size = np.diff(np.append(start, len(k)))
-    bad = np.zeros(len(k), dtype=bool)  # per sorted slot
-    bad[start[size != 2]] = True
     pair = start[size == 2]
-    bad[pair[forward[order[pair]] == forward[order[pair + 1]]]] = True  # run the same way
-    if not bad.any():
+    twisted = pair[forward[order[pair]] == forward[order[pair + 1]]]  # run the same way
+    if not len(twisted) and np.all(size == 2):
         return None
     face = order // 3
-    label = _union(m, face[:-1][same], face[1:][same])
+    label = _union(m, face[pair], face[pair + 1])
+    bad = [face[twisted], face[start[size == 1]]]  # inconsistent, open
+    many = np.flatnonzero(np.repeat(size > 2, size))  # sorted slots of non-manifold edges
+    if len(many):  # each shell there must use the edge twice, both ways
+        shell = label[face[many]]
+        sub = np.lexsort((shell, k[many]))
+        kk, ss, ff = k[many][sub], shell[sub], forward[order[many]][sub]
+        first = np.ones(len(kk), dtype=bool)
+        first[1:] = (kk[1:] != kk[:-1]) | (ss[1:] != ss[:-1])
+        g = np.flatnonzero(first)
+        n = np.diff(np.append(g, len(kk)))
+        ok = (n == 2) & (ff[g] != ff[np.minimum(g + 1, len(ff) - 1)])
+        bad.append(ss[g[~ok]])
     loose = np.zeros(m, dtype=bool)
-    loose[label[face[bad]]] = True
+    loose[label[np.concatenate(bad)]] = True
+    if not loose.any():
+        return None
     return np.where(loose[label], label, -1)
