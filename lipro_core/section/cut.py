@@ -206,8 +206,11 @@ def nested(rings: list[np.ndarray], shell: np.ndarray) -> list[np.ndarray]:
         if len(mine) < 2:
             continue
         probe = np.array([rings[i][0] for i in mine])
-        for j in mine:
-            depth[mine] += inside(probe, rings[j]) & (mine != j)
+        for j in mine:  # only the probes in ring j's box can be inside it
+            lo, hi = rings[j].min(axis=0), rings[j].max(axis=0)
+            near = np.flatnonzero(np.all((probe >= lo) & (probe <= hi), axis=1) & (mine != j))
+            if len(near):
+                depth[mine[near]] += inside(probe[near], rings[j])
     ccw = signed_areas(rings) > 0 if rings else []
     return [
         r if c == (d % 2 == 0) else r[::-1].copy()
