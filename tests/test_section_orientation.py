@@ -128,3 +128,31 @@ def test_a_sealed_cavity_keeps_its_winding_in_a_loose_shell():
     want = areas(concat(SPHERE, cavity))
     assert got == pytest.approx(want, abs=1e-5)
     assert got[50] < areas(SPHERE)[50] - 70  # the cavity's section (~78 mm²) is a hole
+
+
+def write_stl(path, mesh: Mesh) -> None:
+    """A binary STL of the mesh's triangles (normals left 0)."""
+    tri = mesh.vertices[mesh.faces].astype("<f4")
+    rec = np.zeros(len(tri), dtype=[("n", "<f4", 3), ("v", "<f4", (3, 3)), ("a", "<u2")])
+    rec["v"] = tri
+    with open(path, "wb") as fh:
+        fh.write(b"\0" * 80 + np.uint32(len(tri)).tobytes() + rec.tobytes())
+
+
+def test_an_stl_repair_leaves_non_manifold_slices_as_the_clean_sphere(tmp_path):
+    """A sphere with a fin disk across its equator, 300 faces reversed: repair drops the
+    fin but closes both halves with the same cap, so the equator edges keep four faces and
+    no shell is sealed; the orientation-free cut still gives the clean sphere's layers."""
+    from lipro_core.geometry.mesh import MeshWarning, load_stl
+
+    ball = uv_sphere(10.0, center=(0.0, 0.0, 10.0))
+    equator = np.arange(8 * 36, 9 * 36)  # latitude row 9 of 17: z = 10
+    assert np.allclose(ball.vertices[equator, 2], 10.0)
+    v = np.vstack([ball.vertices, [[0.0, 0.0, 10.0]]])
+    fin = np.c_[np.full(36, len(ball.vertices)), equator, np.roll(equator, -1)]
+    write_stl(tmp_path / "fin.stl", Mesh(v, np.vstack([reversed_faces(ball, 300).faces, fin])))
+    with pytest.warns(MeshWarning, match="300 faces flipped"):
+        mesh = load_stl(tmp_path / "fin.stl")
+    assert loose_shells(mesh.faces) is not None  # the cut takes the orientation-free path
+    clean = Mesh(ball.vertices.astype("<f4").astype(float), ball.faces)  # as the STL stores it
+    assert areas(mesh) == pytest.approx(areas(clean), abs=1e-5)
