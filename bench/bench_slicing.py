@@ -10,7 +10,7 @@ of its faces reversed and no repair (cut orientation-free, lipro_core.section.sh
 medians of several runs of: index build + first Section ("time to first
 layer"), all Sections, and the median per layer.
 
-    python bench/bench_slicing.py [--runs 5] [--model tube|impeller|sphere|flipped|all]
+    python bench/bench_slicing.py [--runs 5] [--model tube|impeller|sphere|flipped|all] [--cpu]
                                   [--png docs/slicing_section.png]
 
 ``--png`` also draws the tube's middle-layer Section (docs/slicing.md).
@@ -70,7 +70,11 @@ def main() -> None:
         "--model", choices=("tube", "impeller", "sphere", "flipped", "all"), default="all"
     )
     ap.add_argument("--png", help="draw the tube's middle-layer Section to this PNG file")
+    ap.add_argument(
+        "--cpu", action="store_true", help="time CPU (process_time), steadier on a loaded machine"
+    )
     args = ap.parse_args()
+    clock = time.process_time if args.cpu else time.perf_counter
     models = {
         "tube": model,
         "impeller": impeller,
@@ -80,27 +84,27 @@ def main() -> None:
     for name in models if args.model == "all" else (args.model,):
         m = models[name]()
         lh = args.layer_height or (0.05 if name == "impeller" else 0.1)
-        slicer = bench(name, m, lh, args.runs)
+        slicer = bench(name, m, lh, args.runs, clock)
         if args.png and name == "tube":
             draw(slicer.section(len(slicer) // 2), args.png)
             print(f"wrote {args.png}")
 
 
-def bench(name: str, m, layer_height: float, runs: int) -> Slicer:
-    """Time one model; print the medians; return the last Slicer."""
+def bench(name: str, m, layer_height: float, runs: int, clock=time.perf_counter) -> Slicer:
+    """Time one model with ``clock``; print the medians; return the last Slicer."""
     n_tri = sum(len(c.mesh.faces) for c in m.components)
     first, total, per_layer = [], [], []
     for _ in range(runs):
-        t0 = time.perf_counter()
+        t0 = clock()
         slicer = Slicer(m, layer_height)
         slicer.section(0)
-        t1 = time.perf_counter()
+        t1 = clock()
         times = []
         for k in range(1, len(slicer)):
-            a = time.perf_counter()
+            a = clock()
             slicer.section(k)
-            times.append(time.perf_counter() - a)
-        t2 = time.perf_counter()
+            times.append(clock() - a)
+        t2 = clock()
         first.append(t1 - t0)
         total.append(t2 - t0)
         per_layer.append(statistics.median(times))
