@@ -3,11 +3,14 @@
 Model 1 (numpy only): a finely tessellated tube, minus a vertical bore inside
 its wall, union a twisted square post in the middle, 0.1 mm layers. Model 2:
 examples/impeller.p3d at 50 mm diameter and 24 mm height (14 components, 22k
-triangles), 0.05 mm layers as bench_dlp.py slices it. Prints, per model,
+triangles), 0.05 mm layers as bench_dlp.py slices it. Models 3 and 4: a 40 mm UV
+sphere of 32k triangles, clean (its winding is trusted: the fast cut), and with 30 %
+of its faces reversed and no repair (cut orientation-free, lipro_core.geometry.shells.loose_shells),
+0.1 mm layers. Prints, per model,
 medians of several runs of: index build + first Section ("time to first
 layer"), all Sections, and the median per layer.
 
-    python bench/bench_slicing.py [--runs 5] [--model tube|impeller|all]
+    python bench/bench_slicing.py [--runs 5] [--model tube|impeller|sphere|flipped|all] [--cpu]
                                   [--png docs/slicing_section.png]
 
 ``--png`` also draws the tube's middle-layer Section (docs/slicing.md).
@@ -46,6 +49,13 @@ def model() -> SimpleNamespace:
     return SimpleNamespace(components=comps)
 
 
+def sphere(flipped: bool) -> SimpleNamespace:
+    ball = meshes.uv_sphere(20.0, segments=180, rings=90, center=(0.0, 0.0, 20.0))
+    if flipped:
+        ball = meshes.reversed_faces(ball, int(0.3 * len(ball.faces)))
+    return SimpleNamespace(components=[SimpleNamespace(mesh=ball, op=1)])
+
+
 def impeller():
     from lipro_core import model as models
 
@@ -56,33 +66,45 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--layer-height", type=float, help="default 0.1 (tube), 0.05 (impeller)")
-    ap.add_argument("--model", choices=("tube", "impeller", "all"), default="all")
+    ap.add_argument(
+        "--model", choices=("tube", "impeller", "sphere", "flipped", "all"), default="all"
+    )
     ap.add_argument("--png", help="draw the tube's middle-layer Section to this PNG file")
+    ap.add_argument(
+        "--cpu", action="store_true", help="time CPU (process_time), steadier on a loaded machine"
+    )
     args = ap.parse_args()
-    for name in ("tube", "impeller") if args.model == "all" else (args.model,):
-        m = model() if name == "tube" else impeller()
-        lh = args.layer_height or (0.1 if name == "tube" else 0.05)
-        slicer = bench(name, m, lh, args.runs)
+    clock = time.process_time if args.cpu else time.perf_counter
+    models = {
+        "tube": model,
+        "impeller": impeller,
+        "sphere": lambda: sphere(False),
+        "flipped": lambda: sphere(True),
+    }
+    for name in models if args.model == "all" else (args.model,):
+        m = models[name]()
+        lh = args.layer_height or (0.05 if name == "impeller" else 0.1)
+        slicer = bench(name, m, lh, args.runs, clock)
         if args.png and name == "tube":
             draw(slicer.section(len(slicer) // 2), args.png)
             print(f"wrote {args.png}")
 
 
-def bench(name: str, m, layer_height: float, runs: int) -> Slicer:
-    """Time one model; print the medians; return the last Slicer."""
+def bench(name: str, m, layer_height: float, runs: int, clock=time.perf_counter) -> Slicer:
+    """Time one model with ``clock``; print the medians; return the last Slicer."""
     n_tri = sum(len(c.mesh.faces) for c in m.components)
     first, total, per_layer = [], [], []
     for _ in range(runs):
-        t0 = time.perf_counter()
+        t0 = clock()
         slicer = Slicer(m, layer_height)
         slicer.section(0)
-        t1 = time.perf_counter()
+        t1 = clock()
         times = []
         for k in range(1, len(slicer)):
-            a = time.perf_counter()
+            a = clock()
             slicer.section(k)
-            times.append(time.perf_counter() - a)
-        t2 = time.perf_counter()
+            times.append(clock() - a)
+        t2 = clock()
         first.append(t1 - t0)
         total.append(t2 - t0)
         per_layer.append(statistics.median(times))

@@ -32,6 +32,7 @@ import numpy as np
 
 from lipro_core import lattices
 from lipro_core.errors import ModelError, SettingsError
+from lipro_core.geometry.shells import loose_shells
 from lipro_core.section import (
     COMPONENT_OPS,
     EPS,
@@ -125,6 +126,7 @@ class _Index:
             faces = [np.asarray(m.faces).reshape(-1, 3) for m in meshes]
             self.faces = np.concatenate([f + o for f, o in zip(faces, offsets, strict=False)])
         self.starts = np.cumsum([0] + [len(m.faces) for m in meshes])
+        self.shells = _loose(meshes, self.starts)
         self.zmin, self.zmax = self._ranges()
         spans = list(itertools.pairwise(self.starts.tolist()))
         #: each component's lowest and highest z (inf and -inf without faces)
@@ -162,16 +164,19 @@ class _Index:
             return np.zeros(len(faces), dtype=np.int64)
         return np.searchsorted(self.starts, faces, "right") - 1
 
-    def _taken(self, hit: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return self.faces.take(hit, axis=0), self.labels(hit)  # take(): masks index slowly
+    def _taken(self, hit: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """The faces ``hit``: vertex indices, components, loose shells (None: all sealed)."""
+        shells = None if self.shells is None else self.shells.take(hit)
+        return self.faces.take(hit, axis=0), self.labels(hit), shells  # take(): masks are slow
 
     def _scan(self, c: float) -> np.ndarray:
         """The faces with zmin < c <= zmax, stably sorted by zmin, from all of them."""
         hit = np.flatnonzero((self.zmin < c) & (self.zmax >= c))
         return hit[np.argsort(self.zmin[hit], kind="stable")]
 
-    def at(self, h: float) -> tuple[np.ndarray, np.ndarray]:
-        """(faces, labels) of the triangles that can cross the plane h, in zmin order."""
+    def at(self, h: float) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """(faces, labels, loose shells) of the triangles that can cross the plane h, in zmin
+        order (``_taken``)."""
         c = h - EPS
         if self.zmin is None:
             self.zmin, self.zmax = self._ranges()
@@ -185,7 +190,7 @@ class _Index:
         n = int(np.searchsorted(self.zmin, c, "left"))
         return self._taken(self.order[np.flatnonzero(self.zmax[:n] >= c)])
 
-    def layer(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+    def layer(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         """``at(heights[k])`` from the table (built on the second layer asked for)."""
         if self.members is None:
             if not self.scanned:
@@ -216,6 +221,21 @@ class _Index:
         )
         self.members = np.repeat(face, count)[by_layer]
         self.first[1:] = np.cumsum(np.bincount(layer, minlength=len(c)))
+
+
+def _loose(meshes: list, starts: np.ndarray) -> np.ndarray | None:
+    """Per face of all ``meshes`` (their faces numbered on from ``starts``): -1 where the
+    winding is trusted, else its loose shell's number (``loose_shells``); None: all trusted.
+    """
+    each = [loose_shells(np.asarray(m.faces).reshape(-1, 3)) for m in meshes]
+    if all(x is None for x in each):
+        return None
+    return np.concatenate(
+        [
+            np.full(j - i, -1, dtype=np.int64) if x is None else np.where(x < 0, -1, x + i)
+            for x, (i, j) in zip(each, itertools.pairwise(starts.tolist()), strict=True)
+        ]
+    )
 
 
 class Slicer:
@@ -316,8 +336,10 @@ class Slicer:
 
     def _compute(self, k: int) -> tuple[Section, list[Zone]]:
         h = self.cut_z(k)
-        faces, labels = self._all.layer(k)
-        rings, ring_label, open_label = cut_labelled(self._all.vertices, faces, labels, h)
+        faces, labels, shells = self._all.layer(k)
+        rings, ring_label, open_label = cut_labelled(
+            self._all.vertices, faces, labels, h, shells=shells
+        )
         per: list[list[np.ndarray]] = [[] for _ in self._ops]
         for r, i in zip(rings, ring_label.tolist(), strict=True):
             per[i].append(r)

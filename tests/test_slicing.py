@@ -78,7 +78,7 @@ def test_index_returns_exactly_the_crossing_triangles():
     merged = _Index([mesh])
     tz = mesh.vertices[mesh.faces][:, :, 2]
     for h in (0.0, 0.1, 0.25, 2.5, 4.999, 5.0, 6.0):
-        got, labels = merged.at(h)
+        got, labels, _ = merged.at(h)
         assert set(labels.tolist()) <= {0}
         want = mesh.faces[(tz.min(1) < h - 1e-9) & (tz.max(1) >= h - 1e-9)]
         assert sorted(map(tuple, got)) == sorted(map(tuple, want))

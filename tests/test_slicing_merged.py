@@ -36,7 +36,7 @@ def test_labelled_cut_gives_each_mesh_its_own_rings_in_order():
     meshes = [m for m, _ in parts()]
     merged = _Index(meshes)
     for h in (0.05, 2.5, 4.0, 5.0, 7.77, 9.999):
-        faces, labels = merged.at(h)
+        faces, labels, _ = merged.at(h)
         rings, ring_label, open_label = cut_labelled(merged.vertices, faces, labels, h)
         assert len(open_label) == 0
         for i, mesh in enumerate(meshes):
@@ -54,8 +54,8 @@ def test_the_layer_table_gives_each_layer_the_scans_faces_in_order():
     table.layer(0)  # the first layer asked for is a scan; the table comes with the second
     sizes = []
     for k, h in enumerate(heights):
-        faces, labels = table.layer(k)
-        want_faces, want_labels = scan.at(h)
+        faces, labels, _ = table.layer(k)
+        want_faces, want_labels, _ = scan.at(h)
         np.testing.assert_array_equal(faces, want_faces)
         np.testing.assert_array_equal(labels, want_labels)
         tz = table.vertices[faces][:, :, 2]

@@ -1,5 +1,12 @@
 """A mesh's edges and shells: which faces share an edge, the connected shells, their
-consistent orientation and the edges no other face of a shell shares.
+consistent orientation, the edges no other face of a shell shares, and which shells'
+winding a plane cut can trust (``loose_shells``).
+
+A shell is a set of faces connected across edges that exactly two faces use (a
+non-manifold edge joins no shells). Its winding is trusted when it is *sealed*: every edge
+of it is used by exactly two of its faces, in opposite directions (closed and consistently
+oriented; two sealed solids touching along an edge stay sealed). The faces of every other
+shell are cut orientation-free (``lipro_core.section.cut``).
 
 An edge slot is ``3 · face + k``, the edge from corner k to corner k + 1 (mod 3). All of
 it is vectorised numpy on the (m, 3) vertex indices.
@@ -123,3 +130,42 @@ def once(f: np.ndarray, label: np.ndarray) -> np.ndarray:
     first = np.flatnonzero(new)
     single = first[np.diff(np.append(first, len(k))) == 1]
     return np.sort(np.concatenate([alone, slots[per[single]]]))
+
+
+def loose_shells(faces: np.ndarray) -> np.ndarray | None:
+    """Per face: -1 in a sealed shell, else a shell number (>= 0); None if all are sealed.
+
+    The shell number is the smallest face index of the shell, so faces of different
+    shells never share one.
+    """
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    m = len(f)
+    if not m:
+        return None
+    forward = f.ravel() < np.roll(f, -1, axis=1).ravel()  # slot 3i + k: corner k -> k + 1
+    key = edge_keys(f)
+    order, start, size = _groups(key)
+    k = key[order]
+    pair = start[size == 2]
+    twisted = pair[forward[order[pair]] == forward[order[pair + 1]]]  # run the same way
+    if not len(twisted) and np.all(size == 2):
+        return None
+    face = order // 3
+    label = union(m, face[pair], face[pair + 1])
+    bad = [face[twisted], face[start[size == 1]]]  # inconsistent, open
+    many = np.flatnonzero(np.repeat(size > 2, size))  # sorted slots of non-manifold edges
+    if len(many):  # each shell there must use the edge twice, both ways
+        shell = label[face[many]]
+        sub = np.lexsort((shell, k[many]))
+        kk, ss, ff = k[many][sub], shell[sub], forward[order[many]][sub]
+        first = np.ones(len(kk), dtype=bool)
+        first[1:] = (kk[1:] != kk[:-1]) | (ss[1:] != ss[:-1])
+        g = np.flatnonzero(first)
+        n = np.diff(np.append(g, len(kk)))
+        ok = (n == 2) & (ff[g] != ff[np.minimum(g + 1, len(ff) - 1)])
+        bad.append(ss[g[~ok]])
+    loose = np.zeros(m, dtype=bool)
+    loose[label[np.concatenate(bad)]] = True
+    if not loose.any():
+        return None
+    return np.where(loose[label], label, -1)

@@ -7,7 +7,8 @@ The result is a Section: a tree of ExPolygons (outer contour + holes).
 One job per module (robustness rules in docs/slicing.md):
 
 * ``types``: ExPolygon and Section;
-* ``cut``: the plane cut of a mesh and the chaining of its segments;
+* ``cut``: the plane cut of a mesh and the chaining of its segments (faces whose winding
+  ``lipro_core.geometry.shells.loose_shells`` does not trust: orientation-free);
 * ``booleans``: the components' Booleans (``xsect``, ``modify``, ``combine``);
 * ``repair``: a Clipper PolyTree as a valid Section.
 
