@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 from lipro_fff.clip import Region, to_region
-from lipro_fff.skins import classify, small_to_solid
+from lipro_fff.skins import classify, small_to_solid, sparse_width
 from meshes import box, loft, ngon
 
 from lipro_core import plugins, profiles
@@ -81,9 +81,51 @@ def test_a_sloped_wall_is_solid_where_its_neighbours_have_perimeters(fff, monkey
         assert {k for k, *_ in work.lines} == (
             {"infill", "solid_infill"} if flag == "1" else {"infill"}
         )
-    off, on = ({k: r.area for k, r in out.items()} for out in seen)
+    off, on = ({k: r.area for k, r in out.items()} for out in seen[:2])
     assert off == pytest.approx(
         {"infill": 411.59, "solid_infill": 0, "top_skin": 0, "bottom_skin": 0}, abs=0.01
     )
     assert on["solid_infill"] == pytest.approx(58.2, rel=0.01)
     assert on["infill"] + on["solid_infill"] == pytest.approx(off["infill"])
+
+
+def _rect(x0, y0, x1, y1):
+    return np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], float)
+
+
+def test_a_covered_strip_too_narrow_for_sparse_infill_is_solid():
+    """A 20 mm fill strip whose two 0.25 mm edges are uncovered (slivers, each under a
+    bead): its covered middle, 1.1 mm wide, is under 3/4 of a 20 % line distance
+    (0.75 · 0.407 · 5 = 1.526 mm), so the whole strip is solid; 2.5 mm wide, it stays sparse
+    and the slivers are dropped."""
+    radius = 0.2035
+    sparse = sparse_width({"infill_density": 20.0}, 2 * radius)
+    assert sparse == pytest.approx(1.52625)
+    assert sparse_width({"infill_density": 100.0}, 0.407) == 0.0
+    for width, kind in ((1.6, "solid_infill"), (3.0, "infill")):
+        fill = to_region([_rect(0, 0, 20, width)])
+        covered = to_region([_rect(0, 0.25, 20, width - 0.25)])
+        out = classify(fill, covered, None, None, radius, 0.0, sparse)
+        assert out[kind].area == pytest.approx(20 * width)
+        assert sum(r.area for r in out.values()) == pytest.approx(20 * width)
+    narrow = classify(fill := to_region([_rect(0, 0, 20, 1.6)]), covered, None, None, radius)
+    assert narrow["infill"].area == pytest.approx(32.0)  # without sparse_width: sparse
+
+
+def test_a_component_with_its_own_skin_counts_compares_interiors(fff, monkeypatch):
+    """The frustum of the sloped-wall test with the job at top_layers=1 and its one component
+    asking top_layers=4: layer 10's fill gets the same 58.2 mm² solid ring from layer 14's
+    interior as the job-wide rule gives (compared with sections it would be all sparse)."""
+    from lipro_fff import planner, skins, zones
+
+    seen = []
+    monkeypatch.setattr(zones, "classify", lambda *a: seen.append(skins.classify(*a)) or seen[-1])
+    base = ["solid_infill_below_area=0", "top_layers=1", "bottom_layers=3", "perimeters=3"]
+    cone = loft([ngon(16, 256, (110, 110)), ngon(10, 256, (110, 110))], [0, 4])
+    model = Model((Component(cone, settings={"top_layers": 4}),))
+    for flag in ("0", "1"):
+        s = profiles.resolve(fff, overrides=[*base, f"ensure_vertical_shell_thickness={flag}"])
+        planner.layer_features(fff.start(model, s).slicer, s, range(10, 11), fff).__next__()
+    off, on = ({k: r.area for k, r in out.items()} for out in seen)
+    assert off["solid_infill"] == 0 and off["infill"] == pytest.approx(411.59, abs=0.01)
+    assert on["solid_infill"] == pytest.approx(58.2, rel=0.01)

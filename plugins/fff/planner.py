@@ -26,7 +26,7 @@ from lipro_fff.medial import along_lines, unprinted
 from lipro_fff.ordering import nearest_order, order_loops, seams_first
 from lipro_fff.perimeters import Shells
 from lipro_fff.settings import line_width
-from lipro_fff.skins import Window
+from lipro_fff.skins import Window, shell_depth
 from lipro_fff.zones import cut_loops, zoned_shells, zoned_skins
 
 from lipro_core.geometry.polygons import offset
@@ -285,17 +285,6 @@ def layer_plan(
         material=moves.material,
         info=info,
     )
-
-
-def shell_depth(settings: Settings) -> float:
-    """How far inside its section a layer's interior starts: the centre line of its
-    innermost perimeter (w/2 + (perimeters - 1)·spacing; w/2 without perimeters). With
-    ``ensure_vertical_shell_thickness`` the skins compare a layer's fill with its
-    neighbours' interiors, so a sloped wall's fill is solid where a layer in reach has
-    (most of) a perimeter, or nothing, over or under it."""
-    w = line_width(settings)
-    sp = flow.spacing(w, settings["layer_height"])
-    return w / 2 + max(settings["perimeters"] - 1, 0) * sp
 
 
 def fill_zones(slicer: Slicer, k: int, resolution: float) -> list[Zone]:

@@ -5,8 +5,11 @@ section of layers k - bottom_layers .. k + top_layers is filled solid. The
 part of it not covered by the very next layer up is ``top_skin``, the part not
 covered by the one just below is ``bottom_skin``, the rest ``solid_infill``;
 everything else is sparse ``infill``. Solid areas thinner than ``2·radius`` are
-dropped (sloped walls would otherwise get a sliver on every layer), and so are
-sparse ones (they become solid).
+dropped (sloped walls would otherwise get a sliver on every layer). Where part of
+the fill region is uncovered, the covered rest stays sparse only where it is at
+least ``sparse_width`` wide (3/4 of a sparse line distance): a narrower strip holds
+only stubs of infill lines, so it is solid too. This fills a sloped wall's layer
+whose uncovered edges are slivers with a narrow strip between them (Cura does).
 
 ``Window`` keeps the intersection of the sections in that sliding range with
 a two-stack queue, so each layer costs a few Booleans whatever the range. It
@@ -19,9 +22,12 @@ from __future__ import annotations
 
 import numpy as np
 import shapely
+from lipro_fff import flow
 from lipro_fff.clip import Region
+from lipro_fff.settings import line_width
 
 from lipro_core.geometry.polygons import DIFFERENCE, INTERSECTION, boolean, opening
+from lipro_core.plugin import Settings
 
 
 def _meet(a: Region | None, b: Region) -> Region:
@@ -98,6 +104,30 @@ class Window:
         return polys, shape
 
 
+def shell_depth(settings: Settings) -> float:
+    """How far inside its section a layer's interior starts: the centre line of its
+    innermost perimeter (w/2 + (perimeters - 1)·spacing; w/2 without perimeters). With
+    ``ensure_vertical_shell_thickness`` the skins compare a layer's fill with its
+    neighbours' interiors, so a sloped wall's fill is solid where a layer in reach has
+    (most of) a perimeter, or nothing, over or under it."""
+    w = line_width(settings)
+    sp = flow.spacing(w, settings["layer_height"])
+    return w / 2 + max(settings["perimeters"] - 1, 0) * sp
+
+
+#: a covered strip next to a skin stays sparse only from this share of the sparse line
+#: distance up (measured on PrusaSlicer's torus: 1.0 also fills layers that
+#: PrusaSlicer and Cura print sparse, 0.5 leaves a 1.1 mm strip of 20 % infill)
+NARROW = 0.75
+
+
+def sparse_width(settings: Settings, spacing: float) -> float:
+    """The narrowest covered strip next to a skin that stays sparse: ``NARROW`` times
+    the sparse line distance ``spacing·100/infill_density`` (0 without sparse infill)."""
+    density = float(settings["infill_density"])
+    return NARROW * spacing * 100 / density if 0 < density < 100 else 0.0
+
+
 def small_to_solid(regions: dict[str, Region], area: float) -> dict[str, Region]:
     """``regions`` with the sparse islands smaller than ``area`` mm² made solid infill
     (PrusaSlicer's ``solid_infill_below_area``: a small area is filled solid anyway)."""
@@ -120,6 +150,7 @@ def classify(
     below: Region | None,
     radius: float,
     min_sparse: float = 0.0,
+    sparse: float = 0.0,
 ) -> dict[str, Region]:
     """Split ``fill`` into {"infill", "solid_infill", "top_skin", "bottom_skin"} regions.
 
@@ -127,7 +158,9 @@ def classify(
     sections, or with ``ensure_vertical_shell_thickness`` their interiors), or the
     ``Window`` of them (None: no top or bottom layers asked for); ``above`` / ``below``
     the sections of the next layer up / down (None when top_layers / bottom_layers is
-    0); sparse islands under ``min_sparse`` mm² are solid infill (``small_to_solid``).
+    0); sparse islands under ``min_sparse`` mm² are solid infill (``small_to_solid``);
+    where some of ``fill`` is uncovered, covered strips narrower than ``sparse`` mm
+    (``sparse_width``) are solid too.
     """
     out = {"infill": fill, "solid_infill": Region(), "top_skin": Region(), "bottom_skin": Region()}
     if not fill or covered is None:
@@ -136,7 +169,11 @@ def classify(
         if covered.covers(fill):  # fill - covered has no area (opening drops rounding slivers)
             return small_to_solid(out, min_sparse)
         covered = covered.value()
-    solid = opening(boolean(fill, covered, DIFFERENCE), radius)
+    uncovered = boolean(fill, covered, DIFFERENCE)
+    if not uncovered:
+        return small_to_solid(out, min_sparse)
+    kept = opening(boolean(fill, uncovered, DIFFERENCE), max(sparse / 2, radius))
+    solid = opening(boolean(fill, kept, DIFFERENCE), radius)
     if not solid:
         return small_to_solid(out, min_sparse)
     # what is left for sparse infill, without slivers: those go to the solid area

@@ -10,7 +10,8 @@ component winning where they overlap. Here the shells and the skins follow the p
   (it is cut there into open perimeters), and each piece's fill region is the one of its
   own count, so infill reaches out to where its last loop is.
 * ``top_layers`` / ``bottom_layers`` may differ per piece: each piece of the fill region
-  is classified against as many layers above and below as it asks for.
+  is classified against as many layers above and below as it asks for, by the job's
+  rule (with ``ensure_vertical_shell_thickness``, against those layers' interiors).
 
 Where no zone changes them, the shells and skins are exactly the job's.
 """
@@ -26,9 +27,9 @@ import numpy as np
 from lipro_fff.clip import Region, intersect_all
 from lipro_fff.infill import Zone, zoned
 from lipro_fff.perimeters import Shells, shells
-from lipro_fff.skins import Window, classify
+from lipro_fff.skins import Window, classify, shell_depth, sparse_width
 
-from lipro_core.geometry.polygons import INTERSECTION, UNION, boolean, clip_lines
+from lipro_core.geometry.polygons import INTERSECTION, UNION, boolean, clip_lines, offset
 
 #: the settings that change a piece's shells
 SHELL_KEYS = ("perimeters", "shell_thickness")
@@ -134,21 +135,35 @@ def zoned_skins(
 ) -> dict[str, Region]:
     """``skins.classify`` of ``fill`` with each zone's ``top_layers`` / ``bottom_layers``.
 
-    ``above`` / ``below`` reach as far as the largest count asks; ``covered`` is the
-    job's (its Window or their intersection, or None).
+    ``above`` / ``below`` are the sections of the layers up / down, as far as the largest
+    count asks; ``covered`` is the job's (its Window or their intersection, or None). A
+    piece with counts of its own is compared with those layers' interiors (their
+    sections inset by ``shell_depth``) when ``ensure_vertical_shell_thickness`` is on,
+    as the job's Window is. ``radius`` is half the bead spacing.
     """
     s = settings
     job = (int(s["top_layers"]), int(s["bottom_layers"]))
     asks = any(k in z[1] for z in zones for k in SKIN_KEYS)
     key = lambda o: (int(o["top_layers"]), int(o["bottom_layers"]))  # noqa: E731
     groups = _by_value(fill, zones, s, key) if asks else {job: fill}
+    depth = shell_depth(s) if s["ensure_vertical_shell_thickness"] else 0.0
+    inner: dict[int, Region] = {}  # interiors by id(section), computed once
+
+    def interior(r: Region) -> Region:
+        if not depth or not r:
+            return r
+        if id(r) not in inner:
+            inner[id(r)] = offset(r, -depth)
+        return inner[id(r)]
+
     out: dict[str, Region] = {}
     for (t, b), piece in groups.items():
         up, down = above[:t], below[:b]
         if (t, b) == job and covered is not None:
             cov = covered
         else:
-            cov = intersect_all([*up, *down]) if (up or down) else None
+            reach = [interior(r) for r in (*up, *down)]
+            cov = intersect_all(reach) if reach else None
         kinds = classify(
             piece,
             cov,
@@ -156,6 +171,7 @@ def zoned_skins(
             down[0] if down else None,
             radius,
             s["solid_infill_below_area"],
+            sparse_width(s, 2 * radius),
         )
         if len(groups) == 1:
             return kinds
