@@ -355,7 +355,7 @@ def test_travels_inside_the_section_do_not_retract_with_combing(fff):
 
     def which(*over):
         s = profiles.resolve(fff, overrides=list(over))
-        return np.nonzero(retracts(travels, length, s, part))[0].tolist()
+        return np.nonzero(retracts(travels, length, s, part, 0.45)[0])[0].tolist()
 
     assert which() == [3, 4]  # combing on, no retraction on the layer change
     assert which("combing=0") == [1, 3, 4]  # the old rule: long travels retract

@@ -13,7 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import shapely
-from lipro_fff import estimate, flow
+from lipro_fff import combing, estimate, flow
+from lipro_fff.settings import line_width
 
 from lipro_core.plugin import MachineError, Path, Settings
 
@@ -205,24 +206,49 @@ class _Joined:
 
 
 def retracts(
-    travels: np.ndarray, length: np.ndarray, settings: Settings, part: shapely.Geometry | None
-) -> np.ndarray:
-    """Which travels retract: those that leave ``part`` and, with ``retract_layer_change``,
-    the layer change (the first);
-    without ``combing``, also every one longer than ``retract_before_travel``; with it, only
-    those longer than ``combing_max_distance`` (0: no limit) among the ones inside. None
-    when ``retract_length`` is 0."""
-    long = length > settings["retract_before_travel"]
-    check = np.nonzero(length > 1e-6)[0] if settings["combing"] else np.nonzero(~long)[0]
+    travels: np.ndarray,
+    length: np.ndarray,
+    settings: Settings,
+    part: shapely.Geometry | None,
+    width: float = 0.0,
+) -> tuple[np.ndarray, dict[int, np.ndarray]]:
+    """(which travels retract, {travel: the corners its route turns at}).
+
+    With ``combing``, a travel that stays inside ``part`` (the layer's islands) does
+    not retract, nor does one that leaves it between two points of one island when a
+    route inside it (``combing.Comber``, corners ``width`` in) is at most ``DETOUR``
+    times as long (and, with ``combing_max_distance`` > 0, no longer than that); the
+    others retract. Without ``combing``, every travel longer than
+    ``retract_before_travel`` or leaving ``part`` retracts. With
+    ``retract_layer_change``, the layer change (the first) does too. None retract when
+    ``retract_length`` is 0."""
+    s = settings
+    long = length > s["retract_before_travel"]
+    check = np.nonzero(length > 1e-6)[0] if s["combing"] else np.nonzero(~long)[0]
     retract = long.copy()
+    routes: dict[int, np.ndarray] = {}
     if part is not None and len(check):
         shapely.prepare(part)  # one section, many travels to test against it
         inside = shapely.covers(part, shapely.linestrings(travels[check]))
-        limit = settings["combing_max_distance"]
+        limit = s["combing_max_distance"]
         far = long[check] & (length[check] > limit) if limit > 0 else np.zeros(len(check), bool)
-        retract[check] = ~inside | (long[check] & ~settings["combing"]) | far
-    retract[0] |= settings["retract_layer_change"]
-    return retract & (settings["retract_length"] > 0)
+        retract[check] = ~inside | (long[check] & ~s["combing"]) | far
+        if s["combing"] and not inside.all():
+            comber = combing.Comber(shapely.get_parts(part), width)
+            for k in check[~inside].tolist():
+                a, b = travels[k]
+                route = comber.route(a, b)
+                if route is None:
+                    continue
+                total = float(_lengths(np.vstack([a, route, b])).sum())
+                if total <= combing.DETOUR * length[k] and (limit <= 0 or total <= limit):
+                    retract[k], routes[k] = False, route
+    retract[0] |= s["retract_layer_change"]
+    if s["retract_length"] <= 0:
+        return np.zeros(len(retract), bool), routes
+    for k in np.nonzero(retract)[0].tolist():
+        routes.pop(k, None)  # a retracted travel goes straight
+    return retract, routes
 
 
 #: The ``;TYPE:`` name of each path kind, as PrusaSlicer's G-code viewer knows them (a thin
@@ -298,7 +324,7 @@ def write_layer(
     prev = np.vstack([[head.x if head.x is not None else 0.0, head.y or 0.0], ends[:-1]])
     travels = np.stack([prev, starts], axis=1)  # (n, 2, 2)
     tlen = np.linalg.norm(starts - prev, axis=1)
-    retract = retracts(travels, tlen, s, part)
+    retract, routes = retracts(travels, tlen, s, part, line_width(s))
     # every extrusion of the layer at once: segment lengths, E, junction speeds
     owner = np.repeat(np.arange(len(paths)), joined.counts)[1:]  # path of each segment's end
     vec = np.diff(joined.points, axis=0)
@@ -311,9 +337,15 @@ def write_layer(
     e = np.where(real, seg * per_mm[owner], 0.0)
     v_in, v_out = estimate.junction_speeds(vec, speed, real)
     types = [feature_type(p.kind, index) for p in paths]
-    seq = _moves(lines, paths, types, joined, travels, tlen, retract.tolist(), e, z, s, head)
+    seq = _moves(
+        lines, paths, types, joined, travels, tlen, retract.tolist(), routes, e, z, s, head
+    )
     head.x, head.y = float(ends[-1][0]), float(ends[-1][1])
     moving = tlen[(tlen > 1e-6) | (np.arange(len(tlen)) == 0)]
+    if routes:  # a routed travel is timed leg by leg
+        legs = [np.vstack([travels[k][0], via, travels[k][1]]) for k, via in routes.items()]
+        straight = np.delete(tlen, list(routes))
+        moving = np.concatenate([straight[straight > 1e-6], *(_lengths(leg) for leg in legs)])
     time = sum(retract.tolist()) * 2 * s["retract_length"] / s["retract_speed"]
     for part_time in _layer_time(moving, seg[real], speed[real], v_in[real], v_out[real], s):
         time += part_time  # travels, then extrusions (the sum's order is the estimate's)
@@ -328,15 +360,17 @@ def _moves(
     travels: np.ndarray,
     tlen: np.ndarray,
     back_at: list[bool],
+    routes: dict[int, np.ndarray],
     e: np.ndarray,
     z: float,
     s: Settings,
     head: Head,
 ) -> list[Path]:
     """Append the layer's text to ``lines``: each travel (retract, lift, move, lower,
-    unretract), then its extrusion (after ``;TYPE:`` where ``types`` changes, and on the
-    layer's first), with F only where the feed rate changes; return the paths in the order
-    made, travels included. ``head`` is where the layer starts."""
+    unretract; a routed one moves to each of its ``routes`` corners first), then its
+    extrusion (after ``;TYPE:`` where ``types`` changes, and on the layer's first), with F
+    only where the feed rate changes; return the paths in the order made, travels
+    included. ``head`` is where the layer starts."""
     rlen, hop = s["retract_length"], s["z_hop"]
     f_travel, f_retract = _feed(s["travel_speed"]), _feed(s["retract_speed"])
     starts = joined.starts
@@ -365,11 +399,19 @@ def _moves(
                 if lifted or k == 0:
                     lines.append(lift if lifted else f"{down} F{f_travel}")
                     feed = f_travel
-                lines.append(xy if feed == f_travel else f"{xy} F{f_travel}")
+                via = routes.get(k)
+                hops = [xy] if via is None else [*_travel_lines(via), xy]
+                lines.append(hops[0] if feed == f_travel else f"{hops[0]} F{f_travel}")
+                lines += hops[1:]
                 if lifted:
                     lines.append(down)
             feed = f_travel
-            seq.append(Path("travel", travels[k], speed=v_travel))
+            way = (
+                travels[k]
+                if k not in routes
+                else np.vstack([travels[k][0], routes[k], travels[k][1]])
+            )
+            seq.append(Path("travel", way, speed=v_travel))
         if back:
             lines.append(unretract_line)
             feed = f_retract
@@ -383,6 +425,17 @@ def _moves(
             feed = f
         lines.extend(chunk)
     return seq
+
+
+def _travel_lines(points: np.ndarray) -> list[str]:
+    """``G0 X Y`` to each point."""
+    return (("G0 X%.3f Y%.3f\n" * len(points)) % tuple(points.ravel().tolist())).split("\n")[:-1]
+
+
+def _lengths(polyline: np.ndarray) -> np.ndarray:
+    """The lengths of a polyline's segments."""
+    step = np.diff(polyline, axis=0)
+    return np.hypot(step[:, 0], step[:, 1])
 
 
 def _layer_time(

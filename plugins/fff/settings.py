@@ -260,15 +260,15 @@ SCHEMA = Schema(
             "bool",
             True,
             "",
-            "travels that stay inside the layer's section do not retract, however long "
-            "(Cura's combing, without rerouting)",
+            "travels inside the layer's section do not retract, however long; one that "
+            "would leave it goes round inside its island (Cura's combing)",
         ),
         _s(
             "combing_max_distance",
             "float",
             0.0,
             "mm",
-            "with combing, travels inside longer than this retract anyway (0 = no limit)",
+            "with combing, travels (or routes) longer than this retract anyway (0 = no limit)",
             0,
             10000,
         ),
