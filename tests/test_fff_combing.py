@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 import shapely
-from lipro_fff.combing import Comber, corners
+from lipro_fff.combing import Comber, pull
 from meshes import box
 
 from lipro_core import plugins, profiles
@@ -19,11 +19,13 @@ FRAME = shapely.Polygon(
 TL, TR, BL, BR = (104.55, 115.45), (115.45, 115.45), (104.55, 104.55), (115.45, 104.55)
 
 
-def test_the_corners_are_the_holes_corners_one_width_out():
-    got = sorted(map(tuple, corners(FRAME, 0.45).round(6).tolist()))
-    assert got == sorted([TL, TR, BL, BR])  # the outline's corners are convex: none
-    notch = shapely.Polygon([(0, 0), (10, 0), (10, 10), (5, 10), (5, 5), (0, 5)])  # an L
-    assert corners(notch, 0.5).round(6).tolist() == [[5.5, 4.5]]  # its inner corner, 0.5 in
+def test_a_route_is_pulled_tight():
+    """A walk round the hole's offset, every vertex kept, pulls tight to its two corners."""
+    walk = np.array(
+        [(102.5, 111.0), (104.55, 111.0), TL, (110, 115.45), TR, (115.45, 111), (117.5, 111)]
+    )
+    assert pull(FRAME, walk).tolist() == [[102.5, 111.0], list(TL), list(TR), [117.5, 111.0]]
+    assert pull(FRAME, np.array([(102.5, 111.0), (110.0, 110.0)])) is None  # into the hole
 
 
 def test_a_travel_across_the_hole_goes_round_its_nearer_side():
