@@ -1,11 +1,11 @@
 """Combing: a travel whose straight line leaves the part goes round inside its island.
 
 PrusaSlicer's "avoid crossing perimeters", lite. Where the straight travel leaves the
-island's inner offset (``INSET`` line widths in, mitred, simplified by a quarter of a
-line width), the route follows that offset's boundary from the exit to the re-entry the
-shorter way round; then it is pulled tight: from each point it goes straight to the
-farthest later point it sees (a leg covered by the island, shapely, vectorised). An
-island's offset is made once per layer, when a travel first needs it.
+island's inner offset (``INSET`` line widths in, mitred), the route follows that offset's
+boundary from the exit to the re-entry the shorter way round; then it is pulled tight:
+from each point it goes straight to the farthest later point it sees (a leg covered by
+the island, shapely, vectorised). An island's offset is made once per layer, when a
+travel first needs it.
 """
 
 from __future__ import annotations
@@ -80,7 +80,6 @@ class Comber:
         """Island i's inner offset, its rings (closed (n, 2) arrays) and their LineStrings."""
         if i not in self._inner:
             shape = shapely.buffer(self.parts[i], -self.inset, join_style="mitre", mitre_limit=2)
-            shape = shapely.simplify(shape, self.inset / 4)
             rings = [np.asarray(r.coords) for r in shapely.get_rings(shape)] if shape else []
             shapely.prepare(shape)
             lines = np.array([shapely.LineString(r) for r in rings], dtype=object)
