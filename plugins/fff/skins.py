@@ -160,7 +160,8 @@ def classify(
     the sections of the next layer up / down (None when top_layers / bottom_layers is
     0); sparse islands under ``min_sparse`` mm² are solid infill (``small_to_solid``);
     where some of ``fill`` is uncovered, covered strips narrower than ``sparse`` mm
-    (``sparse_width``) are solid too.
+    (``sparse_width``) are solid too (when there are none, the split is the plain rule's,
+    Boolean for Boolean).
     """
     out = {"infill": fill, "solid_infill": Region(), "top_skin": Region(), "bottom_skin": Region()}
     if not fill or covered is None:
@@ -172,8 +173,12 @@ def classify(
     uncovered = boolean(fill, covered, DIFFERENCE)
     if not uncovered:
         return small_to_solid(out, min_sparse)
-    kept = opening(boolean(fill, uncovered, DIFFERENCE), max(sparse / 2, radius))
-    solid = opening(boolean(fill, kept, DIFFERENCE), radius)
+    solid = opening(uncovered, radius)
+    if sparse > 2 * radius:  # covered strips too narrow for sparse infill are solid too
+        kept = boolean(fill, uncovered, DIFFERENCE)
+        wide = opening(kept, sparse / 2)
+        if opening(boolean(kept, wide, DIFFERENCE), radius):
+            solid = opening(boolean(fill, wide, DIFFERENCE), radius)
     if not solid:
         return small_to_solid(out, min_sparse)
     # what is left for sparse infill, without slivers: those go to the solid area
