@@ -34,6 +34,8 @@ def _around(ring: np.ndarray, s1: float, s2: float) -> np.ndarray:
     step = np.hypot(*np.diff(ring, axis=0).T)
     at = np.concatenate([[0.0], np.cumsum(step)])[:-1]  # each vertex's arc position
     total = float(step.sum())
+    if total <= 0:
+        return ring[:0]
     ahead, back = (at - s1) % total, (s1 - at) % total
     if (s2 - s1) % total <= total / 2:
         keep = ahead < (s2 - s1) % total
