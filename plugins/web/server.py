@@ -75,20 +75,32 @@ class Server:
         return cls(root, data, table, load_key(data, new_key), max_upload, octoprint_printer)
 
 
-def serve(server: Server, host: str = "127.0.0.1", port: int = 5000) -> int:
-    """Run until Ctrl-C or SIGTERM; running jobs pause at a layer boundary first."""
-    import uvicorn
-    from lipro_web.app import create_app
+def listen(host: str, port: int) -> socket.socket:
+    """A listening TCP socket whose connections send small writes at once (TCP_NODELAY).
 
+    Made with ``IPPROTO_TCP`` so that asyncio sets TCP_NODELAY on each accepted connection
+    itself (it does so only for that protocol number); without it an answer's body waited
+    for the client's delayed ACK, 40 ms, on every request of a kept-alive connection.
+    """
     family = socket.AF_INET6 if ":" in host else socket.AF_INET
-    sock = socket.socket(family, socket.SOCK_STREAM)
+    sock = socket.socket(family, socket.SOCK_STREAM, socket.IPPROTO_TCP)
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)  # Linux: accepted ones inherit it
     try:
         sock.bind((host, port))
     except OSError as e:
         sock.close()
         raise SettingsError(f"cannot listen on {host}:{port} ({e.strerror})") from None
     sock.listen(128)  # connections wait from now on, before the app has started
+    return sock
+
+
+def serve(server: Server, host: str = "127.0.0.1", port: int = 5000) -> int:
+    """Run until Ctrl-C or SIGTERM; running jobs pause at a layer boundary first."""
+    import uvicorn
+    from lipro_web.app import create_app
+
+    sock = listen(host, port)
     actual = sock.getsockname()[1]
     shown = f"[{host}]" if ":" in host else host
     if host not in ("127.0.0.1", "localhost", "::1"):
