@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import json
 from typing import Any
 
 import numpy as np
@@ -39,6 +40,18 @@ def layer_json(work: Work, k: int, paths: bool = True) -> dict:
         paths_by_kind.setdefault(p.kind, []).append(_flat(p.points, bool(p.closed)))
     out["paths"] = paths_by_kind
     return out
+
+
+def layer_answer(work: Work, k: int, paths: bool = True) -> bytes:
+    """``layer_json`` encoded as the page gets it; with ``paths``, kept by the Work for the
+    next time (the Section alone is quick to make again)."""
+    if not paths:
+        return _encode(layer_json(work, k, False))
+    return work.answer(("layer", k), lambda: _encode(layer_json(work, k)))
+
+
+def _encode(data: dict) -> bytes:
+    return json.dumps(data, ensure_ascii=False, allow_nan=False, separators=(",", ":")).encode()
 
 
 def _layer_head(work: Work, k: int, z: float) -> dict[str, Any]:

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import threading
 from collections import OrderedDict
+from collections.abc import Callable, Hashable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -18,6 +19,8 @@ from lipro_core.errors import ModelError, SettingsError
 
 CACHE = 6  # models kept loaded (each with its solid and planned layers)
 LAYERS = 32  # planned layers kept per model
+ANSWERS = 256  # layers' encoded answers kept per model (the page's; about 30 kB each)
+AHEAD = 64  # layers planned ahead around the last one the page asked for (lipro_web.ahead)
 
 
 def setting_text(value: Any) -> str:
@@ -77,6 +80,8 @@ class Work:
     loaded: bool = False
     _solid: Any = None
     _plans: OrderedDict = field(default_factory=OrderedDict)
+    _answers: OrderedDict = field(default_factory=OrderedDict)
+    _answers_lock: threading.Lock = field(default_factory=threading.Lock)
     _estimate: dict | None = None
 
     @property
@@ -132,6 +137,24 @@ class Work:
             while len(self._plans) > LAYERS:
                 self._plans.popitem(last=False)
             return layer
+
+    def answer(self, key: Hashable, make: Callable[[], bytes]) -> bytes:
+        """The answer kept under ``key`` (a layer's encoding), made by ``make`` the first time."""
+        with self._answers_lock:
+            found = self._answers.get(key)
+            if found is not None:
+                self._answers.move_to_end(key)
+                return found
+        data = make()  # outside the lock: it plans (under self.lock)
+        with self._answers_lock:
+            self._answers[key] = data
+            while len(self._answers) > ANSWERS:
+                self._answers.popitem(last=False)
+        return data
+
+    def answered(self, key: Hashable) -> bool:
+        with self._answers_lock:
+            return key in self._answers
 
     def top(self, k: int) -> float:
         return float(self.job.slicer.top(k))

@@ -32,10 +32,11 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+from lipro_web.ahead import Ahead
 from lipro_web.errors import BadRequest, Conflict, NotFound
-from lipro_web.layers import layer_json, png
+from lipro_web.layers import layer_answer, png
 from lipro_web.meshpack import mesh_pack
-from lipro_web.preview import Query, Work, Works, setting_text
+from lipro_web.preview import AHEAD, Query, Work, Works, setting_text
 from starlette.concurrency import run_in_threadpool
 from starlette.middleware.gzip import GZipMiddleware
 from starlette.requests import Request
@@ -74,6 +75,18 @@ def _works(request: Request) -> Works:
     if not hasattr(state, "workshop"):
         state.workshop = Works()
     return state.workshop
+
+
+def _ahead(request: Request) -> Ahead:
+    """The app's one thread that plans layers while no preview request runs."""
+    state = request.app.state
+    if not hasattr(state, "ahead"):
+        state.ahead = Ahead(
+            lambda work, k: layer_answer(work, k, True),
+            lambda work, k: work.answered(("layer", k)),
+            AHEAD,
+        )
+    return state.ahead
 
 
 async def _work(request: Request, need_tech: bool = False) -> Work:
@@ -127,7 +140,7 @@ async def params(request: Request) -> Response:
 
     def describe() -> list[dict]:
         try:
-            found = model_mod.describe_params(path, dict(query.params))
+            found = model_mod.describe_params(path, dict(query.params), reuse=True)
         except ModelError as exc:
             raise type(exc)(str(exc).replace(str(path), label)) from None
         return [p.to_dict() for p in found]
@@ -171,7 +184,10 @@ async def layer(request: Request) -> Response:
     work = await _work(request, need_tech=True)
     k = _layer_index(request)
     paths = request.query_params.get("paths", "1") not in ("0", "false", "no")
-    return JSONResponse(await run_in_threadpool(layer_json, work, k, paths))
+    data = await run_in_threadpool(layer_answer, work, k, paths)
+    if work.technology.outputs & {"paths"}:  # tool paths take a while: plan the next ones now
+        _ahead(request).after(work, k)
+    return Response(data, media_type="application/json")
 
 
 async def bitmap(request: Request) -> Response:
@@ -325,7 +341,11 @@ async def example_copy(request: Request) -> Response:
 
 
 def _api(path: str, endpoint: Callable, methods: tuple[str, ...] = ("GET",)) -> Route:
-    return Route("/api/v1/preview/" + path, endpoint, methods=list(methods))
+    async def serving(request: Request) -> Response:  # layers planned ahead wait for it
+        with _ahead(request).serving():
+            return await endpoint(request)
+
+    return Route("/api/v1/preview/" + path, serving, methods=list(methods))
 
 
 routes = [
