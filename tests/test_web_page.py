@@ -305,10 +305,19 @@ OL = [1]
 
 
 def test_the_mask_shows_groups_units_steps_and_presets(page, server):
+    url, key = server
     api(server, "/api/v1/files/masked.p3d", "PUT", MASKED.encode())
-    page.reload()
+    page.goto(f"{url}/?key={key}")  # (not reload(): run alone, the page has not been there)
     open_file(page, "masked.p3d")
+    # its own mask and solid: the page reopens the last file on load, and that one's
+    # answers may come after this one's (they are dropped, and the wait is for this file)
+    page.wait_for_function(
+        "() => document.getElementById('current-file').textContent === 'masked.p3d'"
+        " && document.querySelector('#mask [data-testid=param-size]') !== null"
+    )
     wait_ready(page)
+    page.wait_for_function("() => document.getElementById('bbox').textContent"
+                           ".startsWith('20.0 × 20.0 × 10.0 mm')")  # fmt: skip
     legends = page.locator("#mask legend").all_inner_texts()
     assert legends == ["Body", "Options"]
     size = page.locator("[data-testid=param-size]")
@@ -318,7 +327,9 @@ def test_the_mask_shows_groups_units_steps_and_presets(page, server):
     assert page.locator("[data-testid=param-style]").evaluate("e => e.tagName") == "SELECT"
     page.locator("[data-testid=param-hollow]").check()
     size.fill("30")
-    wait_ready(page)
+    page.wait_for_function(
+        "() => document.getElementById('bbox').textContent.startsWith('30.0 × 30.0 × 10.0 mm')"
+    )  # the render of this change
     page.once("dialog", lambda d: d.accept("big"))
     page.locator("[data-testid=preset-save]").click()
     page.wait_for_function("() => document.getElementById('preset-select').value === 'big'")

@@ -87,6 +87,7 @@ async function openFile(path) {
   $("current-file").textContent = path;
   if (MODEL.test(path)) canvas3d.dataset.state = "rendering"; // a new part is on its way
   const text = await (await api(`/api/v1/files/${enc(path)}`)).text();
+  if (state.file !== path) return; // another file was opened meanwhile: it is the one shown
   editor.open(path, text);
   showScriptError(null);
   await loadParams();
@@ -101,18 +102,21 @@ async function saveFile() {
 }
 
 async function loadParams() {
-  if (!MODEL.test(state.file)) { mask.show(state.file, []); return; }
+  const file = state.file;
+  if (!MODEL.test(file)) { mask.show(file, []); return; }
   try {
-    const params = /\.p3d$/i.test(state.file)
-      ? await getJSON(`/api/v1/preview/params/${enc(state.file)}`) : [];
+    const params = /\.p3d$/i.test(file) ? await getJSON(`/api/v1/preview/params/${enc(file)}`) : [];
+    if (state.file !== file) return; // a newer file's mask is on its way
     state.params = params;
     mask.show(state.file, params);
     state.values = { ...mask.values };
     await loadPresets();
+    if (state.file !== file) return;
     showScriptError(null);
     renderAll();
   } catch (e) {
-    mask.show(state.file, []);
+    if (state.file !== file) return;
+    mask.show(file, []);
     showScriptError(e.message);
     failed(e.message);
   }
@@ -198,7 +202,9 @@ async function render3d() {
   }
 }
 
-let seqLayer = 0, layerTimer = null;
+// The layer preview follows the slider at once: a move while a layer is on its way asks for
+// the newest value as soon as that layer's Section has come (never a queue of stale ones).
+let seqLayer = 0, layerBusy = false, layerAgain = false, ctlLayer = null;
 const slider = $("layer-slider");
 function setLayerCount(n) {
   if (!n) return;
@@ -207,8 +213,8 @@ function setLayerCount(n) {
   slider.value = String(keep);
 }
 slider.addEventListener("input", () => {
-  clearTimeout(layerTimer);
-  layerTimer = setTimeout(() => renderLayer(false), 40);
+  if (layerBusy) layerAgain = true;
+  else renderLayer(false);
 });
 
 async function renderLayer(reframe) {
@@ -216,18 +222,36 @@ async function renderLayer(reframe) {
   const seq = ++seqLayer;
   const k = Number(slider.value);
   const key = reframe ? `${state.file}|${state.printer}|${seq}` : `${state.file}|${state.printer}`;
+  if (ctlLayer) ctlLayer.abort(); // the tool paths of a layer no longer wanted
+  const ctl = ctlLayer = new AbortController();
+  const ask = (extra) =>
+    getJSON(`/api/v1/preview/layer/${enc(state.file)}?${query({ k, ...extra })}`, { signal: ctl.signal });
+  layerBusy = true;
   try {
-    // the Section first (sliced alone: quick), then the layer with its tool paths
-    const first = await getJSON(`/api/v1/preview/layer/${enc(state.file)}?${query({ k, paths: 0 })}`);
+    // the Section (sliced alone: quick) and the tool paths are asked for together, unless
+    // the last layer shown had no tool paths (a DLP layer: its one answer is all); the
+    // first answer is drawn (the tool paths may come first: planned ahead on the server)
+    const first = ask({ paths: 0 });
+    const full = layers.layer?.paths !== undefined ? ask({}) : null;
+    for (const p of [first, full]) p?.catch(() => {}); // (errors are reported where awaited)
+    const L0 = await (full ? Promise.race([first, full]) : first);
     if (seq !== seqLayer) return;
-    await drawLayer(first, k, key, seq);
-    if (first.paths === null) {
-      const full = await getJSON(`/api/v1/preview/layer/${enc(state.file)}?${query({ k })}`);
-      if (seq === seqLayer) await drawLayer(full, k, key, seq);
-    }
+    await drawLayer(L0, k, key, seq);
+    layerDone();
+    if (L0.paths !== null) return;
+    const L = await (full || ask({}));
+    if (seq === seqLayer) await drawLayer(L, k, key, seq);
   } catch (e) {
-    if (seq === seqLayer) $("layer-label").textContent = e.message;
+    if (e.name !== "AbortError" && seq === seqLayer) $("layer-label").textContent = e.message;
+  } finally {
+    if (seq === seqLayer) layerDone();
   }
+}
+
+/** The Section is drawn (or the layer failed): a slider move since then goes now. */
+function layerDone() {
+  layerBusy = false;
+  if (layerAgain) { layerAgain = false; renderLayer(false); }
 }
 
 async function drawLayer(L, k, key, seq) {
@@ -242,6 +266,7 @@ async function drawLayer(L, k, key, seq) {
   legend($("layer-legend"), L);
   $("layer-label").textContent = `${L.index + 1} of ${L.count} · z = ${L.z} mm`;
   $("layer-view").dataset.layer = String(L.index);
+  $("layer-view").dataset.paths = L.paths ? String(L.index) : ""; // its tool paths drawn
 }
 
 on("printer", async () => {
