@@ -4,12 +4,16 @@
   sandbox + Boolean + mesh pack) and, with Chromium, in the page (data-state "rendering" to
   "ready": request, transfer, parsing, three.js upload and a frame; the 300 ms debounce
   before it is a choice, not a cost, and is left out); aim <= 0.5 s;
-- a layer preview (FFF, uncached layers; and in the page, slider to drawn); aim <= 100 ms;
+- a layer preview (FFF): over HTTP, a far layer of a model nobody asked for yet (the Section,
+  then its tool paths) and a layer the server planned ahead; in the page, from the slider's
+  input event to the Section and to the tool paths drawn, jumping 21 layers at once after
+  the last layer was drawn (the server still planning around it) and after a pause (planned
+  ahead); aim <= 100 ms;
 - page load (navigation to the files listed); aim <= 1 s;
 - the page's assets, gzip-compressed as the server sends them; aim <= 2 MB.
 
 In-process stage figures (``--stages``: no server; run it on a checkout before and after a
-change, and pinned with ``taskset -c 0`` for a single Pi core's budget; wall and CPU time):
+change; wall and CPU time):
 
 - mask change -> first-layer Section of the impeller: the script (in its kept child where
   ``model.load`` has ``reuse``), placing it and starting the Job, the z-index, the first cut;
@@ -19,13 +23,19 @@ change, and pinned with ``taskset -c 0`` for a single Pi core's budget; wall and
   neighbours not cut yet), the next layer up (the slider moved by one), and every layer
   once in order (median and worst); aim <= 30 ms median, <= 100 ms worst (issue 20).
 
-Run: python bench/bench_workshop.py   (RUNS=n to change the 7 runs; Chromium optional)
-     python bench/bench_workshop.py --stages     (taskset -c 0 ... for one core)
+Each aim is printed with "met" or "not met"; ``main(argv)`` returns the figures as a dict
+``{name: {"ms": median, "aim": ms, "met": bool, ...}}`` (what bench/run.py can collect).
+
+Run: python bench/bench_workshop.py            (RUNS=n to change the 7 runs; Chromium optional)
+     python bench/bench_workshop.py --stages   (--all: both; --json FILE: the dict as JSON)
+     python bench/bench_workshop.py --pinned   (everything on CPU 0, like `taskset -c 0`, and
+                                                workers=1: a single Pi core's budget)
 """
 
 from __future__ import annotations
 
 import gzip
+import json
 import os
 import re
 import statistics
@@ -34,9 +44,12 @@ import sys
 import tempfile
 import time
 import urllib.request
+from collections.abc import Sequence
 from pathlib import Path
 
 RUNS = int(os.environ.get("RUNS", "7"))
+#: seconds the bench leaves the server to plan the layers around the last one asked for
+WALK = float(os.environ.get("WALK", "6"))
 CHROMIUM = "/usr/bin/chromium"
 STATIC = Path(__file__).resolve().parent.parent / "plugins" / "web" / "static"
 
@@ -74,14 +87,32 @@ def timed_ms(fn) -> float:
     return (time.perf_counter() - t) * 1000
 
 
-def line(label: str, values: list[float], aim: float, unit: str = "ms") -> None:
+#: the figures of this run, by name (filled by ``aim``; ``main`` returns it)
+FIGURES: dict[str, dict] = {}
+
+
+def aim(name: str, value: float, limit: float, unit: str = "ms", **more) -> bool:
+    """Record a figure against its aim; True when met."""
+    met = value <= limit
+    FIGURES[name] = {unit: round(value, 2), "aim": limit, "met": met, **more}
+    return met
+
+
+def verdict(met: bool) -> str:
+    return "met" if met else "not met"
+
+
+def line(label: str, values: list[float], limit: float, unit: str = "ms") -> None:
     m = statistics.median(values)
-    verdict = "ok" if m <= aim else "over the aim"
-    print(f"{label:58s} median {m:7.1f} {unit} (aim <= {aim:g} {unit}; {verdict}; n={len(values)})")
+    met = aim(label, m, limit, unit, n=len(values), worst=round(max(values), 2))
+    print(
+        f"{label:58s} median {m:7.1f} {unit} (aim <= {limit:g} {unit}: {verdict(met)}; "
+        f"worst {max(values):.0f}; n={len(values)})"
+    )
 
 
-def http_figures(url: str, key: str) -> None:
-    mesh = url + "/api/v1/preview/mesh/impeller.p3d?printer=sim-fff&D=blades={}"
+def http_figures(url: str, key: str, extra: str = "") -> None:
+    mesh = url + "/api/v1/preview/mesh/impeller.p3d?printer=sim-fff&D=blades={}" + extra
     get(mesh.format(12), key)  # warm: imports, the first sandbox start
     blades = [5, 6, 7, 8, 9, 10, 11, 13, 14, 15, 16, 17, 18][:RUNS]
     line(
@@ -89,21 +120,23 @@ def http_figures(url: str, key: str) -> None:
         [timed_ms(lambda b=b: get(mesh.format(b), key)) for b in blades],
         500,
     )
-    layer = url + "/api/v1/preview/layer/impeller.p3d?printer=sim-fff&k={}"
+    # a model at a query nobody asked for yet (another travel speed: the same paths), so
+    # nothing is planned ahead: its Section (the query's load + the cut), then its tool paths
+    layer = url + "/api/v1/preview/layer/impeller.p3d?printer=sim-fff&k={}" + extra
     get(layer.format(0), key)  # warm: the model for this query, the slicer
-    ks = [20 + 23 * i for i in range(RUNS)]
+    sections, cold = [], []
+    for i in range(RUNS):
+        fresh = layer.format(20 + 23 * i) + f"&set=travel_speed={150 + i}"
+        sections.append(timed_ms(lambda u=fresh: get(u + "&paths=0", key)))
+        cold.append(timed_ms(lambda u=fresh: get(u, key)))  # before the walk starts (50 ms)
+    line("layer, a new query's Section alone (HTTP, its load + cut)", sections, 100)
+    line("layer, FFF tool paths of a far layer, not planned (HTTP)", cold, 100)
+    near = layer.format(100)
+    get(near, key)
+    time.sleep(WALK)  # the server plans the 64 layers around it meanwhile
+    ks = [100 + d for d in (8, -8, 16, -16, 24, -24, 31, -31)][:RUNS]
     line(
-        "layer preview, the Section alone (HTTP, JSON, &paths=0)",
-        [timed_ms(lambda k=k: get(layer.format(k) + "&paths=0", key)) for k in ks],
-        100,
-    )
-    line(
-        "layer preview, FFF tool paths, layer not planned yet (HTTP)",
-        [timed_ms(lambda k=k: get(layer.format(k), key)) for k in ks],
-        100,
-    )
-    line(
-        "layer preview, FFF tool paths, planned before (HTTP)",
+        "layer, FFF tool paths planned ahead (HTTP)",
         [timed_ms(lambda k=k: get(layer.format(k), key)) for k in ks],
         100,
     )
@@ -116,8 +149,10 @@ def asset_figures() -> None:
         packed = len(gzip.compress(data, 6))
         total += packed
         print(f"  asset {name:10s} {len(data) / 1024:8.1f} KiB, gzip {packed / 1024:7.1f} KiB")
+    mib = total / 1024 / 1024
+    met = aim("assets, gzip-compressed (as served)", mib, 2, "MiB")
     print(
-        f"{'assets, gzip-compressed (as served)':58s} {total / 1024 / 1024:.2f} MiB (aim <= 2 MiB)"
+        f"{'assets, gzip-compressed (as served)':58s} {mib:.2f} MiB (aim <= 2 MiB: {verdict(met)})"
     )
 
 
@@ -168,27 +203,56 @@ def browser_figures(url: str, key: str) -> None:
             page.wait_for_timeout(1500)  # the layer this change asked for, before the next one
         line("mask change -> 3D preview ready, in the page (no debounce)", renders, 500)
         page.wait_for_timeout(3000)  # let the layers the mask changes asked for finish
-        sections, paths = [], []
-        legend = "() => document.getElementById('layer-legend').textContent"
-        for k in [15 + 21 * i for i in range(RUNS)]:
-            page.evaluate("document.getElementById('layer-legend').textContent = ''")
-            t = time.perf_counter()
-            page.locator("[data-testid=layer-slider]").fill(str(k))
-            page.wait_for_selector(f'[data-testid=layer-view][data-layer="{k}"]')
-            sections.append((time.perf_counter() - t) * 1000 - 40)  # minus the 40 ms debounce
-            page.wait_for_function(f"() => ({legend})() !== ''")
-            paths.append((time.perf_counter() - t) * 1000 - 40)
-        line("layer slider -> Section drawn, in the page", sections, 100)
-        line("layer slider -> tool paths drawn, in the page", paths, 100)
+        # in the page: the slider's input event -> the layer drawn (its data-layer set) and
+        # its tool paths drawn (the legend filled); all included, as the user sees it
+        page.evaluate(
+            """() => {
+              const s = document.querySelector('[data-testid=layer-slider]');
+              const v = document.querySelector('[data-testid=layer-view]');
+              const legend = document.getElementById('layer-legend');
+              window.__layer = [];
+              const mark = (what) => window.__layer.push([what, performance.now()]);
+              s.addEventListener('input', () => mark('input'), true);
+              new MutationObserver(() => mark('layer ' + v.dataset.layer))
+                .observe(v, { attributes: true, attributeFilter: ['data-layer'] });
+              const filled = () => legend.childElementCount && mark('paths ' + v.dataset.layer);
+              new MutationObserver(filled).observe(legend, { childList: true });
+            }"""
+        )
+        # 21 layers up at once after each one is drawn: the server's walk around the last
+        # layer (which goes from it outward) has not reached it; then 21 down after a pause
+        # of WALK s each: the layers around the last one are planned ahead by then
+        up = [70 + 21 * i for i in range(min(RUNS, 7))]  # (the impeller has 200 layers)
+        down = [up[-1] - 21 * (i + 1) for i in range(len(up))]
+        for ks, pause, label in ((up, 0, "at once"), (down, WALK, "after a pause")):
+            sections, paths = [], []
+            for k in ks:
+                page.wait_for_timeout(pause * 1000)
+                page.evaluate("window.__layer = []")
+                page.locator("[data-testid=layer-slider]").fill(str(k))
+                page.wait_for_function(
+                    f"() => window.__layer.some(([what]) => what === 'paths {k}')"
+                )
+                marks = page.evaluate("window.__layer")
+                t0 = next(t for what, t in marks if what == "input")
+                sections.append(next(t for what, t in marks if what == f"layer {k}") - t0)
+                paths.append(next(t for what, t in marks if what == f"paths {k}") - t0)
+            line(f"slider -> Section drawn, in the page ({label})", sections, 100)
+            line(f"slider -> tool paths drawn, in the page ({label})", paths, 100)
         browser.close()
 
 
 IMPELLER = Path(__file__).resolve().parent.parent / "examples" / "impeller.p3d"
 
 
-def stage_line(label: str, walls: list[float], cpus: list[float], aim: float = 0) -> None:
+def stage_line(
+    label: str, walls: list[float], cpus: list[float], limit: float = 0, title: str = ""
+) -> None:
     m, c = statistics.median(walls), statistics.fmean(cpus)
-    end = f"; aim <= {aim:g} ms: {'ok' if m <= aim else 'over'}" if aim else ""
+    end = ""
+    if limit:
+        met = aim(f"{title}: {label}", m, limit, cpu_ms=round(c, 2), n=len(walls))
+        end = f"; aim <= {limit:g} ms: {verdict(met)}"
     print(f"  {label:44s} median {m:7.1f} ms wall, mean {c:6.1f} ms CPU{end}")
 
 
@@ -248,7 +312,7 @@ def _loader():
     return (lambda values: model_mod.load(IMPELLER, values, **kwargs)), reuse
 
 
-def stage_figures() -> None:
+def stage_figures(extra: Sequence[str] = ()) -> None:
     import numpy as np
     from lipro_web.meshpack import mesh_pack
 
@@ -257,7 +321,7 @@ def stage_figures() -> None:
 
     load, reuse = _loader()
     tech = plugins.technology("fff")
-    settings = profiles.resolve(tech, None, [])
+    settings = profiles.resolve(tech, None, list(extra))
     volume = np.asarray(tech.build_volume(settings), float)
     blades = [5, 6, 7, 8, 9, 10, 11, 13, 14, 15, 16, 17, 18, 19, 20][: max(RUNS, 3)]
     how = "the script's kept child" if reuse else "a new child per run"
@@ -282,7 +346,7 @@ def stage_figures() -> None:
         shown.lap("3D Boolean")
         mesh_pack([(s, 1)], {"bounds": np.asarray(model.bounds).tolist()})
         shown.lap("mesh pack")
-    for title, clock, aim in (
+    for title, clock, limit in (
         ("mask change -> first-layer Section", first, 100),
         ("mask change -> solid (no HTTP, no page)", shown, 0),
     ):
@@ -291,7 +355,7 @@ def stage_figures() -> None:
             stage_line(name, walls, cpus)
         total = [sum(x) for x in zip(*(w for w, _ in clock.rows.values()), strict=True)]
         cpu = [sum(x) for x in zip(*(c for _, c in clock.rows.values()), strict=True)]
-        stage_line("total", total, cpu, aim)
+        stage_line("total", total, cpu, limit, title)
     layer_figures(tech, settings, volume, load)
 
 
@@ -313,9 +377,10 @@ def layer_figures(tech, settings, volume, load) -> None:
         clock.lap("a far layer (its neighbours not cut yet)")
         job.layer(k + 1)
         clock.lap("the next layer up (slider moved by one)")
-    print(f" one layer's FFF plan for preview (Job.layer(k), workers={settings['workers']})")
+    title = "one layer's FFF plan"
+    print(f" {title} for preview (Job.layer(k), workers={settings['workers']})")
     for name, (walls, cpus) in clock.rows.items():
-        stage_line(name, walls, cpus, 30)
+        stage_line(name, walls, cpus, 30, title)
     job = tech.start(model, settings)
     every = Clock()
     for k in range(n):
@@ -323,31 +388,51 @@ def layer_figures(tech, settings, volume, load) -> None:
         job.layer(k)
         every.lap("every layer in order")
     walls, cpus = every.rows["every layer in order"]
-    stage_line(f"every layer in order ({n})", walls, cpus, 30)
+    stage_line("every layer in order", walls, cpus, 30, title)
     worst = max(range(n), key=walls.__getitem__)
     heavy = max(range(n), key=cpus.__getitem__)
-    verdict = "ok" if walls[worst] <= 100 else "over"
-    print(f"  {'worst layer':44s} {walls[worst]:7.1f} ms wall (layer {worst}; aim <= 100 ms: "
-          f"{verdict}); most CPU {cpus[heavy]:.1f} ms (layer {heavy})")  # fmt: skip
+    met = aim(f"{title}: worst layer", walls[worst], 100, layer=worst, layers=n)
+    print(f"  {'worst layer':44s} {walls[worst]:7.1f} ms wall (layer {worst} of {n}; aim <= 100 "
+          f"ms: {verdict(met)}); most CPU {cpus[heavy]:.1f} ms (layer {heavy})")  # fmt: skip
 
 
-def main() -> None:
-    if "--stages" in sys.argv[1:]:
-        stage_figures()
-        return
-    with tempfile.TemporaryDirectory() as tmp:
-        proc, url, key = start_server(Path(tmp))
-        try:
-            print(f"lipro serve at {url}, {RUNS} runs each")
-            http_figures(url, key)
-            browser_figures(url, key)
-            asset_figures()
-        finally:
-            proc.terminate()
+def main(argv: list[str] | None = None) -> dict[str, dict]:
+    """Run the figures ``argv`` asks for and return them by name (see the module docstring)."""
+    import argparse
+
+    ap = argparse.ArgumentParser(description="the web workshop's speed (issues 17 and 20)")
+    ap.add_argument("--stages", action="store_true", help="in-process stage figures only")
+    ap.add_argument("--all", action="store_true", help="the stages, then server and page")
+    ap.add_argument("--pinned", action="store_true", help="CPU 0 only and workers=1")
+    ap.add_argument("--json", metavar="FILE", help="write the figures as JSON")
+    args = ap.parse_args(sys.argv[1:] if argv is None else argv)
+    FIGURES.clear()
+    if args.pinned:  # as `taskset -c 0`: this process and all it starts (server, Chromium)
+        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+    extra = ["workers=1"] if args.pinned else []
+    print(f"load {os.getloadavg()[0]:.1f}; {'pinned to one CPU, workers=1' if args.pinned else ''}")
+    if args.stages or args.all:
+        stage_figures(extra)
+    if not args.stages:
+        with tempfile.TemporaryDirectory() as tmp:
+            proc, url, key = start_server(Path(tmp))
             try:
-                proc.wait(10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
+                print(f"lipro serve at {url}, {RUNS} runs each")
+                http_figures(url, key, "".join(f"&set={x}" for x in extra))
+                browser_figures(url, key)
+                asset_figures()
+            finally:
+                proc.terminate()
+                try:
+                    proc.wait(10)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+    met = sum(f["met"] for f in FIGURES.values())
+    print(f"aims met: {met} of {len(FIGURES)}")
+    out = {name: dict(f) for name, f in FIGURES.items()}
+    if args.json:
+        Path(args.json).write_text(json.dumps(out, indent=1) + "\n")
+    return out
 
 
 if __name__ == "__main__":

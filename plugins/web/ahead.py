@@ -2,7 +2,8 @@
 layers around the last one the page asked for, so that the slider's next layer, near or
 far, is an answer already made (issue 17).
 
-``Ahead.serving()`` wraps every preview request; ``Ahead.after(work, k)`` is called when
+``Ahead.serving()`` wraps every HTTP request (``Serving``, the app's middleware);
+``Ahead.after(work, k)`` is called when
 layer ``k`` of ``work`` has been answered. The thread then walks ``order(k, n)`` (outward
 from k in blocks, each block upward, so most layers continue the skins' window of the one
 before) and makes each layer's answer with ``make(work, j)`` unless ``have(work, j)``. It
@@ -22,8 +23,8 @@ from typing import Any
 #: layers per block of the walk (about a skins' window: one window rebuilt per block)
 BLOCK = 8
 #: seconds without a request before the walk goes on (the page's requests come in bursts:
-#: a layer's Section and tool paths, a slider drag)
-QUIET = 0.05
+#: a layer's Section and tool paths, a slider drag, a page load)
+QUIET = 0.25
 
 
 def order(k: int, n: int, limit: int | None = None) -> Iterator[int]:
@@ -41,6 +42,21 @@ def order(k: int, n: int, limit: int | None = None) -> Iterator[int]:
                 given += 1
                 yield j
         i += 1
+
+
+class Serving:
+    """ASGI middleware: the layers planned ahead (``app.state.ahead``) wait while an HTTP
+    request runs."""
+
+    def __init__(self, app: Any):
+        self.app = app
+
+    async def __call__(self, scope, receive, send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        with scope["app"].state.ahead.serving():
+            await self.app(scope, receive, send)
 
 
 class Ahead:

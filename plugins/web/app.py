@@ -14,6 +14,7 @@ import logging
 from typing import Any
 
 from lipro_web import workshop
+from lipro_web.ahead import Serving
 from lipro_web.api import api_routes
 from lipro_web.errors import status_of
 from lipro_web.guard import Guard
@@ -76,5 +77,7 @@ def create_app(server: Any) -> Starlette:
         lifespan=lifespan,
     )
     app.state.server = server
+    app.state.ahead = workshop.ahead()  # layers planned while no request runs
+    app.add_middleware(Serving)
     app.add_middleware(Guard, server=server)
     return app

@@ -77,16 +77,13 @@ def _works(request: Request) -> Works:
     return state.workshop
 
 
-def _ahead(request: Request) -> Ahead:
-    """The app's one thread that plans layers while no preview request runs."""
-    state = request.app.state
-    if not hasattr(state, "ahead"):
-        state.ahead = Ahead(
-            lambda work, k: layer_answer(work, k, True),
-            lambda work, k: work.answered(("layer", k)),
-            AHEAD,
-        )
-    return state.ahead
+def ahead() -> Ahead:
+    """The app's thread that plans layers around the last one asked for (``app.state.ahead``)."""
+    return Ahead(
+        lambda work, k: layer_answer(work, k, True),
+        lambda work, k: work.answered(("layer", k)),
+        AHEAD,
+    )
 
 
 async def _work(request: Request, need_tech: bool = False) -> Work:
@@ -186,7 +183,7 @@ async def layer(request: Request) -> Response:
     paths = request.query_params.get("paths", "1") not in ("0", "false", "no")
     data = await run_in_threadpool(layer_answer, work, k, paths)
     if work.technology.outputs & {"paths"}:  # tool paths take a while: plan the next ones now
-        _ahead(request).after(work, k)
+        request.app.state.ahead.after(work, k)
     return Response(data, media_type="application/json")
 
 
@@ -341,11 +338,7 @@ async def example_copy(request: Request) -> Response:
 
 
 def _api(path: str, endpoint: Callable, methods: tuple[str, ...] = ("GET",)) -> Route:
-    async def serving(request: Request) -> Response:  # layers planned ahead wait for it
-        with _ahead(request).serving():
-            return await endpoint(request)
-
-    return Route("/api/v1/preview/" + path, serving, methods=list(methods))
+    return Route("/api/v1/preview/" + path, endpoint, methods=list(methods))
 
 
 routes = [
