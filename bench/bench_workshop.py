@@ -35,6 +35,7 @@ Run: python bench/bench_workshop.py            (RUNS=n to change the 7 runs; Chr
 from __future__ import annotations
 
 import gzip
+import http.client
 import json
 import os
 import re
@@ -140,6 +141,18 @@ def http_figures(url: str, key: str, extra: str = "") -> None:
         [timed_ms(lambda k=k: get(layer.format(k), key)) for k in ks],
         100,
     )
+    # as the browser asks: one kept-alive connection (an answer's body must not wait for
+    # the client's delayed ACK, 40 ms, as it did without TCP_NODELAY)
+    conn = http.client.HTTPConnection(url.split("//", 1)[1], timeout=60)
+    path = layer.format(100).split(url, 1)[1]
+
+    def again() -> None:
+        conn.request("GET", path, headers={"X-Api-Key": key})
+        conn.getresponse().read()
+
+    again()
+    line("layer, planned before, kept-alive connection (HTTP)", [timed_ms(again) for _ in ks], 100)
+    conn.close()
 
 
 def asset_figures() -> None:
