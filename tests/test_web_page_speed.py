@@ -134,3 +134,24 @@ def test_the_layers_around_an_answered_one_are_planned_ahead_exactly_as_asked_fo
         assert got.json()["index"] == k and got.json()["paths"]["external_perimeter"]
     assert client.get(url + "20").json() == json.loads(json.dumps(layer_json(fresh, 20)))
     assert state.ahead.idle(timeout=300)  # (its walk ends here, not in the next tests)
+
+
+def test_stopping_ends_the_walk_after_the_layer_being_planned():
+    work = Fake(40)
+    started, go = threading.Event(), threading.Event()
+
+    def make(w, k):
+        started.set()
+        go.wait(30)
+        w.made.append(k)
+
+    a = ahead.Ahead(make, lambda w, k: k in w.made)
+    a.after(work, 10)
+    assert started.wait(30)
+    a.stop()
+    go.set()
+    a.close()
+    assert a.idle(timeout=0) and work.made == [10]
+    a.after(work, 30)  # a new walk after it
+    assert a.idle(timeout=30)
+    assert work.made == [10, *[k for k in ahead.order(30, 40) if k != 10]]

@@ -98,6 +98,20 @@ class Ahead:
                 self._thread.start()
             self._cond.notify_all()
 
+    def stop(self) -> None:
+        """End the walk after the layer being planned (the next ``after`` starts another)."""
+        with self._cond:
+            self._target = None
+            self._cond.notify_all()
+
+    def close(self, timeout: float | None = 30) -> None:
+        """``stop`` and wait for the thread to end (the app's shutdown)."""
+        self.stop()
+        with self._cond:
+            thread = self._thread
+        if thread is not None:
+            thread.join(timeout)
+
     def idle(self, timeout: float | None = None) -> bool:
         """Wait until the thread has nothing left to do (True) or ``timeout`` passed."""
         with self._cond:

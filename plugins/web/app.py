@@ -65,6 +65,7 @@ def create_app(server: Any) -> Starlette:
         try:
             yield
         finally:
+            await run_in_threadpool(app.state.ahead.close)
             await run_in_threadpool(server.jobs.shutdown)
 
     app = Starlette(
