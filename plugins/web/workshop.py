@@ -19,6 +19,8 @@ A model's query is ``D=name=value`` (repeatable, like ``-D``), ``printer=NAME`` 
 profile and settings) or ``tech=T&profile=P``, and ``set=key=value`` (like ``--set``). Every
 computation runs in a worker thread and is cached by file, modification time and query
 (lipro_web.preview); the mesh's encoding is lipro_web.meshpack's, the layer's lipro_web.layers'.
+After an FFF layer has been answered, ``app.state.ahead`` (lipro_web.ahead) plans the layers
+around it while no request runs.
 """
 
 from __future__ import annotations
