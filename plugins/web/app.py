@@ -14,6 +14,7 @@ import logging
 from typing import Any
 
 from lipro_web import workshop
+from lipro_web.ahead import Serving
 from lipro_web.api import api_routes
 from lipro_web.errors import status_of
 from lipro_web.guard import Guard
@@ -64,6 +65,7 @@ def create_app(server: Any) -> Starlette:
         try:
             yield
         finally:
+            await run_in_threadpool(app.state.ahead.close)
             await run_in_threadpool(server.jobs.shutdown)
 
     app = Starlette(
@@ -76,5 +78,7 @@ def create_app(server: Any) -> Starlette:
         lifespan=lifespan,
     )
     app.state.server = server
+    app.state.ahead = workshop.ahead()  # layers planned while no request runs
+    app.add_middleware(Serving)
     app.add_middleware(Guard, server=server)
     return app

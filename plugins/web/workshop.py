@@ -19,6 +19,8 @@ A model's query is ``D=name=value`` (repeatable, like ``-D``), ``printer=NAME`` 
 profile and settings) or ``tech=T&profile=P``, and ``set=key=value`` (like ``--set``). Every
 computation runs in a worker thread and is cached by file, modification time and query
 (lipro_web.preview); the mesh's encoding is lipro_web.meshpack's, the layer's lipro_web.layers'.
+After an FFF layer has been answered, ``app.state.ahead`` (lipro_web.ahead) plans the layers
+around it while no request runs.
 """
 
 from __future__ import annotations
@@ -32,10 +34,11 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+from lipro_web.ahead import Ahead
 from lipro_web.errors import BadRequest, Conflict, NotFound
-from lipro_web.layers import layer_json, png
+from lipro_web.layers import layer_answer, png
 from lipro_web.meshpack import mesh_pack
-from lipro_web.preview import Query, Work, Works, setting_text
+from lipro_web.preview import AHEAD, Query, Work, Works, setting_text
 from starlette.concurrency import run_in_threadpool
 from starlette.middleware.gzip import GZipMiddleware
 from starlette.requests import Request
@@ -74,6 +77,15 @@ def _works(request: Request) -> Works:
     if not hasattr(state, "workshop"):
         state.workshop = Works()
     return state.workshop
+
+
+def ahead() -> Ahead:
+    """The app's thread that plans layers around the last one asked for (``app.state.ahead``)."""
+    return Ahead(
+        lambda work, k: layer_answer(work, k, True),
+        lambda work, k: work.answered(("layer", k)),
+        AHEAD,
+    )
 
 
 async def _work(request: Request, need_tech: bool = False) -> Work:
@@ -127,7 +139,7 @@ async def params(request: Request) -> Response:
 
     def describe() -> list[dict]:
         try:
-            found = model_mod.describe_params(path, dict(query.params))
+            found = model_mod.describe_params(path, dict(query.params), reuse=True)
         except ModelError as exc:
             raise type(exc)(str(exc).replace(str(path), label)) from None
         return [p.to_dict() for p in found]
@@ -171,7 +183,10 @@ async def layer(request: Request) -> Response:
     work = await _work(request, need_tech=True)
     k = _layer_index(request)
     paths = request.query_params.get("paths", "1") not in ("0", "false", "no")
-    return JSONResponse(await run_in_threadpool(layer_json, work, k, paths))
+    data = await run_in_threadpool(layer_answer, work, k, paths)
+    if work.technology.outputs & {"paths"}:  # tool paths take a while: plan the next ones now
+        request.app.state.ahead.after(work, k)
+    return Response(data, media_type="application/json")
 
 
 async def bitmap(request: Request) -> Response:
