@@ -18,6 +18,7 @@ import ctypes.util
 import math
 import os
 import signal
+import subprocess
 import sys
 import threading
 import time
@@ -79,6 +80,22 @@ def die_with_parent(parent_pid: int) -> None:
     threading.Thread(
         target=_watch, args=(parent_pid, ppid), name="lipro-lifeline", daemon=True
     ).start()
+
+
+def end_child(proc: subprocess.Popen, timeout: float = 5.0) -> None:
+    """End a child process now (SIGTERM, then SIGKILL after ``timeout`` s; what it is
+    doing is not waited for) and close its pipes."""
+    if proc.poll() is None:
+        proc.terminate()
+    try:
+        proc.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+    for pipe in (proc.stdin, proc.stdout):  # a thread reading one gets EOF first
+        if pipe is not None:
+            with contextlib.suppress(OSError):
+                pipe.close()
 
 
 def limit_cpu(seconds: float) -> None:

@@ -15,7 +15,7 @@ from __future__ import annotations
 from lipro_core.errors import Cancelled, LiproError, MachineError, ModelError, SettingsError
 from lipro_core.hookspecs import hookimpl
 from lipro_core.job import Job
-from lipro_core.lifeline import die_with_parent
+from lipro_core.lifeline import die_with_parent, end_child
 from lipro_core.machine import MACHINE, machine_schema, machine_setting, with_machine_settings
 from lipro_core.overhangs import Island, islands, overhang_distance, overhang_layers, overhangs
 from lipro_core.plugins import has_hook, process_section, technology
@@ -49,6 +49,7 @@ __all__ = [
     "Totals",
     "Zone",
     "die_with_parent",
+    "end_child",
     "has_hook",
     "hookimpl",
     "islands",

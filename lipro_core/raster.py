@@ -132,7 +132,7 @@ def coverage_runs(u0, v0, u1, v1, rows: int, cols: int, samples: int):
     h, width = int(i.max()) + 1 - r0, int(m.max()) + 2 - c0
     at = (i - r0) * width + (m - c0)
     # the shares in the order a dense accumulator would receive them: all 1 - frac, then frac
-    pos, inverse = np.unique(np.concatenate([at, at + 1]), return_inverse=True)
+    pos, inverse = _unique(np.concatenate([at, at + 1]))
     acc = np.zeros(len(pos), np.float32)
     np.add.at(acc, inverse, np.concatenate([w * (1.0 - frac), w * frac]))
     row = pos // width
@@ -147,6 +147,19 @@ def coverage_runs(u0, v0, u1, v1, rows: int, cols: int, samples: int):
     starts = np.insert(starts, where, row_start)
     values = np.insert(values, where, np.float32(0.0))
     return r0, c0, (h, width), starts, values
+
+
+def _unique(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``np.unique(keys, return_inverse=True)`` by a stable sort: the crossings come edge by
+    edge, in runs of rising or falling keys, which a merge sort takes whole."""
+    order = np.argsort(keys, kind="stable")
+    ordered = keys[order]
+    new = np.empty(len(keys), bool)
+    new[:1] = True
+    np.not_equal(ordered[1:], ordered[:-1], out=new[1:])
+    inverse = np.empty(len(keys), np.int64)
+    inverse[order] = np.cumsum(new) - 1
+    return ordered[new], inverse
 
 
 def expand(starts: np.ndarray, values: np.ndarray, shape: tuple[int, int]) -> np.ndarray:

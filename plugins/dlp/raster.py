@@ -76,16 +76,22 @@ class Rasterizer:
         return self.render(section)[0]
 
     def render(self, section: Section) -> tuple[np.ndarray, float]:
-        """The image and its lit pixels (grey ones counted by their share of 255).
+        """The image and its lit pixels (grey ones counted by their share of 255)."""
+        return self.place(*self.block(section))
 
-        The lit count is summed over the part's bounding block only, not the whole display
-        (at 12K, a sum over every pixel costs more than the scan conversion).
+    def block(self, section: Section) -> tuple[int, int, np.ndarray, float]:
+        """``(r0, c0, block, lit)``: the image's part-covering block, whose top-left pixel is
+        (r0, c0) (outside it the image is dark), and the lit pixels (``render``'s).
+
+        The lit count is summed over the block only, not the whole display (at 12K, a sum
+        over every pixel costs more than the scan conversion); the block is what a worker
+        process sends back for a layer instead of the whole image.
         """
-        rows, cols = self.shape
-        out = np.zeros((rows, cols), np.uint8)
+        empty = np.zeros((0, 0), np.uint8)
         e = section_edges(section)
         if not len(e):
-            return out, 0.0
+            return 0, 0, empty, 0.0
+        rows, cols = self.shape
         s = self.samples
         u0, v0, u1, v1 = self.to_pixels(e)
         if s > 1:
@@ -93,7 +99,7 @@ class Rasterizer:
         else:
             found = winding_block(u0, v0, u1, v1, rows, cols)
         if found is None:
-            return out, 0.0
+            return 0, 0, empty, 0.0
         if s > 1:  # grey levels per run, then expanded: the same per-pixel arithmetic
             r0, c0, shape, starts, values = found
             cover = np.minimum(np.abs(values), np.float32(1.0))
@@ -108,9 +114,18 @@ class Rasterizer:
         if self.mask is not None:
             m = self.mask[r0 : r0 + h, c0 : c0 + w]
             block = ((block.astype(np.uint16) * m + 127) // 255).astype(np.uint8)
+        return r0, c0, block, self.lit(block)
+
+    def place(self, r0: int, c0: int, block: np.ndarray, lit: float) -> tuple[np.ndarray, float]:
+        """``block``'s (image, lit): the whole image, dark outside the block."""
+        out = np.zeros(self.shape, np.uint8)
+        h, w = block.shape
         out[r0 : r0 + h, c0 : c0 + w] = block
-        lit = float(np.count_nonzero(block)) if s == 1 else block.sum() / 255.0
         return out, lit
+
+    def lit(self, image: np.ndarray) -> float:
+        """Lit pixels of an image or block: grey ones counted by their share of 255."""
+        return float(np.count_nonzero(image)) if self.samples == 1 else image.sum() / 255.0
 
     def orient(self, image: np.ndarray) -> np.ndarray:
         return orient(image, self.rotate, self.mirror_x, self.mirror_y)

@@ -205,6 +205,17 @@ SCHEMA = with_machine_settings(
             Setting(
                 "display", "int", 0, "", "index of the display (monitor) the projector is on", 0, 16
             ),
+            # Planning
+            Setting(
+                "workers",
+                "int",
+                2,
+                "",
+                "processes slicing and rasterising layers, this one included (0 = min(CPU "
+                "count, 4); 1 = this one only; at most the CPU count)",
+                0,
+                64,
+            ),
             # SL1 metadata and statistics
             Setting(
                 "area_fill",

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import ClassVar
 
 import numpy as np
-from lipro_dlp.pipeline import ImageSink
+from lipro_dlp.pipeline import ImageSink, lit_rows
 from lipro_dlp.raster import orient
 from lipro_dlp.settings import pixel_pitch
 
@@ -43,7 +43,7 @@ def encode_png(image: np.ndarray) -> bytes:
     and below are spliced in as cached pieces of compressed zeros (``_zeros``).
     """
     h, w = image.shape
-    lit = np.flatnonzero(image.any(axis=1))
+    lit = lit_rows(image)
     r0, r1 = (int(lit[0]), int(lit[-1]) + 1) if len(lit) else (0, 0)
     rows = np.zeros((r1 - r0, w + 1), np.uint8)  # each scanline starts with its filter byte
     rows[:, 1:] = image[r0:r1]

@@ -49,6 +49,10 @@ def _region(section: Section) -> Region:
     return Region.from_rings(section.rings())
 
 
+def _union(section: Section, extra: Section, k: int) -> Section:
+    return boolean(_region(section), _region(extra), UNION).section(section.z, k)
+
+
 def sample(region: Region, spacing: float, taken: np.ndarray) -> np.ndarray:
     """Points for columns under ``region``: the ``spacing`` grid's points inside it, and
     for each piece that holds none a point of it farther than ``spacing`` from ``taken``."""
@@ -109,9 +113,12 @@ class Supports:
         extra = self.section(k)
         if extra is None:
             return image, section
-        image = np.maximum(image, raster(extra))
-        both = boolean(_region(section), _region(extra), UNION)
-        return image, both.section(section.z, k)
+        return np.maximum(image, raster(extra)), _union(section, extra, k)
+
+    def cured(self, k: int, section: Section) -> Section:
+        """Layer k's part and supports (``add``'s Section, without drawing them)."""
+        extra = self.section(k)
+        return section if extra is None else _union(section, extra, k)
 
     def exposure(self, k: int) -> float:
         """Layer k's exposure: the bottom exposure on the pad's layers."""

@@ -7,6 +7,7 @@ sent to the projector; no tool paths (Step 5 of Algorithm 1 is skipped).
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
@@ -21,6 +22,7 @@ from lipro_core.plugin import (
     Section,
     Settings,
     Technology,
+    has_hook,
     islands,
     process_section,
     render,
@@ -76,6 +78,70 @@ def _template(name: str, settings: Settings) -> list[str]:
     return render(name, settings[name], values)
 
 
+@dataclass(frozen=True)
+class Exposed:
+    """What layer ``index``'s Section shows: the image's lit block (top-left pixel (r0, c0),
+    dark outside), its lit pixels (grey ones by their share of 255) and its islands."""
+
+    index: int
+    r0: int
+    c0: int
+    block: np.ndarray
+    lit: float
+    islands: list
+
+
+def exposures(
+    sections: Iterable[Section],
+    raster: Rasterizer,
+    supports: Supports | None = None,
+    below: Section | None = None,
+) -> Iterator[Exposed]:
+    """Each Section (in layer order) rasterised (on the pipeline's threads), with the
+    supports' pixels, and its islands over the layer cured before it (``below`` first)."""
+    for section, (r0, c0, block, lit) in imap(raster.block, sections):
+        k = section.index
+        cured = section
+        if supports is not None:
+            image, _ = raster.place(r0, c0, block, lit)
+            image, cured = supports.add(k, section, image, raster)
+            r0, c0, block, lit = 0, 0, image, raster.lit(image)
+        found = islands(section, below if k > 0 else None, min_area=raster.pixel_area)
+        below = cured
+        yield Exposed(k, r0, c0, block, lit, found)
+
+
+def layer_plan(
+    e: Exposed,
+    settings: Settings,
+    top: Callable[[int], float],
+    raster: Rasterizer,
+    supports: Supports | None = None,
+) -> LayerPlan:
+    """Layer ``e.index``'s plan: its whole image, exposure, stage moves, time and resin."""
+    k = e.index
+    z = float(top(k))
+    previous = float(top(k - 1)) if k > 0 else 0.0
+    height = z - previous
+    image, _ = raster.place(e.r0, e.c0, e.block, e.lit)
+    area = e.lit * raster.pixel_area
+    seconds = exposure(k, settings) if supports is None else supports.exposure(k)
+    info: dict = {"lit_area": area}
+    if e.islands:
+        info["islands"] = e.islands
+    return LayerPlan(
+        index=k,
+        z=z,
+        height=height,
+        gcode=stage_gcode(z, settings),
+        image=image,
+        exposure=seconds,
+        time=stage_time(z, previous, settings) + seconds,
+        material=area * height,
+        info=info,
+    )
+
+
 class DlpTechnology(Technology):
     """Masked-stereolithography (DLP/LCD) printer: one bitmap and one exposure per layer."""
 
@@ -97,12 +163,28 @@ class DlpTechnology(Technology):
         return float(settings.pixel_size)
 
     def plan(self, job: Job, layers: range | None = None) -> Iterator[LayerPlan]:
-        slicer = job.slicer
+        """The LayerPlans of ``layers`` (default: all). With the ``workers`` setting above 1
+        (and no ``lipro_process_section`` hook, which a worker would miss), the layers are
+        sliced and rasterised by this process and worker processes (``lipro_dlp.workers``);
+        the plans are the same."""
+        from lipro_dlp.workers import Here, parallel_exposures, worker_count
+
+        slicer, settings = job.slicer, job.settings
         wanted = range(len(slicer)) if layers is None else layers
-        below = slicer.section(wanted.start - 1) if len(wanted) and wanted.start > 0 else None
-        extra = Supports.of(slicer, job.model, job.settings)
-        sections = slicer.sections(wanted)
-        yield from self.plan_sections(sections, job.settings, slicer.top, below, extra)
+        supports = Supports.of(slicer, job.model, settings)
+        n = worker_count(settings)
+        if n < 2 or has_hook("lipro_process_section"):
+            below = slicer.section(wanted.start - 1) if len(wanted) and wanted.start > 0 else None
+            sections = slicer.sections(wanted)
+            yield from self.plan_sections(sections, settings, slicer.top, below, supports)
+            return
+        raster = Rasterizer(settings)
+        exposed = parallel_exposures(job, wanted, n, Here(slicer, raster, supports))
+        try:
+            for e in exposed:
+                yield layer_plan(e, settings, slicer.top, raster, supports)
+        finally:
+            exposed.close()
 
     def plan_sections(
         self,
@@ -124,35 +206,9 @@ class DlpTechnology(Technology):
 
             top = Layers.of(settings).top
         raster = Rasterizer(settings)
-        pixel_area = raster.pixel_area
         processed = (process_section(section, self, settings) for section in sections)
-        for section, (image, lit) in imap(raster.render, processed):  # on the pipeline's threads
-            k = section.index
-            z = float(top(k))
-            previous = float(top(k - 1)) if k > 0 else 0.0
-            height = z - previous
-            cured = section
-            if supports is not None:
-                image, cured = supports.add(k, section, image, raster)
-                lit = float(np.count_nonzero(image)) if raster.samples == 1 else image.sum() / 255.0
-            area = lit * pixel_area
-            seconds = exposure(k, settings) if supports is None else supports.exposure(k)
-            info: dict = {"lit_area": area}
-            found = islands(section, below if k > 0 else None, min_area=pixel_area)
-            if found:
-                info["islands"] = found
-            below = cured
-            yield LayerPlan(
-                index=k,
-                z=z,
-                height=height,
-                gcode=stage_gcode(z, settings),
-                image=image,
-                exposure=seconds,
-                time=stage_time(z, previous, settings) + seconds,
-                material=area * height,
-                info=info,
-            )
+        for e in exposures(processed, raster, supports, below):
+            yield layer_plan(e, settings, top, raster, supports)
 
     def prologue(self, job: Job) -> list[str]:
         return _template("start_gcode", job.settings)

@@ -15,7 +15,6 @@ parent, which decides; a worker exits when its input closes, and dies with the p
 
 from __future__ import annotations
 
-import contextlib
 import gc
 import os
 import pickle
@@ -28,7 +27,7 @@ import warnings
 from collections.abc import Callable
 from typing import Any, BinaryIO
 
-from lipro_core.plugin import LiproError, die_with_parent
+from lipro_core.plugin import LiproError, die_with_parent, end_child
 
 _HEAD = struct.Struct("<Q")  # the length of the pickle that follows
 
@@ -92,16 +91,7 @@ class Worker:
 
     def close(self) -> None:
         """End the worker now (a task it is running is not waited for) and close its pipes."""
-        if self.proc.poll() is None:
-            self.proc.terminate()
-        try:
-            self.proc.wait(timeout=5)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            self.proc.wait()
-        for pipe in (self.proc.stdin, self.proc.stdout):  # a feeder reading gets EOF first
-            with contextlib.suppress(OSError):
-                pipe.close()
+        end_child(self.proc)
 
 
 class Shared:
