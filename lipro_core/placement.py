@@ -63,26 +63,15 @@ def _three(values: Sequence[float], name: str, one: str) -> np.ndarray:
     )
 
 
-def _core(settings: Mapping[str, Any], name: str, default: Any) -> Any:
-    """The core's placement setting ``name``; ``default`` when the technology has a setting of
-    that name of its own (dlp's ``rotate`` turns the projector image, not the part)."""
-    from lipro_core.profiles import COMMON
-
-    schema = getattr(settings, "schema", None)
-    if schema is not None and name in schema and schema[name] != COMMON[name]:
-        return default
-    return settings.get(name, default)
-
-
 def orientation(settings: Mapping[str, Any]) -> np.ndarray:
     """The 3 × 3 matrix of the ``scale``, ``rotate`` (x, then y, then z) and ``mirror``
     settings: mirror first, then scale, then rotate."""
     matrix = np.eye(3)
-    axis = str(_core(settings, "mirror", "none"))
+    axis = str(settings.get("mirror", "none"))
     if axis in ("x", "y", "z"):
         matrix[("xyz".index(axis),) * 2] = -1.0
-    matrix = np.diag(_three(_core(settings, "scale", [1.0]), "scale", "all")) @ matrix
-    for i, degrees in enumerate(_three(_core(settings, "rotate", [0.0]), "rotate", "z")):
+    matrix = np.diag(_three(settings.get("scale", [1.0]), "scale", "all")) @ matrix
+    for i, degrees in enumerate(_three(settings.get("rotate", [0.0]), "rotate", "z")):
         if degrees:
             c, s = np.cos(np.radians(degrees)), np.sin(np.radians(degrees))
             j, k = [a for a in range(3) if a != i]
@@ -105,13 +94,13 @@ def orient(model: Any, settings: Mapping[str, Any]) -> Any:
 def describe(settings: Mapping[str, Any]) -> str:
     """``scale 2, rotate x 90°, mirror x`` for the run summary; "" when nothing is changed."""
     parts = []
-    scale = [float(x) for x in _core(settings, "scale", [1.0])]
+    scale = [float(x) for x in settings.get("scale", [1.0])]
     if any(x != 1.0 for x in scale):
         parts.append("scale " + ",".join(f"{x:g}" for x in scale))
-    rotate = [float(x) for x in _core(settings, "rotate", [0.0])]
+    rotate = [float(x) for x in settings.get("rotate", [0.0])]
     if any(rotate):
         named = zip("xyz", rotate, strict=True) if len(rotate) == 3 else [("z", rotate[0])]
         parts.append("rotate " + " ".join(f"{a} {d:g}°" for a, d in named if d))
-    if _core(settings, "mirror", "none") != "none":
+    if settings.get("mirror", "none") != "none":
         parts.append(f"mirror {settings['mirror']}")
     return ", ".join(parts)

@@ -69,6 +69,8 @@ class Technology:
     default_profile bundled profile used when no --profile is given (or None)
     fixed_settings settings a running job cannot change (``Job.with_settings``), besides
                   the layer heights
+    renamed_settings {old name: new name} of its settings that were renamed: a profile
+                  file that still sets the old name is refused, naming the new one
     """
 
     name: ClassVar[str] = ""
@@ -79,6 +81,7 @@ class Technology:
     port_sink: ClassVar[str | None] = None
     default_profile: ClassVar[str | None] = None
     fixed_settings: ClassVar[tuple[str, ...]] = ()
+    renamed_settings: ClassVar[dict[str, str]] = {}
 
     def build_volume(self, settings: Settings) -> np.ndarray:
         """[[xmin, ymin, zmin], [xmax, ymax, zmax]] in mm the machine can reach."""

@@ -129,7 +129,7 @@ def test_a_display_in_another_mode_is_refused():
 
 
 def test_open_display_hook_sim_is_virtual_anything_else_pygame():
-    s = settings(rotate=90)
+    s = settings(image_rotate=90)
     virtual = projector.open_display("sim", s)
     assert isinstance(virtual, VirtualProjector) and virtual.size == (48, 64)
     real = projector.open_display("/dev/ttyACM0", s)
@@ -224,7 +224,7 @@ def test_wrong_display_size_or_bad_line_sends_nothing(monkeypatch):
 
 
 def test_virtual_projector_records_frames_and_durations():
-    s = settings(rotate=270)
+    s = settings(image_rotate=270)
     vp = VirtualProjector.for_settings(s, keep_images=True)
     assert vp.size == (48, 64)
     a = np.zeros((64, 48), np.uint8)

@@ -142,10 +142,12 @@ def test_mirror_and_rotate_are_applied_to_the_final_image():
     assert plain[5, 0] == 255 and plain[0, 0] == 0
     np.testing.assert_array_equal(rasterize(sec, settings(**base, mirror_x=True)), plain[:, ::-1])
     np.testing.assert_array_equal(rasterize(sec, settings(**base, mirror_y=True)), plain[::-1])
-    turned = rasterize(sec, settings(**base, rotate=90))
+    turned = rasterize(sec, settings(**base, image_rotate=90))
     assert turned.shape == (10, 6)
     np.testing.assert_array_equal(turned, np.rot90(plain))
-    np.testing.assert_array_equal(rasterize(sec, settings(**base, rotate=180)), plain[::-1, ::-1])
+    np.testing.assert_array_equal(
+        rasterize(sec, settings(**base, image_rotate=180)), plain[::-1, ::-1]
+    )
 
 
 @pytest.mark.parametrize("antialias", [1, 4])
@@ -160,7 +162,7 @@ def test_rasterising_in_the_turned_frame_equals_turning_the_image(
     tri = np.array([[2.2, 1.3], [15.1, 3.7], [4.4, 10.6]])
     sec = section(ExPolygon(tri), ExPolygon(box(12.3, 6.1, 18.8, 11.2)))
     plain = orient(Rasterizer(settings(**base))(sec), rotate, mirror_x, mirror_y)
-    flags = dict(rotate=rotate, mirror_x=mirror_x, mirror_y=mirror_y)
+    flags = dict(image_rotate=rotate, mirror_x=mirror_x, mirror_y=mirror_y)
     turned = rasterize(sec, settings(**base, **flags))
     if antialias == 1:
         np.testing.assert_array_equal(turned, plain)

@@ -74,9 +74,64 @@ def test_wrong_counts_are_refused():
     assert describe({"scale": [1.0], "rotate": [0.0], "mirror": "none"}) == ""
 
 
-def test_dlp_keeps_its_own_rotate_for_the_image(capsys, cube, tmp_path):
-    """dlp's ``rotate`` turns the projector image (0/90/180/270); the part is only scaled."""
-    argv = ["run", "--tech", "dlp", str(cube), "-o", str(tmp_path / "c.sl1")]
-    assert cli.main(argv + ["--set", "rotate=90", "--set", "scale=0.5"]) == 0
-    out = capsys.readouterr().out
-    assert "placement: scale 0.5\n" in out
+def test_dlp_rotate_turns_the_part_and_image_rotate_the_image(capsys, tmp_path):
+    """``rotate`` is the core's on dlp too (it was the image's turn, now ``image_rotate``):
+    a 20 x 10 mm plate turned 90° about z lights 10 columns by 20 rows of 1 mm pixels;
+    image_rotate = 90 then turns the 30 x 20 px image itself (and the part with it)."""
+    import zipfile
+
+    from PIL import Image
+
+    script = tmp_path / "plate.p3d"
+    script.write_text(
+        "from lipro_core import *\n"
+        "PL = [sweep(rectangle(20, 10), rectangle(20, 10), [[0, 0, 0], [0, 0, 1]])]\nOL = [1]\n"
+    )
+    sets = ["resolution_x=30", "resolution_y=20", "pixel_size=1", "antialias=1",
+            "layer_height=0.5", "first_layer_height=0.5", "workers=1"]  # fmt: skip
+
+    def lit(name, *more):
+        out = tmp_path / f"{name}.sl1"
+        argv = ["run", "--tech", "dlp", str(script), "-o", str(out)]
+        assert cli.main(argv + [a for x in (*sets, *more) for a in ("--set", x)]) == 0
+        with zipfile.ZipFile(out) as z:
+            image = np.asarray(Image.open(z.open(f"{name}00000.png")))
+        rows, cols = np.nonzero(image)
+        return image.shape, int(np.ptp(rows)) + 1, int(np.ptp(cols)) + 1, capsys.readouterr().out
+
+    assert lit("plain")[:3] == ((20, 30), 10, 20)
+    shape, high, wide, out = lit("turned", "rotate=90")
+    assert (shape, high, wide) == ((20, 30), 20, 10)
+    assert "placement: rotate z 90°\n" in out
+    assert lit("image", "image_rotate=90")[:3] == ((30, 20), 20, 10)
+
+
+def test_a_dlp_profile_that_sets_rotate_is_refused_with_the_new_name(capsys, cube, tmp_path):
+    old = tmp_path / "old.toml"
+    old.write_text('technology = "dlp"\n[settings]\nrotate = 90\n')
+    out = tmp_path / "c.sl1"
+    argv = ["run", "--tech", "dlp", str(cube), "-o", str(out), "--profile", str(old)]
+    assert cli.main(argv) == 2
+    assert capsys.readouterr().err == (
+        f"lipro: error: profile {old}: setting 'rotate' of a dlp profile is now 'image_rotate' "
+        "(turn the image counter-clockwise, after mirroring (rotate turns the part)); rename it "
+        "there ('rotate': turn the part before placing it: degrees about z, or x,y,z (x first: "
+        "lay it down))\n"
+    )
+    assert not out.exists()
+
+
+def test_a_technology_may_not_redefine_a_core_setting():
+    from lipro_core import profiles
+    from lipro_core.settings import Schema, Setting
+    from lipro_core.technology import Technology
+
+    class Turner(Technology):
+        name = "turner"
+        settings = Schema([Setting("rotate", "int", 0, "deg", "turn the image")])
+
+    with pytest.raises(SettingsError, match=(
+        r"^technology 'turner' defines a setting 'rotate' of its own; that name is the core's "
+        r"\(turn the part before placing it: .*\), for every technology: give the plugin's "
+        r"another name$")):  # fmt: skip
+        profiles.resolve(Turner())

@@ -178,7 +178,7 @@ CASES = [
     Case(
         "dlp-profile-bad-choice",
         ("run", "--tech", "dlp", "{CUBE}", "--profile", P("dlp_bad_rotate")),
-        ("setting 'rotate' (from profile", "45 is not allowed; valid: one of 0, 90, 180, 270"),
+        ("setting 'image_rotate' (from profile", "45 is not allowed; valid: one of 0, 90, 180"),
     ),
     Case(
         "profile-name-unknown",

@@ -159,6 +159,12 @@ def schema_for(tech: Technology) -> Schema:
     from lipro_core.machine import with_machine_settings
 
     schema = with_machine_settings(tech.settings)
+    for name, s in COMMON.items():
+        if name in schema and schema[name] != s:
+            raise SettingsError(
+                f"technology {tech.name!r} defines a setting {name!r} of its own; that name is "
+                f"the core's ({s.help}), for every technology: give the plugin's another name"
+            )
     extra = [s for name, s in COMMON.items() if name not in schema]
     return schema + extra
 
@@ -190,6 +196,12 @@ def resolve(
             raise SettingsError(
                 f"profile {prof.path} is for technology {prof.technology!r}, not {tech.name!r}; "
                 f"choose a {tech.name} profile (see `lipro profiles`)"
+            )
+        for old in sorted(set(prof.settings) & set(tech.renamed_settings)):
+            new = tech.renamed_settings[old]
+            raise SettingsError(
+                f"profile {prof.path}: setting {old!r} of a {tech.name} profile is now "
+                f"{new!r} ({schema[new].help}); rename it there ({old!r}: {schema[old].help})"
             )
         layers.append((f"profile {prof.path}", prof.settings))
     return schema.resolve(*layers, overrides=overrides)

@@ -19,9 +19,9 @@ from lipro_core.plugin import MachineError, Settings
 
 
 def image_size(settings: Settings) -> tuple[int, int]:
-    """(width, height) in pixels of the images a dlp job shows, after ``rotate``."""
+    """(width, height) in pixels of the images a dlp job shows, after ``image_rotate``."""
     w, h = int(settings.resolution_x), int(settings.resolution_y)
-    return (h, w) if int(settings.rotate) in (90, 270) else (w, h)
+    return (h, w) if int(settings.image_rotate) in (90, 270) else (w, h)
 
 
 def check_mode(native: tuple[int, int], wanted: tuple[int, int], index: int) -> None:
@@ -29,7 +29,7 @@ def check_mode(native: tuple[int, int], wanted: tuple[int, int], index: int) -> 
     if tuple(native) != tuple(wanted):
         raise MachineError(
             f"display {index} runs at {native[0]}×{native[1]} px but the job's images are "
-            f"{wanted[0]}×{wanted[1]} px (resolution_x, resolution_y, rotate); set the "
+            f"{wanted[0]}×{wanted[1]} px (resolution_x, resolution_y, image_rotate); set the "
             f"projector's mode (HDMI mode on a Raspberry Pi) or fix the settings"
         )
 

@@ -272,7 +272,7 @@ class GooSink(ImageSink):
         rows, cols = self.shape or (int(s.resolution_y), int(s.resolution_x))
         px, py = pixel_pitch(s)
         width, depth = int(s.resolution_x) * px, int(s.resolution_y) * py
-        if int(s.rotate) in (90, 270):
+        if int(s.image_rotate) in (90, 270):
             width, depth = depth, width
         aa = int(s.antialias)
         head = struct.pack(

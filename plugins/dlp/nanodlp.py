@@ -107,7 +107,7 @@ class NanoDlpSink(PngZipSink):
             "WaitAfterPrint": float(s.settle_time),
             "AntiAlias": int(s.antialias),
             "ImageMirror": int(bool(s.mirror_x)),
-            "ImageRotate": int(s.rotate) // 90,
+            "ImageRotate": int(s.image_rotate) // 90,
         }
         options = {
             "Type": "png",

@@ -58,7 +58,7 @@ class ProjectorSink(Sink):
             self.display.close()
             raise MachineError(
                 f"projector display {self.target!r} is {size[0]}×{size[1]} px but the job's "
-                f"images are {wanted[0]}×{wanted[1]} px (resolution_x, resolution_y, rotate)"
+                f"images are {wanted[0]}×{wanted[1]} px (resolution_x, resolution_y, image_rotate)"
             )
         self.display.blank()
         self.stage = open_stage(self.target, self.settings)

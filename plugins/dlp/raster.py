@@ -2,7 +2,7 @@
 in the projector's frame, with mirrors, rotation, gamma and the uniformity mask.
 
 Pixel/mm convention (docs/dlp.md, docs/img/dlp-pixels.png), for the landscape image of
-``resolution_y`` rows (H) by ``resolution_x`` columns (W), before ``mirror_*``/``rotate``:
+``resolution_y`` rows (H) by ``resolution_x`` columns (W), before ``mirror_*``/``image_rotate``:
 pixel (i, j) — row i from the top, column j from the left — has its centre at
 
     x = (j + 0.5) * pixel_size,   y = (H - i - 0.5) * pixel_size_y
@@ -37,7 +37,7 @@ class Rasterizer:
         self.height = int(settings.resolution_y)
         self.pixel_size, self.pixel_height = pixel_pitch(settings)
         self.samples = int(settings.antialias)
-        self.rotate = int(settings.rotate)
+        self.rotate = int(settings.image_rotate)
         self.mirror_x = bool(settings.mirror_x)
         self.mirror_y = bool(settings.mirror_y)
         self.gamma = float(settings.gamma)

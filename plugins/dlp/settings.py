@@ -22,7 +22,7 @@ SCHEMA = with_machine_settings(
                 "int",
                 1920,
                 "px",
-                "projector width in pixels (landscape, before rotate)",
+                "projector width in pixels (landscape, before image_rotate)",
                 1,
                 16384,
             ),
@@ -31,7 +31,7 @@ SCHEMA = with_machine_settings(
                 "int",
                 1080,
                 "px",
-                "projector height in pixels (landscape, before rotate)",
+                "projector height in pixels (landscape, before image_rotate)",
                 1,
                 16384,
             ),
@@ -54,11 +54,11 @@ SCHEMA = with_machine_settings(
                 1.0,
             ),
             Setting(
-                "rotate",
+                "image_rotate",
                 "int",
                 0,
                 "deg",
-                "rotate the image counter-clockwise (after mirroring)",
+                "turn the image counter-clockwise, after mirroring (rotate turns the part)",
                 choices=(0, 90, 180, 270),
             ),
             Setting("mirror_x", "bool", False, "", "flip the image left-right (before rotating)"),
@@ -237,6 +237,6 @@ SCHEMA = with_machine_settings(
 
 
 def pixel_pitch(settings) -> tuple[float, float]:
-    """(width, height) of one pixel on the build plate in mm, before ``rotate``."""
+    """(width, height) of one pixel on the build plate in mm, before ``image_rotate``."""
     px = float(settings.pixel_size)
     return px, float(settings.pixel_size_y) or px

@@ -200,7 +200,7 @@ class Sl1Sink(PngZipSink):
 
     def prusaslicer_ini(self) -> dict[str, str]:
         s = self.settings
-        orientation, mx, my = prusa_display(s.rotate, s.mirror_x, s.mirror_y)
+        orientation, mx, my = prusa_display(s.image_rotate, s.mirror_x, s.mirror_y)
         p, py = pixel_pitch(s)
         return {
             "area_fill": _num(s.area_fill),

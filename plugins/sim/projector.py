@@ -76,9 +76,9 @@ class VirtualProjector:
     def for_settings(
         cls, settings, keep_images: bool = False, realtime: bool = False
     ) -> VirtualProjector:
-        """Sized like the dlp images: resolution_x × resolution_y, swapped for rotate 90/270."""
+        """Sized like the dlp images: resolution_x × resolution_y, turned by image_rotate 90|270."""
         w, h = int(settings["resolution_x"]), int(settings["resolution_y"])
-        if int(settings.get("rotate", 0)) in (90, 270):
+        if int(settings.get("image_rotate", 0)) in (90, 270):
             w, h = h, w
         return cls((w, h), keep_images, realtime)
 
