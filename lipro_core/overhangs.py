@@ -122,7 +122,8 @@ def islands(
 
     ``below`` None or ``layer`` 0 (the bed): none. A piece overlaps the layer below
     when one of its vertices lies inside it or one of the layer below's inside the
-    piece; only the pieces neither test settles get the kernel's Boolean.
+    piece (only the layer below's pieces and vertices in the piece's bounding box are
+    tested); only the pieces neither test settles get the kernel's Boolean.
     """
     k = section.index if layer is None else layer
     if below is None or k == 0:
@@ -130,13 +131,18 @@ def islands(
     pieces = [e for e in section.expolygons if e.area >= min_area]
     if below.is_empty:
         return [_island(e, k, section.z) for e in pieces]
-    lower = [e.to_shapely() for e in below.expolygons]
-    lower_pts = np.concatenate([e.contour for e in below.expolygons])
+    lower = below.expolygons
+    boxes = np.array([[*e.contour.min(axis=0), *e.contour.max(axis=0)] for e in lower])
+    lower_pts = np.concatenate([e.contour for e in lower])
     out = []
     grown: Region | None = None
     for e in pieces:
-        poly = e.to_shapely()
-        if _inside(e.contour, lower).any() or _inside(lower_pts, [poly]).any():
+        # only what lies in the piece's box can be inside it or have it inside
+        lo, hi = e.contour.min(axis=0), e.contour.max(axis=0)
+        near = (boxes[:, :2] <= hi).all(axis=1) & (boxes[:, 2:] >= lo).all(axis=1)
+        polys = [lower[j].to_shapely() for j in np.flatnonzero(near)]
+        pts = lower_pts[((lower_pts >= lo) & (lower_pts <= hi)).all(axis=1)]
+        if _inside(e.contour, polys).any() or _inside(pts, [e.to_shapely()]).any():
             continue
         if grown is None:
             grown = section_region(below)

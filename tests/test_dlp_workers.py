@@ -71,8 +71,7 @@ def test_a_part_of_the_layers_and_the_bare_layer_below_its_first(tmp_path, spied
 
 def test_tasks_are_bounded_by_layers_and_pixels():
     s = {"resolution_x": 2560, "resolution_y": 1440}
-    assert workers.tasks(range(5, 40), s) == [range(5, 14), range(14, 23), range(23, 32),
-                                              range(32, 40)]  # fmt: skip
+    assert workers.tasks(range(5, 40), s) == [range(5, 21), range(21, 37), range(37, 40)]
     assert workers.tasks(range(3), {"resolution_x": 11520, "resolution_y": 5120}) == [
         range(0, 1),
         range(1, 2),

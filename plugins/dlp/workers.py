@@ -41,8 +41,8 @@ if TYPE_CHECKING:
 
     from lipro_core.plugin import Job
 
-#: Pixels of images per task: 9 layers at 2560 × 1440, 1 at 12K (bounds what is in flight).
-CHUNK_PIXELS = 1 << 25
+#: Pixels of images per task: 18 layers at 2560 × 1440, 1 at 12K (bounds what is in flight).
+CHUNK_PIXELS = 1 << 26
 #: At most this many layers per task.
 CHUNK = 16
 
