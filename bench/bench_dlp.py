@@ -1,12 +1,16 @@
-"""Benchmark the dlp plugin: per-layer raster and encoding times, whole exports.
+"""Benchmark the dlp plugin: per-layer stage times, whole exports.
 
 Model: examples/impeller.p3d scaled to fit every profile (diameter 50 mm, height 24 mm, 480
-layers of 0.05 mm). Prints medians over the layers (every 10th) and over ``--runs`` exports of:
-raster at 1920×1080 (generic-dlp), 2560×1440 (prusa-sl1, binary and 4× anti-aliased) and
-11520×5120 (elegoo-saturn-4-ultra, 4× anti-aliased), PNG and .goo encoding, the SL1 export
-total (binary and 4× anti-aliased); with ``--formats`` instead, the 12K export in each format
-(.sl1, .goo, .nanodlp; runs alternate between formats, each in its own process so its peak
-memory is its own) and the .goo export's peak memory at 60, 120 and 240 layers.
+layers of 0.05 mm). Prints medians over the layers (every 10th) of: slicing, islands, raster
+at 1920×1080 (generic-dlp), 2560×1440 (prusa-sl1, binary and 4× anti-aliased) and
+11520×5120 (elegoo-saturn-4-ultra, 4× anti-aliased), PNG and .goo encoding; then the SL1
+export (prusa-sl1, antialias 4), each run in its own process, alternating: ``workers=2``
+(slicing and rasterising in a worker process too), ``workers=1``, and ``workers=1`` pinned
+to one core (``taskset -c 0``, a Raspberry Pi core's budget), with wall and CPU seconds
+(this process and its workers) and peak memory. With ``--formats`` instead, the 12K export
+in each format (.sl1, .goo, .nanodlp; runs alternate between formats, each in its own
+process so its peak memory is its own) and the .goo export's peak memory at 60, 120 and
+240 layers.
 
     python bench/bench_dlp.py [--runs 3] [--no-export]
     python bench/bench_dlp.py --formats [--runs 3]
@@ -16,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import statistics
 import subprocess
 import sys
@@ -29,6 +34,7 @@ from lipro_dlp.sl1 import encode_png
 
 from lipro_core import model as models
 from lipro_core import plugins, profiles, runner
+from lipro_core.plugin import islands
 from lipro_core.slicing import Slicer
 
 IMPELLER = Path(__file__).resolve().parents[1] / "examples" / "impeller.p3d"
@@ -44,21 +50,28 @@ TWELVE_K = "elegoo-saturn-4-ultra"
 _CHILD = """
 import json, sys, time
 from lipro_core import runner
-model, profile, layer, out = sys.argv[1:5]
+import resource
+model, profile, layer, out, *more = sys.argv[1:]
 t0 = time.perf_counter()
 summary = runner.run(model, "dlp", {"diameter": 50.0, "height": 24.0}, profile,
-                     [f"layer_height={layer}", f"first_layer_height={layer}"], output=out)
+                     [f"layer_height={layer}", f"first_layer_height={layer}", *more], output=out)
 wall = time.perf_counter() - t0
 # VmHWM: this process's own peak (ru_maxrss would include the parent's, inherited at fork)
 with open("/proc/self/status") as f:
     peak = next(int(line.split()[1]) for line in f if line.startswith("VmHWM")) / 1024
-print(json.dumps({"wall": wall, "peak_mb": peak, "layers": summary["layers"]}))
+cpu = sum(resource.getrusage(who).ru_utime + resource.getrusage(who).ru_stime
+          for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN))
+print(json.dumps({"wall": wall, "cpu": cpu, "peak_mb": peak, "layers": summary["layers"]}))
 """
 
 
-def child_export(profile: str, layer: float, out: Path) -> dict:
-    """Wall seconds, peak MB and layers of one export run in its own Python process."""
-    args = [sys.executable, "-c", _CHILD, str(IMPELLER), profile, str(layer), str(out)]
+def child_export(
+    profile: str, layer: float, out: Path, more: tuple[str, ...] = (), pin: bool = False
+) -> dict:
+    """Wall and CPU seconds (with its workers'), peak MB and layers of one export run in
+    its own Python process (on core 0 only with ``pin``)."""
+    args = [sys.executable, "-c", _CHILD, str(IMPELLER), profile, str(layer), str(out), *more]
+    args = ["taskset", "-c", "0", *args] if pin else args
     done = subprocess.run(args, capture_output=True, text=True, check=True)
     return json.loads(done.stdout.strip().splitlines()[-1])
 
@@ -120,34 +133,49 @@ def main() -> None:
         raster = Rasterizer(s)
         images = [raster(sec) for sec in sections]
         t = median_ms(slicer.section, range(5, len(slicer), 10))
+        pairs = [(slicer.section(k), slicer.section(k - 1)) for k in range(5, len(slicer), 10)]
+        i = median_ms(lambda pair, a=raster.pixel_area: islands(*pair, min_area=a), pairs)
         r = median_ms(raster, sections)
         p = median_ms(encode_png, images)
         g = median_ms(encode_image, images)
         print(
             f"{label:18s} {len(slicer)} layers: raster {r:6.2f} ms/layer, png {p:6.2f} ms/layer,"
-            f" goo {g:6.2f} ms/layer (slicing, for comparison: {t:6.2f} ms/layer)"
+            f" goo {g:6.2f} ms/layer (slicing {t:6.2f}, islands {i:6.2f} ms/layer)"
         )
-    if args.no_export:
-        return
+    if not args.no_export:
+        exports(args.runs)
+
+
+#: The SL1 export's variants: label, extra settings, pinned to core 0.
+EXPORTS = (
+    ("workers=2", ("workers=2",), False),
+    ("workers=1", ("workers=1",), False),
+    ("workers=1, taskset -c 0", ("workers=1",), True),
+)
+
+
+def exports(runs: int) -> None:
+    """The prusa-sl1 antialias-4 SL1 export of every ``EXPORTS`` variant, alternating."""
+    found: dict[str, list[dict]] = {label: [] for label, _, _ in EXPORTS}
     with tempfile.TemporaryDirectory() as tmp:
-        for overrides in (["antialias=1"], []):
-            totals = []
-            for _ in range(args.runs):
-                t0 = time.perf_counter()
-                summary = runner.run(
-                    IMPELLER,
-                    "dlp",
-                    PARAMS,
-                    "prusa-sl1",
-                    overrides,
-                    output=Path(tmp) / "impeller.sl1",
-                )
-                totals.append(time.perf_counter() - t0)
-            aa = overrides[0] if overrides else "antialias=4"
-            print(
-                f"SL1 export (prusa-sl1, {aa}, {summary['layers']} layers; load, slice, "
-                f"raster, PNG, zip): median {statistics.median(totals):.2f} s of {args.runs}"
-            )
+        for _ in range(runs):
+            for label, more, pin in EXPORTS:
+                if pin and not shutil.which("taskset"):
+                    continue
+                out = Path(tmp) / "impeller.sl1"
+                found[label].append(child_export("prusa-sl1", 0.05, out, more, pin))
+    base = None
+    for label, done in found.items():
+        if not done:
+            continue
+        wall = statistics.median(r["wall"] for r in done)
+        cpu = statistics.median(r["cpu"] for r in done)
+        base = base or wall
+        print(
+            f"SL1 export {label:24s} ({done[0]['layers']} layers, whole process): wall "
+            f"{wall:6.2f} s ({wall / base:4.2f}×), CPU {cpu:6.2f} s, peak "
+            f"{max(r['peak_mb'] for r in done):4.0f} MB (medians of {len(done)})"
+        )
 
 
 if __name__ == "__main__":

@@ -135,3 +135,17 @@ def test_a_technology_may_not_redefine_a_core_setting():
         r"\(turn the part before placing it: .*\), for every technology: give the plugin's "
         r"another name$")):  # fmt: skip
         profiles.resolve(Turner())
+
+
+def test_a_dlp_job_going_on_keeps_its_image_rotate(cube):
+    from lipro_core import profiles
+    from lipro_core.model import load
+    from lipro_core.plugins import technology
+
+    tech = technology("dlp")
+    job = tech.start(load(str(cube)), profiles.resolve(tech, "prusa-sl1"))
+    with pytest.raises(SettingsError, match=(
+        r"^setting 'image_rotate' cannot change while a job goes on \(90 -> 0\): the layers "
+        r"already made fix it; start a new job instead$")):  # fmt: skip
+        job.with_settings({"image_rotate": 0})
+    assert job.with_settings({"exposure_time": 8.0}).settings["image_rotate"] == 90

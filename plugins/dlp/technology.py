@@ -152,6 +152,8 @@ class DlpTechnology(Technology):
     default_suffix: ClassVar[str] = ".sl1"
     port_sink: ClassVar[str | None] = "projector"
     default_profile: ClassVar[str | None] = "generic-dlp"
+    #: the image's turn: the layers already exposed fix it (as ``rotate`` fixes the part's)
+    fixed_settings: ClassVar[tuple[str, ...]] = ("image_rotate",)
     #: ``rotate`` turned the projector image before it became the core's (the part's) here too
     renamed_settings: ClassVar[dict[str, str]] = {"rotate": "image_rotate"}
 

@@ -41,7 +41,7 @@ if TYPE_CHECKING:
 
     from lipro_core.plugin import Job
 
-#: Pixels of images per task: 18 layers at 2560 × 1440, 1 at 12K (bounds what is in flight).
+#: Pixels of images per task (bounds what is in flight): 18 layers at 2560 × 1440, 1 at 12K.
 CHUNK_PIXELS = 1 << 26
 #: At most this many layers per task.
 CHUNK = 16
