@@ -158,9 +158,9 @@ def parallel_exposures(job: Job, todo: range, n: int, here: Here) -> Iterator[Ex
         for _, done in pending.drain():
             yield from done
     finally:
-        pending.cancel()
-        for w in workers:
+        for w in workers:  # first, so that a thread waiting for one gets EOF at once
             w.close()
+        pending.cancel()
 
 
 def _answer(here: Here | None, job: tuple, task: tuple[range, bool]) -> tuple[Here, tuple]:
