@@ -122,3 +122,19 @@ def test_worker_count_follows_the_setting_and_the_cpus(monkeypatch):
     assert [workers.worker_count({"workers": n}) for n in (0, 1, 2, 8)] == [2, 1, 2, 2]
     monkeypatch.setattr(workers.os, "cpu_count", lambda: 8)
     assert workers.worker_count({"workers": 0}) == 4
+
+
+def test_the_workers_end_with_lipro_when_it_is_killed(tmp_path):
+    import signal
+    import subprocess
+
+    from test_lifeline import EXAMPLES, LIPRO, _kill_and_check, _wait_for_children
+
+    model = str(EXAMPLES / "impeller.p3d")
+    args = [LIPRO, "run", "--tech", "dlp", model, "--profile", "prusa-sl1", "-q",
+            "-D", "diameter=50", "-D", "height=24", "-o", str(tmp_path / "out.sl1")]  # fmt: skip
+    with open(tmp_path / "stderr", "w") as err:
+        proc = subprocess.Popen(args, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=err)
+    kids = _wait_for_children(proc, 1, "lipro_dlp.workers")
+    assert proc.poll() is None, "the job finished before the signal; use a longer model"
+    _kill_and_check(proc, kids, signal.SIGKILL)
