@@ -140,7 +140,8 @@ _LINE = st.one_of(
                 st.sampled_from(
                     # 400 digits overflow to inf; "٣" is a digit to float() but not to Marlin
                     ["0", "5", "199.5", "250", "-1", "1.", ".5", "nan", "3e2", "0.0", "007"]
-                    + ["-0", "1" * 400, "1.2.3", "-", "٣", "5E2", "12.34567"]
+                    + ["-0", "1" * 400, "1.2.3", "-", "٣", "5E2", "12.34567", "12.3456789012345"]
+                    + ["0.30000000000000004", "199.50001", "-0.000", "0.1", "200.00009"]
                 ),
             ),
             max_size=4,
@@ -211,3 +212,16 @@ def test_a_zero_max_speed_refuses_every_feed_rate_in_a_run():
     g = limits({"max_speed": 0.0})
     with pytest.raises(MachineError, match=r"line 2: .*F100 mm/min is above max_speed 0 mm/s"):
         g.check_all(["G28", "G1 X1 F100", "G1 X2"], "job")
+
+
+def test_a_run_of_moves_is_read_as_float_reads_it():
+    """The fast path reads each number exactly as float() does (up to 15 digits by
+    scaling, more line by line), so the tracked position is the last number's float."""
+    rng = np.random.default_rng(7)
+    g = limits()
+    g.check_all(["G28"])
+    for places in range(0, 9):
+        xs = rng.uniform(0, 179, 40)
+        words = [f"{x:.{places}f}" for x in xs] + ["123.4567890123456789"[: 5 + places]]
+        g.check_all([f"G1 X{w} Y{w} E0.01" for w in words])
+        assert g.position["X"] == g.position["Y"] == float(words[-1])

@@ -11,7 +11,6 @@ Arcs (G2/G3) are checked at their end point.
 
 from __future__ import annotations
 
-import io
 import math
 import re
 from collections.abc import Iterable, Mapping
@@ -33,9 +32,59 @@ TOLERANCE = 1e-4
 
 #: A run of plain moves as the planner writes them ("G1 X1.5 Y2 E0.03 F1800"), each line
 #: ending in a newline: nothing that ``parse`` could read differently (no comment, no '*').
-_RUN = re.compile(r"^(?:G[01](?: [XYZEF]-?[0-9]++(?:\.[0-9]++)?+)*+\n)++", re.MULTILINE)
-#: The letters and newlines of such a run as spaces: what is left is one number per word.
-_LETTERS = bytes.maketrans(b"GXYZEF\n", b"       ")
+_RUN = re.compile(rb"^(?:G[01](?: [XYZEF]-?[0-9]++(?:\.[0-9]++)?+)*+\n)++", re.MULTILINE)
+#: Powers of ten a word's digits are scaled by: a number of up to 15 digits is an exact
+#: integer in a float, and so is its power of ten, so their quotient is rounded once, to
+#: the float nearest the decimal: what ``float()`` reads.
+_DIGITS = 15
+_POW10 = 10.0 ** np.arange(_DIGITS + 1)
+
+
+class _Runs:
+    """The words of ``_RUN`` matches in ``raw`` read at once: per run, for each of F, X, Y,
+    Z, its smallest, largest and last value (NaN where the run has none), and whether every
+    number could be read exactly (``readable``; one of more than 15 digits could not)."""
+
+    def __init__(self, raw: bytes, spans: list[tuple[int, int]]):
+        text = b"".join(raw[a:b] for a, b in spans)
+        ends = np.cumsum([b - a for a, b in spans])
+        codes = np.frombuffer(text, np.uint8)
+        letter = codes >= ord("A")  # each word starts with its letter, G included
+        at = np.flatnonzero(letter)
+        word = np.cumsum(letter) - 1  # the word of each byte
+        digit = np.flatnonzero((codes >= ord("0")) & (codes <= ord("9")))
+        owner = word[digit]
+        count = np.bincount(owner, minlength=len(at))  # digits per word
+        rank = np.cumsum(count)[owner] - 1 - np.arange(len(digit))  # digits after it in its word
+        run = np.searchsorted(ends, at, "right")  # the run of each word
+        self.readable = np.ones(len(spans), bool)
+        self.readable[run[count > _DIGITS]] = False
+        scaled = (codes[digit] - ord("0")) * _POW10[np.minimum(rank, _DIGITS)]
+        whole = np.bincount(owner, weights=scaled, minlength=len(at))
+        point = np.full(len(at), len(codes))
+        dots = np.flatnonzero(codes == ord("."))
+        point[word[dots]] = dots
+        places = np.bincount(owner[digit > point[owner]], minlength=len(at))
+        value = whole / _POW10[np.minimum(places, _DIGITS)]
+        value[word[codes == ord("-")]] *= -1.0
+        self.low: dict[str, list[float]] = {}
+        self.high: dict[str, list[float]] = {}
+        self.last: dict[str, list[float]] = {}
+        letters = codes[at]
+        for axis in ("F", *AXES):
+            mine = letters == ord(axis)
+            v, r = value[mine], run[mine]
+            low, high, last = (np.full(len(spans), np.nan) for _ in range(3))
+            if len(v):
+                first = np.flatnonzero(np.diff(r, prepend=-1))  # each run's first word
+                low[r[first]] = np.minimum.reduceat(v, first)
+                high[r[first]] = np.maximum.reduceat(v, first)
+                last[r[first]] = v[np.append(first[1:], len(v)) - 1]
+            self.low[axis], self.high[axis], self.last[axis] = (
+                low.tolist(),
+                high.tolist(),
+                last.tolist(),
+            )
 
 
 @dataclass
@@ -73,21 +122,25 @@ class Limits:
         """Check every line in order (the state advances as it goes); return them as text.
 
         The text (each line followed by a newline) is what was checked, to be written as is.
-        Runs of plain absolute G0/G1 moves (what a layer mostly is) are checked at once
-        with numpy; anything else, and any run where something is out of bounds, goes
-        line by line through ``check``, so the result and the message are the same.
+        Runs of plain absolute G0/G1 moves (what a layer mostly is) are read all at once
+        with numpy (``_Runs``) and checked a run at a time; anything else, and any run where
+        something is out of bounds, goes line by line through ``check``, so the result and
+        the message are the same.
         """
         lines = list(lines)
         text = "\n".join(lines) + "\n" if lines else ""
         if text.count("\n") != len(lines):  # a line holds a newline: no runs to find
             self._check_lines(lines, 0, where)
             return text
+        raw = text.encode("utf-8")
+        spans = [m.span() for m in _RUN.finditer(raw)]
+        runs = _Runs(raw, spans) if spans else None
         done, pos = 0, 0  # lines checked, and where they end in the text
-        for run in _RUN.finditer(text):
-            start = done + text.count("\n", pos, run.start())
+        for r, (a, b) in enumerate(spans):
+            start = done + raw.count(b"\n", pos, a)
             self._check_lines(lines[done:start], done, where)
-            done, pos = start + run.group().count("\n"), run.end()
-            if not (self.absolute and self._plain_moves(run.group())):
+            done, pos = start + raw.count(b"\n", a, b), b
+            if not (self.absolute and self._plain_moves(runs, r)):
                 self._check_lines(lines[start:done], start, where)
         self._check_lines(lines[done:], done, where)
         return text
@@ -97,29 +150,22 @@ class Limits:
         for k, line in enumerate(lines, first + 1):
             self.check(line, f"{where} line {k}" if where else "")
 
-    def _plain_moves(self, run: str) -> bool:
-        """Check a ``_RUN`` of absolute moves with numpy; False to have it checked line by line."""
-        raw = run.encode("ascii")
-        codes = np.frombuffer(raw, np.uint8)
-        letters = codes[codes >= ord("A")]  # one letter per word, G included
-        # read as one row: np.loadtxt rounds like float() and is fast
-        values = np.loadtxt(io.BytesIO(raw.translate(_LETTERS)), ndmin=1)
-        if len(values) != len(letters) or not np.isfinite(values).all():
+    def _plain_moves(self, runs: _Runs, r: int) -> bool:
+        """Check run ``r`` of absolute moves; False to have it checked line by line."""
+        if not runs.readable[r]:
             return False
-        feed = values[letters == ord("F")]
-        if len(feed) and (
-            feed.min() <= 0
-            or (self.max_feed is not None and feed.max() > self.max_feed + TOLERANCE)
-        ):
-            return False
+        lo, hi = runs.low["F"][r], runs.high["F"][r]
+        if lo == lo and (lo <= 0 or (self.max_feed is not None and hi > self.max_feed + TOLERANCE)):
+            return False  # (lo == lo: the run has an F word, not NaN)
         last: dict[str, float] = {}
         for i, axis in enumerate(AXES):
-            v = values[letters == ord(axis)] + self.offset[axis]
-            if not len(v):
+            lo, hi, end = runs.low[axis][r], runs.high[axis][r], runs.last[axis][r]
+            if lo != lo:
                 continue
-            if v.min() < self.volume[0, i] - TOLERANCE or v.max() > self.volume[1, i] + TOLERANCE:
+            off = self.offset[axis]  # min(v + off) is min(v) + off: rounding is monotonic
+            if lo + off < self.volume[0, i] - TOLERANCE or hi + off > self.volume[1, i] + TOLERANCE:
                 return False
-            last[axis] = float(v[-1])
+            last[axis] = end + off
         self.position.update(last)
         return True
 
