@@ -98,7 +98,7 @@ def overhang_layers(model: Any, cut_z: np.ndarray, angle: float) -> np.ndarray:
 
 
 def _inside(points: np.ndarray, polygons) -> np.ndarray:
-    """Whether each point lies strictly inside one of the shapely ``polygons``."""
+    """Whether each point lies strictly inside one of the (prepared) shapely ``polygons``."""
     import shapely
 
     hit = np.zeros(len(points), bool)
@@ -108,6 +108,19 @@ def _inside(points: np.ndarray, polygons) -> np.ndarray:
             break
         hit[free] = shapely.contains_xy(poly, points[free, 0], points[free, 1])
     return hit
+
+
+def _shapes(expolygons: Sequence) -> np.ndarray:
+    """ExPolygons as an array of prepared shapely polygons, built at once."""
+    import shapely
+
+    rings = [r for e in expolygons for r in (e.contour, *e.holes)]
+    ring = np.repeat(np.arange(len(rings)), [len(r) for r in rings])
+    owner = np.repeat(np.arange(len(expolygons)), [1 + len(e.holes) for e in expolygons])
+    loops = shapely.linearrings(np.concatenate(rings)[:, :2], indices=ring)
+    polys = shapely.polygons(loops, indices=owner)
+    shapely.prepare(polys)
+    return polys
 
 
 def islands(
@@ -122,21 +135,23 @@ def islands(
 
     ``below`` None or ``layer`` 0 (the bed): none. A piece overlaps the layer below
     when one of its vertices lies inside it or one of the layer below's inside the
-    piece; only the pieces neither test settles get the kernel's Boolean.
+    piece (every piece's vertices tested at once); only the pieces neither test settles
+    get the kernel's Boolean.
     """
     k = section.index if layer is None else layer
     if below is None or k == 0:
         return []
     pieces = [e for e in section.expolygons if e.area >= min_area]
-    if below.is_empty:
+    if below.is_empty or not pieces:
         return [_island(e, k, section.z) for e in pieces]
-    lower = [e.to_shapely() for e in below.expolygons]
     lower_pts = np.concatenate([e.contour for e in below.expolygons])
+    pts = np.concatenate([e.contour for e in pieces])
+    owner = np.repeat(np.arange(len(pieces)), [len(e.contour) for e in pieces])
+    touch = np.bincount(owner[_inside(pts, _shapes(below.expolygons))], minlength=len(pieces))
     out = []
     grown: Region | None = None
-    for e in pieces:
-        poly = e.to_shapely()
-        if _inside(e.contour, lower).any() or _inside(lower_pts, [poly]).any():
+    for e, poly, touches in zip(pieces, _shapes(pieces), touch.tolist(), strict=True):
+        if touches or _inside(lower_pts, [poly]).any():
             continue
         if grown is None:
             grown = section_region(below)
