@@ -362,3 +362,13 @@ def test_travels_inside_the_section_do_not_retract_with_combing(fff):
     assert which("combing_max_distance=20") == [1, 3, 4]
     assert which("retract_layer_change=1") == [0, 3, 4]
     assert which("retract_length=0") == []
+
+
+def test_progress_goes_after_the_opening_comments_of_each_layer_marker_at_a_line_start():
+    from lipro_fff.gcode import _marked
+
+    text = ";LAYER:0\n;Z:0.2\nG1 X1\nG1 X2 ;LAYER:7\n;LAYER:1\n;LAYER:2\n;c\nG1 X3\n;LAYER:\n"
+    assert _marked(text, lambda n: f"M73 P{n}\n") == (
+        ";LAYER:0\n;Z:0.2\nM73 P0\nG1 X1\nG1 X2 ;LAYER:7\n"  # mid-line: not a marker
+        ";LAYER:1\n;LAYER:2\n;c\nM73 P1\nG1 X3\n;LAYER:\n"  # 2 is one of 1's comments
+    )

@@ -52,7 +52,24 @@ def header(settings: Settings) -> list[str]:
     return lines
 
 
-_MARKER = re.compile(r"^;LAYER:(\d+)\n(?:;[^\n]*\n)*", re.M)
+#: A layer's opening comments (found where they start a line: ``_marked``).
+_MARKER = re.compile(r";LAYER:(\d+)\n(?:;[^\n]*\n)*")
+
+
+def _marked(text: str, mark: Callable[[int], str]) -> str:
+    """``text`` with ``mark(n)`` after the opening comments of each ``;LAYER:n`` that
+    starts a line: what ``re.sub`` of ``^`` + ``_MARKER`` in MULTILINE mode gives, ten
+    times faster (a pattern that starts with its literal is searched for as one)."""
+    out, done, at = [], 0, 0
+    while (m := _MARKER.search(text, at)) is not None:
+        start = m.start()
+        if start and text[start - 1] != "\n":  # not at a line start: look on after it
+            at = start + 1
+            continue
+        out += [text[done : m.end()], mark(int(m.group(1)))]
+        done = at = m.end()
+    out.append(text[done:])
+    return "".join(out)
 
 
 def completion(
@@ -73,16 +90,16 @@ def completion(
     mm = sum(m for _, _, m in layers) / fa
     grams = mm * fa / 1000 * settings["filament_density"]
 
-    def progress(m: re.Match) -> str:
-        elapsed = before.get(int(m.group(1)), 0.0)
+    def progress(index: int) -> str:
+        elapsed = before.get(index, 0.0)
         percent = int(100 * elapsed / total) if total > 0 else 0
-        return f"{m.group(0)}M73 P{percent} R{int(round((total - elapsed) / 60))}\n"
+        return f"M73 P{percent} R{int(round((total - elapsed) / 60))}\n"
 
     def complete(text: str) -> str:
         totals = f";FLAVOR:Marlin\n;TIME:{int(round(total))}\n;Filament used: {mm / 1000:.5f}m\n"
         text = text.replace(";FLAVOR:Marlin\n", totals, 1)
         if settings["remaining_times"]:
-            text = _MARKER.sub(progress, text)
+            text = _marked(text, progress)
             text = text.replace("\n;END\n", "\nM73 P100 R0\n;END\n", 1)
         h, rest = divmod(int(round(total)), 3600)
         trailer = [
