@@ -49,8 +49,6 @@ RASTER_CASES = {
 }
 SCALE_WINDOW = (10.0, 14.0)  # z window (mm) whose layers the FFF scaling run plans
 GROUPS = ("load", "slice", "fff", "raster", "sl1", "scaling", "bigstl", "interactive", "pi")
-#: The large-STL jobs (issue 20): ultimaker2go at 0.2 mm, 5 shells, 30 % (peers the same).
-BIG_SET = ["layer_height=0.2", "perimeters=5", "infill_density=30"]
 #: One core of a Raspberry Pi: every "pi" run is pinned to CPU 0 with one FFF process.
 PIN = ["taskset", "-c", "0"]
 
@@ -528,11 +526,14 @@ def write_docs(path: Path, results_md: str) -> None:
 
 
 def settings_text() -> dict:
+    import bench_bigstl  # here, not at the top: a stage's child would import it too
+
     return {
         "fff": f"profile {FFF_PROFILE} + {' '.join(FFF_SET)} (peers: {peers.FFF})",
         "dlp": f"impeller -D diameter={SMALL['diameter']:g} -D height={SMALL['height']:g}, "
         "0.05 mm layers; SL1: profile prusa-sl1 (2560x1440, antialias 4); "
         "PrusaSlicer: SL1 display, 0.05 mm, no supports, no pad",
+        "bigstl": f"profile ultimaker2go + {' '.join(bench_bigstl.SETTINGS)}",
     }
 
 
@@ -771,7 +772,7 @@ def markdown(res: dict) -> str:
     big = [k for k in r if k.startswith("big ") and not k.endswith("CuraEngine")]
     if big:
         out += ["", "## Large STLs to G-code", "",
-                f"ultimaker2go, {' '.join(BIG_SET)}; CuraEngine at the same settings. Whole "
+                f"{res['settings'].get('bigstl', '')}; CuraEngine at the same settings. Whole "
                 "processes, medians of alternating runs; memory is the peak of the process "
                 "tree's summed PSS (LIPRO plans in two processes, CuraEngine in one with "
                 "threads).", "",
@@ -927,17 +928,23 @@ def run_groups(b: Bench, groups, args, work: Path, stl: Path, stl50: Path, cura,
         print("large STLs to G-code (LIPRO, CuraEngine alternating)", flush=True)
         import bench_bigstl
 
-        for name, write in bench_bigstl.SPHERES.items():
+        for name, make in bench_bigstl.SPHERES.items():
             path = work / "big.stl"
-            b.facts[f"big {name}"] = {"faces": write(path), "mb": path.stat().st_size / 1e6}
-            spec = {"model": str(path), "set": BIG_SET, "output": str(work / "big.gcode")}
+            faces = bench_bigstl.write_stl(make(), path)
+            key = f"big {name} sphere, {faces / 1e6:.2f} M faces"
+            b.facts[key] = {"faces": faces, "mb": path.stat().st_size / 1e6}
+            spec = {
+                "model": str(path),
+                "set": bench_bigstl.SETTINGS,
+                "output": str(work / "big.gcode"),
+            }
             for r in range(max(min(args.runs, 3), args.peer_runs)):
                 if r < min(args.runs, 3):
-                    b.lipro(f"big {name}", "fff", spec)
+                    b.lipro(key, "fff", spec)
                 if r < args.peer_runs and cura:
                     out = work / "cura.gcode"
                     cmd = peers.cura_fff(cura, path, out, 0.2)
-                    b.peer(f"big {name} CuraEngine", cmd, out, peers.cura_env(cura))
+                    b.peer(f"{key} CuraEngine", cmd, out, peers.cura_env(cura))
             path.unlink()
     if "interactive" in groups:
         print("interactive previews (the workshop's stages, in-process)", flush=True)
