@@ -1,7 +1,9 @@
-"""Time lipro_core.model.load() for a small and a large P3D model, per sandbox start method.
+"""Time lipro_core.model.load() for a small and a large P3D model, per sandbox start method,
+and for every bundled example.
 
 Prints the median of several runs: the child-process overhead (fork vs forkserver vs
-spawn) and the cost of sending meshes back through the pipe.
+spawn), the cost of sending meshes back through the pipe, and each example's load against
+the aim of loading in under a second (issue 1).
 Run: python bench/bench_model_load.py
 """
 
@@ -55,6 +57,11 @@ def main() -> None:
                     ms = median_ms(lambda n=n: model.load(path, {"n": n}))
                     tris = 2 * 2 * n * n
                     print(f"{method:10s} {tris:7d} triangles: median {ms:7.1f} ms per load()")
+    examples = sorted((Path(__file__).resolve().parent.parent / "examples").glob("*.p3d"))
+    for path in examples:
+        ms = median_ms(lambda path=path: model.load(path), runs=3)
+        print(f"{path.name:24s} median {ms:7.1f} ms per load() (aim < 1000 ms: "
+              f"{'met' if ms < 1000 else 'not met'})")  # fmt: skip
 
 
 if __name__ == "__main__":
