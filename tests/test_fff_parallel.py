@@ -202,30 +202,10 @@ def test_this_process_plans_tasks_while_the_workers_are_busy(fff, small_chunks, 
     )
     two = profiles.resolve(fff, overrides=[*base, "workers=2"])
     assert_same(serial, list(fff.start(stepped_wall(), two).plan()))
-    # 30 layers in 13 tasks (5, 5, 5, 3, ...): task 0 here; the worker takes 1 and sleeps;
-    # meanwhile this process plans later ones itself, so the worker gets only a few
+    # 30 layers in tasks of 5: task 0 here; the worker takes 1 and sleeps; meanwhile this
+    # process plans 2, 3, ... itself, so the worker gets only a few of the six
     assert taken[0] == (5, 10)
-    assert len(taken) <= 5
-
-
-def test_each_process_goes_on_with_the_task_after_its_own():
-    """The skins' margin a process sliced for task j serves j + 1 only in that process:
-    a worker takes the task after its last, and this process leaves that one to it."""
-    from lipro_fff.workers import Shared
-
-    pool = object.__new__(Shared)  # the policy alone: no processes
-    pool.free, pool.running, pool.stopped = {2, 3, 4, 5, 6, 7}, {1}, False
-    assert pool._take(0, 6, spare=True) == 3  # 2 follows the worker's 1: left to it
-    assert pool._take(3, 6, spare=True) == 4  # then on after its own
-    assert pool._take(1, 6) == 2  # the worker, done with 1, goes on with 2
-    pool.running = {2}
-    assert pool._take(4, 6, spare=True) == 5
-    assert pool._take(5, 6, spare=True) is None  # 6 is out of reach: wait
-    pool.free = {3, 7}
-    pool.running = {2}
-    assert pool._take(None, 8, spare=True) == 7  # 3 follows the running 2
-    assert pool._take(None, 8, spare=True) == 3  # the only one left: taken, no core waits
-    assert pool.free == set()
+    assert 1 <= len(taken) <= 3
 
 
 def test_tasks_get_smaller_towards_the_end_and_cover_every_layer():
@@ -412,9 +392,7 @@ def test_an_exception_that_does_not_unpickle_comes_back_as_a_lipro_error(monkeyp
     monkeypatch.setattr(planner, "layer_features", raising)
     answer = pickle.loads(
         pickle.dumps(
-            workers._answer(
-                {"job": SimpleNamespace(slicer=None, kept=None), "settings": {}}, range(3)
-            )
+            workers._answer({"job": SimpleNamespace(slicer=None), "settings": {}}, range(3))
         )
     )
     kind, exc, caught = answer

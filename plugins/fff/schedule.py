@@ -62,11 +62,10 @@ def parallel_features(
 
     The layers go in tasks of ``chunk``. This process plans the first task itself (the
     first layer comes as fast as in-process) and starts the workers after its first layer;
-    each worker takes a task as soon as it is free, at most ``AHEAD`` per process beyond
-    the one needed next, the one after its last where it can (``workers.Shared``).
-    Whenever the task needed next is still with a worker, this process plans a free task
-    itself instead of waiting (it also orders and writes every layer, so it takes fewer).
-    Closing the generator ends the workers.
+    each worker takes the next task as soon as it is free, at most ``AHEAD`` per process
+    beyond the one needed next. Whenever the task needed next is still with a worker,
+    this process plans the next free task itself instead of waiting (it also orders and
+    writes every layer, so it takes fewer). Closing the generator ends the workers.
     ``kept`` is ``layer_features``' (for what this process plans).
     """
     chunks = tasks(todo, chunk or CHUNK, workers)

@@ -107,24 +107,18 @@ class Worker:
 class Shared:
     """Tasks (layer ranges) shared by this process and ``n`` worker processes, in order.
 
-    Each worker has a feeder thread that takes a task as soon as its worker is free,
-    while the task is fewer than ``ahead`` beyond the one this process needs next (that
-    bounds the answers held in memory). ``result(j, here)`` gives task j's layer
-    features: this process plans tasks itself with ``here`` whenever the one it needs is
-    still with a worker and one is left to take, so no core waits. Each process goes on
-    with the task after its last one where it can, so the skins' margin sliced for one
-    task serves the next (a process's Job keeps it): each takes the task after its last
-    one, else the lowest free one, and this process leaves the task after a worker's
-    running one to that worker while another is free. A task's
+    Each worker has a feeder thread that takes the lowest untaken task as soon as its
+    worker is free, while fewer than ``ahead`` tasks are taken beyond the one this process
+    needs next (that bounds the answers held in memory). ``result(j, here)`` gives task
+    j's layer features: this process plans tasks itself with ``here`` whenever the one it
+    needs is still with a worker and one is left to take, so no core waits. A task's
     exception is raised, and a worker's warnings are issued, by ``result`` for that task,
     in the caller's thread, as planning in this process would.
     """
 
     def __init__(self, tasks: list[range], n: int, model: Any, settings: Any, ahead: int):
         self.tasks, self.ahead = tasks, ahead
-        self.free = set(range(1, len(tasks)))  # tasks nobody took; task 0 is this process's
-        self.last = 0  # the task this process took last
-        self.running: set[int] = set()  # the tasks the workers are planning
+        self.taken = 1  # tasks below this are taken; task 0 is this process's
         self.wanted = 1  # the task this process needs next
         self.answers: dict[int, tuple[bool, Any, list]] = {}  # j -> (ok, works or error, warnings)
         self.stopped = False
@@ -135,33 +129,18 @@ class Shared:
             feeder.daemon = True
             feeder.start()
 
-    def _take(self, after: int | None, limit: int, spare: bool = False) -> int | None:
-        """Take the free task ``after + 1`` if it is below ``limit``, else the lowest free
-        one below it (with ``spare``, one that follows no running task, if any), or None
-        (call with the lock held)."""
-        if self.stopped:
+    def _take(self) -> int | None:
+        """The lowest untaken task, now taken, or None (call with the lock held)."""
+        if self.stopped or self.taken >= len(self.tasks):
             return None
-        if after is not None and after + 1 in self.free and after + 1 < limit:
-            j = after + 1
-        else:
-            reach = sorted(k for k in self.free if k < limit)
-            if not reach:
-                return None
-            kept = [k for k in reach if k - 1 not in self.running] if spare else reach
-            j = (kept or reach)[0]
-        self.free.discard(j)
-        return j
+        self.taken += 1
+        return self.taken - 1
 
     def _feed(self, worker: Worker) -> None:
-        last = None
         while True:
             with self.cond:
-                self.cond.wait_for(
-                    lambda: self.stopped or any(k < self.wanted + self.ahead for k in self.free)
-                )
-                j = last = self._take(last, self.wanted + self.ahead)
-                if j is not None:
-                    self.running.add(j)
+                self.cond.wait_for(lambda: self.stopped or self.taken - self.wanted < self.ahead)
+                j = self._take()
             if j is None:
                 return
             try:
@@ -170,7 +149,6 @@ class Shared:
                 answer = (False, exc, [])
             with self.cond:
                 self.answers[j] = answer
-                self.running.discard(j)
                 self.cond.notify_all()
             if not answer[0]:
                 return
@@ -181,15 +159,14 @@ class Shared:
             self.wanted = j
             self.cond.notify_all()
             while j not in self.answers:
-                if j in self.free:  # nobody has it: plan it here
-                    self.free.discard(j)
-                    k: int | None = j
-                else:  # a later one, here, while a worker has this one
-                    k = self._take(self.last, self.wanted + self.ahead + 1, spare=True)
+                k = j if j >= self.taken else None  # nobody has it: plan it here
+                if k is not None:
+                    self.taken = j + 1
+                elif self.taken - self.wanted <= self.ahead:
+                    k = self._take()  # a later one, here, while a worker has this one
                 if k is None:
                     self.cond.wait()
                     continue
-                self.last = k
                 self.cond.release()
                 try:
                     answer = (True, here(self.tasks[k]), [])
@@ -232,8 +209,8 @@ def _answer(job: dict, layers: range) -> tuple:
         try:
             if "job" not in job:
                 job["job"] = FFFTechnology().start(job["model"], job["settings"])
-            slicer, kept = job["job"].slicer, job["job"].kept  # kept: the margin, for the next
-            works = list(layer_features(slicer, job["settings"], layers, process=False, kept=kept))
+            slicer = job["job"].slicer
+            works = list(layer_features(slicer, job["settings"], layers, process=False))
             result: tuple = ("ok", works)
         except Exception as exc:  # sent to the parent, which raises it
             try:
