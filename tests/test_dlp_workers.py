@@ -132,7 +132,8 @@ def test_the_workers_end_with_lipro_when_it_is_killed(tmp_path):
 
     model = str(EXAMPLES / "impeller.p3d")
     args = [LIPRO, "run", "--tech", "dlp", model, "--profile", "prusa-sl1", "-q",
-            "-D", "diameter=50", "-D", "height=24", "-o", str(tmp_path / "out.sl1")]  # fmt: skip
+            "-D", "diameter=50", "-D", "height=24", "--set", "workers=2",
+            "-o", str(tmp_path / "out.sl1")]  # fmt: skip
     with open(tmp_path / "stderr", "w") as err:
         proc = subprocess.Popen(args, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=err)
     kids = _wait_for_children(proc, 1, "lipro_dlp.workers")

@@ -209,7 +209,7 @@ SCHEMA = with_machine_settings(
             Setting(
                 "workers",
                 "int",
-                2,
+                1,
                 "",
                 "processes slicing and rasterising layers, this one included (0 = min(CPU "
                 "count, 4); 1 = this one only; at most the CPU count)",
