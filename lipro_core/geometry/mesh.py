@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import warnings
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -46,6 +47,18 @@ class Mesh:
             )
         object.__setattr__(self, "vertices", v)
         object.__setattr__(self, "faces", f)
+
+    @cached_property
+    def loose_shells(self) -> np.ndarray | None:
+        """Per face: -1 where a plane cut can trust the winding, else the face's loose shell;
+        None when every shell is sealed (``lipro_core.geometry.shells.loose_shells``).
+
+        Computed once per mesh and pickled with it, so a worker process that gets the mesh
+        does not pay for it again (on a million-face STL: half a second, 160 MiB at its peak).
+        """
+        from lipro_core.geometry.shells import loose_shells
+
+        return loose_shells(self.faces)
 
     # -- construction -----------------------------------------------------
     @classmethod
