@@ -156,3 +156,16 @@ def test_an_stl_repair_leaves_non_manifold_slices_as_the_clean_sphere(tmp_path):
     assert loose_shells(mesh.faces) is not None  # the cut takes the orientation-free path
     clean = Mesh(ball.vertices.astype("<f4").astype(float), ball.faces)  # as the STL stores it
     assert areas(mesh) == pytest.approx(areas(clean), abs=1e-5)
+
+
+def test_a_mesh_keeps_its_loose_shells_through_pickling():
+    import pickle
+
+    bad = reversed_faces(SPHERE, 5)
+    want = loose_shells(bad.faces)
+    assert (want >= 0).all() and len(set(want.tolist())) == 1  # one shell, all of it loose
+    np.testing.assert_array_equal(bad.loose_shells, want)
+    copy = pickle.loads(pickle.dumps(bad))
+    assert "loose_shells" in vars(copy)  # a worker process does not compute it again
+    np.testing.assert_array_equal(copy.loose_shells, want)
+    assert SPHERE.loose_shells is None
