@@ -882,6 +882,17 @@ def markdown(res: dict) -> str:
     return "\n".join(out) + "\n"
 
 
+def _write_sphere(name: str, path: Path) -> int:
+    """bench_bigstl's sphere ``name`` as an STL at ``path``, written by a child process (a
+    forked child's ``wait4`` peak RSS counts the parent's memory, so the parent stays small);
+    its face count."""
+    code = (f"import bench_bigstl as b; from pathlib import Path; "
+            f"print(b.write_stl(b.SPHERES[{name!r}](), Path({str(path)!r})))")  # fmt: skip
+    done = subprocess.run([sys.executable, "-c", code], cwd=HERE, check=True,
+                          capture_output=True, text=True)  # fmt: skip
+    return int(done.stdout.split()[-1])
+
+
 def run_groups(b: Bench, groups, args, work: Path, stl: Path, stl50: Path, cura, prusa) -> None:
     p3d = str(IMPELLER)
     models = {"p3d": (p3d, None), "stl": (str(stl), None)}
@@ -928,9 +939,9 @@ def run_groups(b: Bench, groups, args, work: Path, stl: Path, stl50: Path, cura,
         print("large STLs to G-code (LIPRO, CuraEngine alternating)", flush=True)
         import bench_bigstl
 
-        for name, make in bench_bigstl.SPHERES.items():
+        for name in bench_bigstl.SPHERES:
             path = work / "big.stl"
-            faces = bench_bigstl.write_stl(make(), path)
+            faces = _write_sphere(name, path)
             key = f"big {name} sphere, {faces / 1e6:.2f} M faces"
             b.facts[key] = {"faces": faces, "mb": path.stat().st_size / 1e6}
             spec = {
