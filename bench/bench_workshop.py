@@ -48,6 +48,8 @@ import urllib.request
 from collections.abc import Sequence
 from pathlib import Path
 
+from lipro_core.lifeline import end_child
+
 RUNS = int(os.environ.get("RUNS", "7"))
 #: seconds the bench leaves the server to plan the layers around the last one asked for
 WALK = float(os.environ.get("WALK", "6"))
@@ -435,11 +437,7 @@ def main(argv: list[str] | None = None) -> dict[str, dict]:
                 browser_figures(url, key)
                 asset_figures()
             finally:
-                proc.terminate()
-                try:
-                    proc.wait(10)
-                except subprocess.TimeoutExpired:
-                    proc.kill()
+                end_child(proc, timeout=10)
     met = sum(f["met"] for f in FIGURES.values())
     print(f"aims met: {met} of {len(FIGURES)}")
     out = {name: dict(f) for name, f in FIGURES.items()}

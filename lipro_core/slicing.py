@@ -32,8 +32,6 @@ import numpy as np
 
 from lipro_core import lattices
 from lipro_core.errors import ModelError, SettingsError
-from lipro_core.geometry.mesh import Mesh
-from lipro_core.geometry.shells import loose_shells
 from lipro_core.section import (
     COMPONENT_OPS,
     EPS,
@@ -226,12 +224,9 @@ class _Index:
 
 def _loose(meshes: list, starts: np.ndarray) -> np.ndarray | None:
     """Per face of all ``meshes`` (their faces numbered on from ``starts``): -1 where the
-    winding is trusted, else its loose shell's number (``loose_shells``); None: all trusted.
+    winding is trusted, else its loose shell's number (``Mesh.loose_shells``); None: all trusted.
     """
-    each = [
-        m.loose_shells if isinstance(m, Mesh) else loose_shells(np.asarray(m.faces).reshape(-1, 3))
-        for m in meshes
-    ]
+    each = [m.loose_shells for m in meshes]  # Mesh caches it, and pickles it
     if all(x is None for x in each):
         return None
     return np.concatenate(

@@ -19,6 +19,8 @@ from pathlib import Path
 
 import pytest
 
+from lipro_core.lifeline import end_child
+
 CHROMIUM = os.environ.get("LIPRO_CHROMIUM", "/usr/bin/chromium")
 if not Path(CHROMIUM).exists():
     pytest.skip(f"{CHROMIUM} is missing (install it: make chromium)", allow_module_level=True)
@@ -56,12 +58,7 @@ def server(tmp_path_factory):
                 time.sleep(0.1)
         yield url, found.group(2)
     finally:
-        proc.terminate()
-        try:
-            proc.wait(10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(10)
+        end_child(proc, timeout=10)
         log.close()
 
 
