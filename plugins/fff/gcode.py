@@ -252,11 +252,11 @@ def retracts(
         retract[check] = ~inside | (long[check] & ~s["combing"]) | far
         if s["combing"] and not inside.all():
             comber = combing.Comber(shapely.get_parts(part), width)
-            for k in check[~inside].tolist():
-                a, b = travels[k]
-                route = comber.route(a, b)
+            leave = check[~inside]
+            for k, route in zip(leave.tolist(), comber.routes(travels[leave]), strict=True):
                 if route is None:
                     continue
+                a, b = travels[k]
                 total = float(_lengths(np.vstack([a, route, b])).sum())
                 if total <= combing.DETOUR * length[k] and (limit <= 0 or total <= limit):
                     retract[k], routes[k] = False, route
