@@ -41,30 +41,30 @@ class _Ring:
     total: float
 
     @classmethod
-    def of(cls, points: np.ndarray) -> _Ring:
+    def of(cls, points: np.ndarray, line: shapely.LineString) -> _Ring:
         step = np.hypot(*np.diff(points, axis=0).T)
         at = np.concatenate([[0.0], np.cumsum(step)])[:-1]
-        return cls(points, shapely.LineString(points), at, float(step.sum()))
+        return cls(points, line, at, float(step.sum()))
 
-    def around(self, s1: np.ndarray, s2: np.ndarray) -> list[np.ndarray]:
-        """Per pair of arc positions s1[j], s2[j], the vertices met walking along the ring
-        from s1[j] to s2[j], the shorter way round."""
+    def around(self, s1: np.ndarray, s2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The vertices met walking along the ring from each arc position s1[j] to s2[j],
+        the shorter way round: their indices, walk after walk, and each walk's count."""
         total = self.total
         if total <= 0:
-            return [self.points[:0]] * len(s1)
+            return np.zeros(0, np.int64), np.zeros(len(s1), np.int64)
         ahead = (self.at[None, :] - s1[:, None]) % total
         back = (s1[:, None] - self.at[None, :]) % total
         forward = (s2 - s1) % total <= total / 2
         key = np.where(forward[:, None], ahead, back)
         keep = key < np.where(forward, (s2 - s1) % total, (s1 - s2) % total)[:, None]
         order = np.argsort(np.where(keep, key, np.inf), axis=1, kind="stable")
-        vertices = self.points[:-1]
-        return [vertices[o[:n]] for o, n in zip(order, keep.sum(axis=1).tolist(), strict=True)]
+        counts = keep.sum(axis=1)
+        return order[np.arange(len(self.at))[None, :] < counts[:, None]], counts
 
 
 @dataclass
 class _Inner:
-    """An island's inner offset (prepared), its rings and their LineStrings (prepared)."""
+    """An island's inner offset (prepared), its rings and their LineStrings."""
 
     shape: shapely.Geometry
     rings: list[_Ring]
@@ -77,40 +77,39 @@ def _spans(counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return group, np.arange(len(group)) - np.repeat(np.cumsum(counts) - counts, counts)
 
 
-def pull_all(
-    islands: Sequence[shapely.Geometry], polylines: Sequence[np.ndarray]
-) -> list[np.ndarray | None]:
-    """Each polyline pulled tight inside its island: from each point straight on to the
-    farthest later one it sees; None when a point sees not even the next. All of them step
-    together, one shapely test per step."""
-    tight: list[list[np.ndarray] | None] = [[p[0]] for p in polylines]
-    at = np.zeros(len(polylines), np.int64)
-    sizes = np.array([len(p) for p in polylines], np.int64)
+def pull_all(islands: np.ndarray, points: np.ndarray, sizes: np.ndarray) -> list[np.ndarray | None]:
+    """Polylines (``points``, ``sizes`` rows each) pulled tight, each inside its island
+    (``islands``, prepared): from each point straight on to the farthest later one it
+    sees; None when a point sees not even the next. All step together, one shapely test
+    per step."""
+    n = len(sizes)
     starts = np.cumsum(sizes) - sizes
-    points = np.concatenate(polylines) if polylines else np.zeros((0, 2))
-    owner = np.array(islands, dtype=object)
-    live = np.flatnonzero(at < sizes - 1)
+    at = np.zeros(n, np.int64)
+    taken = [(np.arange(n), at.copy())]  # (polyline, the index of the point it goes to)
+    failed = np.zeros(n, bool)
+    live = np.flatnonzero(sizes > 1)
     while len(live):
         later = sizes[live] - 1 - at[live]  # how many later points each live one tests
         group, k = _spans(later)
-        src = starts[live][group] + at[live][group]
-        seen = _seen(owner[live][group], points[src], points[src + 1 + k])
-        last = np.full(len(live), -1)
-        np.maximum.at(last, group, np.where(seen, k, -1))
-        for j, t in enumerate(live.tolist()):
-            if last[j] < 0:
-                tight[t] = None
-                sizes[t] = 0  # done
-                continue
-            at[t] += 1 + last[j]
-            tight[t].append(polylines[t][at[t]])
+        src = (starts[live] + at[live])[group]
+        seen = _seen(islands[live][group], points[src], points[src + 1 + k])
+        last = np.maximum.reduceat(np.where(seen, k, -1), np.cumsum(later) - later)
+        failed[live[last < 0]] = True
+        live = live[last >= 0]
+        at[live] += 1 + last[last >= 0]
+        taken.append((live, at[live]))
         live = live[at[live] < sizes[live] - 1]
-    return [None if t is None else np.array(t) for t in tight]
+    which, index = (np.concatenate(t) for t in zip(*taken, strict=True))
+    order = np.argsort(which, kind="stable")
+    which, index = which[order], index[order]
+    tight = np.split(points[starts[which] + index], np.cumsum(np.bincount(which, minlength=n))[:-1])
+    return [None if bad else line for line, bad in zip(tight, failed.tolist(), strict=True)]
 
 
 def pull(island: shapely.Geometry, points: np.ndarray) -> np.ndarray | None:
     """The polyline ``points`` pulled tight inside ``island`` (``pull_all`` of one)."""
-    return pull_all([island], [points])[0]
+    shapely.prepare(island)
+    return pull_all(np.array([island], dtype=object), points, np.array([len(points)]))[0]
 
 
 class Comber:
@@ -138,10 +137,13 @@ class Comber:
         """Island i's inner offset (made once)."""
         if i not in self._inner:
             shape = shapely.buffer(self.parts[i], -self.inset, join_style="mitre", mitre_limit=2)
-            rings = [_Ring.of(np.asarray(r.coords)) for r in shapely.get_rings(shape)]
-            lines = np.array([r.line for r in rings], dtype=object)
+            coords, of = shapely.get_coordinates(shapely.get_rings(shape), return_index=True)
+            lines, rings = np.zeros(0, object), []
+            if len(of):
+                lines = shapely.linestrings(coords, indices=of)
+                each = np.split(coords, np.cumsum(np.bincount(of))[:-1])
+                rings = [_Ring.of(c, line) for c, line in zip(each, lines, strict=True)]
             shapely.prepare(shape)
-            shapely.prepare(lines)
             self._inner[i] = _Inner(shape, rings, lines)
         return self._inner[i]
 
@@ -160,37 +162,38 @@ class Comber:
         for k in held[straight].tolist():
             out[k] = np.zeros((0, 2))
         todo = held[~straight]
-        walks: dict[int, np.ndarray] = {}
+        walked, points, sizes = [], [], []
         for i in np.unique(found[todo]).tolist():
             inner = self.inner(i)
-            if not inner.rings:
-                continue
-            ks = todo[found[todo] == i]
-            walks.update(zip(ks.tolist(), self._walks(travels[ks], inner), strict=True))
-        ks = [k for k, walk in walks.items() if walk is not None]
-        pulled = pull_all([self.parts[found[k]] for k in ks], [walks[k] for k in ks])
-        for k, tight in zip(ks, pulled, strict=True):
-            out[k] = None if tight is None else tight[1:-1]
+            if inner.rings:
+                ks = todo[found[todo] == i]
+                ok, walk, size = self._walks(travels[ks], inner)
+                walked.append(ks[ok])
+                points.append(walk)
+                sizes.append(size)
+        if walked:
+            ks = np.concatenate(walked)
+            pulled = pull_all(self.parts[found[ks]], np.concatenate(points), np.concatenate(sizes))
+            for k, tight in zip(ks.tolist(), pulled, strict=True):
+                out[k] = None if tight is None else tight[1:-1]
         return out
 
     @staticmethod
-    def _walks(travels: np.ndarray, inner: _Inner) -> list[np.ndarray | None]:
+    def _walks(travels: np.ndarray, inner: _Inner) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Per travel (n, 2, 2) between points of the island: its ends, the points of the
         offset ``inner`` nearest to them, and between those the points of the straight line
         with each stretch outside the offset replaced by the ring between its exit and
-        re-entry, the shorter way round; None when a stretch leaves by one ring and comes
-        back by another."""
+        re-entry, the shorter way round. Returns (which travels have a walk: not those with
+        a stretch that leaves by one ring and comes back by another, their walks' points
+        one after another, each walk's count)."""
         n, lines = len(travels), inner.lines
         near = shapely.shortest_line(inner.shape, shapely.points(travels))
         ends = shapely.get_coordinates(near).reshape(n, 2, 2, 2)[:, :, 0]
         line = shapely.linestrings(ends)
         length = shapely.length(line)
-        meet = shapely.intersects(lines[None, :], line[:, None])
-        which, ring = np.nonzero(meet)
-        hits, of = shapely.get_coordinates(
-            shapely.intersection(line[which], lines[ring]), return_index=True
-        )
-        which = which[of]
+        crossed = shapely.intersection(line[:, None], lines[None, :]).ravel()
+        hits, which = shapely.get_coordinates(crossed, return_index=True)
+        which = which // len(lines)
         # each line's arc positions: its ends and where it crosses a ring, sorted, once each
         owner = np.concatenate([np.arange(n), np.arange(n), which])
         at = np.concatenate(
@@ -215,21 +218,27 @@ class Comber:
             r = r2 = np.zeros(len(pair), np.int64)
         s1 = shapely.line_locate_point(lines[r], p)
         s2 = shapely.line_locate_point(lines[r], q)
-        way: list[np.ndarray | None] = [None] * len(pair)
+        # a walk: the travel's start, its nearest point, per stretch its exit, the ring's
+        # vertices and its re-entry, then the other nearest point and the travel's end
+        count = np.zeros(len(pair), np.int64)  # ring vertices per stretch
+        vertices, of, rank = [np.zeros((0, 2))], [np.zeros(0, np.int64)], [np.zeros(0, np.int64)]
         for i, ring in enumerate(inner.rings):
             j = np.flatnonzero(r == i)
-            for k, vertices in zip(j.tolist(), ring.around(s1[j], s2[j]), strict=True):
-                way[k] = vertices
-        parts: list[list[np.ndarray] | None] = [[travels[t, :1], ends[t, :1]] for t in range(n)]
-        for j, k in enumerate(pair.tolist()):
-            t = int(owner[k])
-            if parts[t] is None:
-                continue
-            if r[j] != r2[j]:
-                parts[t] = None
-                continue
-            parts[t] += [where[k : k + 1], way[j], where[k + 1 : k + 2]]
-        for t, blocks in enumerate(parts):
-            if blocks is not None:
-                blocks += [ends[t, 1:], travels[t, 1:]]
-        return [None if blocks is None else np.concatenate(blocks) for blocks in parts]
+            index, count[j] = ring.around(s1[j], s2[j])
+            vertices.append(ring.points[index])
+            of.append(np.repeat(j, count[j]))
+            rank.append(_spans(count[j])[1])
+        whose = owner[pair]  # sorted: stretches are in their lines' order
+        size = 4 + np.bincount(whose, 2 + count, minlength=n).astype(np.int64)
+        first = np.cumsum(size) - size
+        before = np.cumsum(2 + count) - (2 + count)  # rows of the stretches before, all lines
+        exit = first[whose] + 2 + before - before[np.searchsorted(whose, whose)]
+        walk = np.empty((int(size.sum()), 2))
+        walk[first], walk[first + 1] = travels[:, 0], ends[:, 0]
+        walk[first + size - 2], walk[first + size - 1] = ends[:, 1], travels[:, 1]
+        walk[exit], walk[exit + 1 + count] = where[pair], where[pair + 1]
+        of = np.concatenate(of)
+        walk[exit[of] + 1 + np.concatenate(rank)] = np.concatenate(vertices)
+        ok = np.ones(n, bool)
+        ok[whose[r != r2]] = False
+        return ok, walk[np.repeat(ok, size)], size[ok]
