@@ -187,8 +187,11 @@ class Comber:
         a stretch that leaves by one ring and comes back by another, their walks' points
         one after another, each walk's count)."""
         n, lines = len(travels), inner.lines
-        near = shapely.shortest_line(inner.shape, shapely.points(travels))
-        ends = shapely.get_coordinates(near).reshape(n, 2, 2, 2)[:, :, 0]
+        # the nearest point of the offset: an end itself where it is in it (as GEOS gives)
+        ends = travels.copy()
+        out = ~shapely.intersects_xy(inner.shape, travels[..., 0], travels[..., 1])
+        near = shapely.shortest_line(inner.shape, shapely.points(travels[out]))
+        ends[out] = shapely.get_coordinates(near)[::2]
         line = shapely.linestrings(ends)
         length = shapely.length(line)
         crossed = shapely.intersection(line[:, None], lines[None, :]).ravel()
