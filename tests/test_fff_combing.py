@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 import shapely
-from lipro_fff.combing import Comber, pull
+from lipro_fff.combing import Comber, pull, pull_all
 from meshes import box
 
 from lipro_core import plugins, profiles
@@ -85,3 +85,99 @@ def test_a_layer_change_across_the_slot_goes_round_its_bottom_without_retracting
     four = list(fff.start(u, straight).plan(range(3, 5)))[1]
     assert len([ln for ln in four.gcode if ln.startswith("G1 E-")]) == 4
     assert all(len(p.points) == 2 for p in four.paths if p.kind == "travel")
+
+
+#: three islands: a plate with a square and a triangular hole, a U, and an annulus (a
+#: 16-segment circle of r 9 less one of r 5)
+PLATE = shapely.Polygon(
+    [(0, 0), (30, 0), (30, 20), (0, 20)],
+    [[(4, 4), (12, 4), (12, 16), (4, 16)], [(16, 6), (26, 6), (21, 14)]],
+)
+U_SLOT = shapely.Polygon(
+    [(40, 0), (60, 0), (60, 20), (52, 20), (52, 5), (48, 5), (48, 20), (40, 20)]
+)
+ANNULUS = shapely.Point(80, 10).buffer(9, 16).difference(shapely.Point(80, 10).buffer(5, 16))
+#: travels over them and the corners the per-travel algorithm (main 8342dab, before the
+#: travels of a layer were routed together) gave them: exact floats
+ROUTED = [
+    ((2.0, 10.0), (14.0, 10.5), [(3.55, 16.45), (12.45, 16.45)]),  # over the square hole
+    ((2.0, 3.0), (28.0, 17.0), [(12.45, 3.55), (21.0, 14.849058301885098)]),  # both holes
+    ((14.0, 2.0), (14.0, 18.0), []),  # between the holes: straight
+    ((13.5, 10.0), (28.5, 10.0), [(21.0, 14.849058301885098)]),  # over the triangle's tip
+    ((2.0, 18.0), (28.0, 1.5), [(12.45, 16.45), (15.220419571375976, 5.55)]),
+    ((44.0, 18.0), (56.0, 18.0), [(47.55, 4.55), (52.45, 4.55)]),  # round the slot's bottom
+    ((41.0, 19.0), (59.0, 10.0), [(47.55, 4.55), (52.45, 4.55)]),
+    (
+        (72.0, 10.0),
+        (88.0, 10.0),
+        [(78.41779097192988, 4.784155840259196), (82.569368041962, 5.19305049203206)],
+    ),
+    (
+        (80.0, 1.5),
+        (80.0, 18.5),
+        [(85.21584415974078, 8.417790971929849), (84.80694950796796, 12.569368041961972)],
+    ),
+    (
+        (73.0, 5.0),
+        (86.0, 16.0),
+        [(75.78667351762783, 13.45778768291957), (79.46575339145753, 15.424296845533963)],
+    ),
+    ((2.0, 10.0), (50.0, 2.0), None),  # two islands
+    ((2.0, 10.0), (8.0, 10.0), None),  # the end is in the square hole
+]
+
+
+def test_a_layers_travels_routed_together_turn_at_the_corners_each_got_alone():
+    """All the travels at once (``routes``, as ``retracts`` asks) give exactly the corners
+    the per-travel algorithm gave, to the last bit; so does each alone (``route``)."""
+    comber = Comber([PLATE, U_SLOT, ANNULUS], 0.45)
+    travels = np.array([(a, b) for a, b, _ in ROUTED])
+    together = comber.routes(travels)
+    for (a, b, corners), route in zip(ROUTED, together, strict=True):
+        alone = comber.route(np.array(a), np.array(b))
+        if corners is None:
+            assert route is None and alone is None
+        else:
+            assert route.tolist() == [list(c) for c in corners]
+            assert route.shape == (len(corners), 2) and alone.tobytes() == route.tobytes()
+
+
+def test_random_travels_get_the_same_routes_together_as_one_by_one():
+    """200 travels between random points of the three islands (most between two islands:
+    None): the batch changes no route, and every route found stays in its island."""
+    parts = [PLATE, U_SLOT, ANNULUS]
+    rng = np.random.default_rng(7)
+    points = rng.uniform((0, 0), (90, 20), (2000, 2))
+    points = points[shapely.contains_xy(shapely.MultiPolygon(parts), *points.T)][:120]
+    travels = points[rng.integers(0, len(points), (200, 2))]
+    comber = Comber(parts, 0.45)
+    together = comber.routes(travels)
+    kinds = {"none": 0, "straight": 0, "turns": 0}
+    for (a, b), route in zip(travels, together, strict=True):
+        alone = Comber(parts, 0.45).route(a, b)
+        if route is None:
+            assert alone is None
+            kinds["none"] += 1
+            continue
+        assert alone.tobytes() == route.tobytes()
+        kinds["turns" if len(route) else "straight"] += 1
+        island = next(p for p in parts if shapely.covers(p, shapely.MultiPoint([a, b])))
+        assert shapely.covers(island, shapely.LineString(np.vstack([a, route, b])))
+    assert kinds["turns"] >= 10 and kinds["straight"] >= 10 and kinds["none"] >= 100
+
+
+def test_polylines_pulled_together_are_each_pulled_as_alone():
+    """``pull_all`` steps every polyline at once, each in its own island; a polyline that
+    runs into a hole is None without stopping the others."""
+    walk = np.array(
+        [(102.5, 111.0), (104.55, 111.0), TL, (110, 115.45), TR, (115.45, 111), (117.5, 111)]
+    )
+    into_hole = np.array([(102.5, 111.0), (110.0, 110.0)])
+    arm = np.array([(101.0, 119.0), (107.55, 104.55), (110.0, 104.55), (112.45, 104.55)])
+    islands = np.array([FRAME, FRAME, U_PLATE], dtype=object)
+    shapely.prepare(islands)
+    pulled = pull_all(islands, np.vstack([walk, into_hole, arm]), np.array([7, 2, 4]))
+    assert pulled[0].tolist() == [[102.5, 111.0], list(TL), list(TR), [117.5, 111.0]]
+    assert pulled[1] is None
+    assert pulled[2].tolist() == [[101.0, 119.0], [107.55, 104.55], [112.45, 104.55]]
+    assert pull(U_PLATE, arm).tolist() == pulled[2].tolist()
