@@ -23,10 +23,9 @@ demo: venv
 	$(BIN)/lipro view $(MODEL) --sheet out/impeller-sheet.png
 	@echo "demo: wrote out/impeller.gcode, out/impeller-z10.png and out/impeller-sheet.png"
 
-## test: the whole test suite (pytest's "no tests collected", exit 5, counts as success);
-## `make test JOBS=2` runs it in 2 pytest-xdist processes, each test file whole in one of them
+## test: the whole test suite (pytest's "no tests collected", exit 5, counts as success)
 test: venv
-	@$(BIN)/python -m pytest -q $(if $(JOBS),-n $(JOBS) --dist loadfile); rc=$$?; \
+	@$(BIN)/python -m pytest -q; rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "pytest: no tests collected"; exit 0; fi; exit $$rc
 
 ## lint: ruff
