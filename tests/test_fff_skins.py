@@ -1,13 +1,21 @@
 """Top and bottom skins on a box and above a step, through the real Slicer and plan()."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from lipro_fff.clip import Region, to_region
+from lipro_fff.planner import layer_features
 from lipro_fff.skins import classify, small_to_solid, sparse_width
 from meshes import box, loft, ngon
 
+from lipro_core import model as model_mod
 from lipro_core import plugins, profiles
+from lipro_core.job import LayerStore
 from lipro_core.model import Component, Model
+from lipro_core.placement import place
+
+WORM_GEAR = Path(__file__).resolve().parent.parent / "examples" / "worm_gear.p3d"
 
 SOLID = {"top_skin", "bottom_skin", "solid_infill"}
 
@@ -129,3 +137,33 @@ def test_a_component_with_its_own_skin_counts_compares_interiors(fff, monkeypatc
     off, on = ({k: r.area for k, r in out.items()} for out in seen)
     assert off["solid_infill"] == 0 and off["infill"] == pytest.approx(411.59, abs=0.01)
     assert on["solid_infill"] == pytest.approx(58.2, rel=0.01)
+
+
+def same_features(a, b) -> None:
+    """Two layers' features with the very same vertices, in the same order."""
+    assert [d for d, _ in a.rings] == [d for d, _ in b.rings] and len(a.rings) > 0
+    for (_, p), (_, q) in zip(a.rings, b.rings, strict=True):
+        np.testing.assert_array_equal(p, q)
+    assert [q[0] for q in a.lines] == [q[0] for q in b.lines]
+    for x, y in zip(a.lines, b.lines, strict=True):
+        np.testing.assert_array_equal(x[1], y[1])
+        assert x[2:] == y[2:]
+
+
+def test_a_window_slid_up_is_a_fresh_window_on_the_helical_worm_gear():
+    """A preview's ``layer(k + 1)`` goes on from the Window ``layer(k)`` left; its skins
+    are those of the file, whose Window was filled at layer 0 (or a worker's first layer).
+    The worm gear's twisted teeth make the intersection's vertices hang on how its
+    Booleans are grouped: layers 70, 94 and 95 differed when a Window's grouping hung on
+    where it was filled (the same areas, other vertices)."""
+    sim = plugins.technology("sim")
+    settings = profiles.resolve(sim)
+    job = sim.start(place(model_mod.load(WORM_GEAR), sim.build_volume(settings)), settings)
+    kept = LayerStore()
+    works = layer_features(job.slicer, settings, range(60, 101), kept=kept)
+    slid = {k: work for k, _, work in works}
+    assert ("window", True) in kept
+    for k in (60, 61, 70, 80, 94, 95, 100):
+        ((_, _, fresh),) = layer_features(job.slicer, settings, range(k, k + 1))
+        same_features(slid[k], fresh)
+    assert {q[0] for q in slid[70].lines} >= {"infill", "solid_infill"}

@@ -357,8 +357,8 @@ def layer_features(
             if last is not None and k == last + 1:
                 window.pop()
                 window.push(interior(k + top))
-            else:
-                window = Window()
+            else:  # numbered from layer -bottom: its blocks are the same from any k
+                window = Window(bottom + top + 1, first=k)
                 for i in range(k - bottom, k + top + 1):
                     window.push(interior(i))
             last = k

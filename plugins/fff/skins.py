@@ -11,8 +11,9 @@ least ``sparse_width`` wide (3/4 of a sparse line distance): a narrower strip ho
 only stubs of infill lines, so it is solid too. This fills a sloped wall's layer
 whose uncovered edges are slivers with a narrow strip between them (Cura does).
 
-``Window`` keeps the intersection of the sections in that sliding range with
-a two-stack queue, so each layer costs a few Booleans whatever the range. It
+``Window`` keeps the intersection of the sections in that sliding range in
+blocks fixed by layer index, so each layer costs a few Booleans whatever the
+range, and a window slid to layer k holds what a fresh one there holds. It
 computes them only when the intersection is asked for: ``classify`` given the
 window first checks (with shapely, no Boolean) whether every section in reach
 covers the fill region, which is so on most layers of a part.
@@ -37,52 +38,75 @@ def _meet(a: Region | None, b: Region) -> Region:
 class Window:
     """The intersection of a sliding run of regions (push the newest, pop the oldest).
 
-    The Booleans of the two stacks are done when ``value`` needs them, in the
-    same order whenever it is called, so the result does not depend on which
-    layers asked.
+    The regions are numbered as they are pushed, from ``first`` on, and the
+    intersection is grouped by blocks of ``span`` numbers (the multiples of ``span``
+    start one): the part of the window in its oldest block is folded from that
+    block's newest region down, the part in the next block from its oldest up, and
+    the two are intersected. The grouping hangs on the numbers alone, so a window
+    that slid to a place gives the very vertices that one filled there gives (clipper's
+    result hangs on the order of its Booleans), whichever layers asked for it. Each
+    step costs a few Booleans, whatever ``span``; they are done only when ``value``
+    needs them. ``span`` defaults to the window's length when it is first popped.
     """
 
-    def __init__(self) -> None:
-        self._front: list[Region] = []  # the older regions, oldest last
-        self._suffix: list[Region] = []  # _suffix[i]: intersection of _front[: i + 1]
-        self._back: list[Region] = []  # the newer regions, newest last
-        self._back_meet: Region | None = None  # intersection of _back[:_folded]
-        self._folded = 0
+    def __init__(self, span: int = 0, first: int = 0) -> None:
+        self.span = span
+        self._first = self._next = first  # the numbers of the oldest and the next region
+        self._items: dict[int, Region] = {}
+        self._down: tuple[int, dict[int, Region]] = (first, {})  # (block end, folds down to i)
+        self._up: tuple[int, dict[int, Region]] = (first, {})  # (block start, folds up to i)
         self._shapes: dict[int, tuple[np.ndarray, shapely.Geometry]] = {}  # by id(region)
 
     def __len__(self) -> int:
-        return len(self._front) + len(self._back)
+        return self._next - self._first
 
     def push(self, region: Region) -> None:
-        self._back.append(region)
+        self._items[self._next] = region
+        self._next += 1
 
     def pop(self) -> None:
-        if not self._front:
-            if not self._back:
-                raise IndexError("pop from an empty Window")
-            self._front, self._back = self._back[::-1], []
-            self._suffix, self._back_meet, self._folded = [], None, 0
-        gone = self._front.pop()
-        del self._suffix[len(self._front) :]
-        if all(r is not gone for r in (*self._front, *self._back)):
+        if not self._items:
+            raise IndexError("pop from an empty Window")
+        self.span = self.span or len(self)
+        gone = self._items.pop(self._first)
+        self._down[1].pop(self._first, None)
+        self._first += 1
+        if all(r is not gone for r in self._items.values()):
             self._shapes.pop(id(gone), None)
 
     def value(self) -> Region:
         """The intersection of everything in the window."""
-        for region in self._front[len(self._suffix) :]:
-            self._suffix.append(_meet(self._suffix[-1] if self._suffix else None, region))
-        for region in self._back[self._folded :]:
-            self._back_meet = _meet(self._back_meet, region)
-        self._folded = len(self._back)
-        if self._front and self._back_meet is not None:
-            return boolean(self._suffix[-1], self._back_meet, INTERSECTION)
-        if self._front:
-            return self._suffix[-1]
-        return self._back_meet if self._back_meet is not None else Region()
+        a, b = self._first, self._next - 1
+        if b < a:
+            return Region()
+        start = a - a % self.span if self.span else a  # the block of the oldest region
+        end = start + self.span - 1 if self.span else b
+        if a == start and b <= end:
+            return self._fold_up(a, b)
+        older = self._fold_down(min(end, b), a)
+        return boolean(older, self._fold_up(end + 1, b), INTERSECTION) if b > end else older
+
+    def _fold_up(self, start: int, i: int) -> Region:
+        """The intersection of regions start .. i, folded from ``start`` up."""
+        if self._up[0] != start:
+            self._up = (start, {})
+        done = self._up[1]
+        for j in range(start + len(done), i + 1):
+            done[j] = _meet(done.get(j - 1), self._items[j])
+        return done[i]
+
+    def _fold_down(self, end: int, i: int) -> Region:
+        """The intersection of regions i .. end, folded from ``end`` down."""
+        if self._down[0] != end:
+            self._down = (end, {})
+        done = self._down[1]
+        for j in range(min(done, default=end + 1) - 1, i - 1, -1):
+            done[j] = _meet(done.get(j + 1), self._items[j])
+        return done[i]
 
     def covers(self, region: Region) -> bool:
         """Whether every region in the window covers ``region`` (shapely predicates)."""
-        items = [*self._front, *self._back]
+        items = list(self._items.values())
         if not region or not items or not all(items):
             return False
         shapes = np.array([self._shape(r)[1] for r in items])
@@ -99,7 +123,7 @@ class Window:
         polys = region.polygons()
         shape = shapely.multipolygons(polys)
         shapely.prepare(shape)
-        if any(r is region for r in (*self._front, *self._back)):
+        if any(r is region for r in self._items.values()):
             self._shapes[id(region)] = polys, shape
         return polys, shape
 
