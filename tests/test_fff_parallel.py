@@ -202,10 +202,57 @@ def test_this_process_plans_tasks_while_the_workers_are_busy(fff, small_chunks, 
     )
     two = profiles.resolve(fff, overrides=[*base, "workers=2"])
     assert_same(serial, list(fff.start(stepped_wall(), two).plan()))
-    # 30 layers in tasks of 5: task 0 here; the worker takes 1 and sleeps; meanwhile this
-    # process plans 2, 3, ... itself, so the worker gets only a few of the six
+    # 30 layers in 13 tasks: task 0 here; the worker takes 1 and sleeps; meanwhile this
+    # process plans the free ones within reach itself, so the worker gets under half
     assert taken[0] == (5, 10)
-    assert 1 <= len(taken) <= 3
+    assert 1 <= len(taken) <= 6
+
+
+def test_each_process_goes_on_with_the_task_after_its_own(monkeypatch):
+    """The worker's tasks follow each other (its Window slides on); this process, while
+    the worker has the task it needs, plans the highest free one within reach."""
+    from lipro_fff import workers
+
+    log, first, release, second = [], threading.Event(), threading.Event(), threading.Event()
+
+    class HeldWorker:  # task 1 waits until this process has taken a task of its own
+        def __init__(self, model, settings):
+            pass
+
+        def plan(self, layers):
+            log.append(("worker", layers.start))
+            if layers.start == 1:
+                first.set()
+                assert release.wait(10)
+            else:
+                second.set()
+            return [layers.start], []
+
+        def close(self):
+            pass
+
+    def here(layers):
+        log.append(("here", layers.start))
+        if not release.is_set():
+            release.set()
+            assert second.wait(10)  # the worker has taken its next task meanwhile
+        return [layers.start]
+
+    monkeypatch.setattr(workers, "Worker", HeldWorker)
+    tasks = [range(j, j + 1) for j in range(9)]
+    pool = workers.Shared(tasks, 1, None, None, ahead=3)
+    try:
+        assert first.wait(10)  # as plan() starts the pool while task 0 is planned here
+        got = [pool.result(j, here) for j in range(1, 9)]
+    finally:
+        pool.close()
+    assert got == [[j] for j in range(1, 9)]
+    # task 1 at the worker; this process takes 4 (the highest below 1 + ahead + 1) and,
+    # meanwhile, the worker goes on with 2, not with the lowest free task after its own
+    assert log[:3] == [("worker", 1), ("here", 4), ("worker", 2)]
+    assert sorted(j for _, j in log) == list(range(1, 9))  # each task planned once
+    mine = [j for who, j in log if who == "worker"]
+    assert mine[:3] == [1, 2, 3]  # then 3: 4 is this process's
 
 
 def test_tasks_get_smaller_towards_the_end_and_cover_every_layer():
@@ -390,12 +437,44 @@ def test_an_exception_that_does_not_unpickle_comes_back_as_a_lipro_error(monkeyp
         raise TwoArgs(1, 2)
 
     monkeypatch.setattr(planner, "layer_features", raising)
-    answer = pickle.loads(
-        pickle.dumps(
-            workers._answer({"job": SimpleNamespace(slicer=None), "settings": {}}, range(3))
-        )
-    )
+    job = {"job": SimpleNamespace(slicer=None, kept=None), "settings": {}}
+    answer = pickle.loads(pickle.dumps(workers._answer(job, range(3))))
     kind, exc, caught = answer
     assert kind == "error" and caught == []
     assert isinstance(exc, LiproError)
     assert str(exc) == "fff: planning failed in a worker: TwoArgs: 1 and 2"
+
+
+def test_a_workers_next_task_goes_on_from_its_window_and_regions(fff, monkeypatch):
+    """A worker's Job keeps its layers' regions and its skins' Window between tasks: a task
+    that follows its last one makes the regions of its new layers only, and its layers are
+    those of a plan in one pass."""
+    from lipro_fff import workers
+
+    settings = profiles.resolve(fff, overrides=["perimeters=2", "top_layers=3", "bottom_layers=2"])
+    made = []
+    real = planner.section_region
+
+    def counted(section, *args):
+        made.append(section.z)
+        return real(section, *args)
+
+    monkeypatch.setattr(planner, "section_region", counted)
+    job = {"model": stepped_wall(), "settings": settings}
+    first = workers._answer(job, range(0, 5))
+    count = len(made)
+    second = workers._answer(job, range(5, 10))
+    assert first[0] == second[0] == "ok"
+    assert count == 8  # layers 0 .. 4 + 3
+    assert len(made) - count == 5  # layers 8 .. 12: 3 .. 7 are kept
+    whole = list(
+        planner.layer_features(
+            fff.start(stepped_wall(), settings).slicer, settings, range(10), process=False
+        )
+    )
+    for (k, _, a), (j, _, b) in zip(first[1] + second[1], whole, strict=True):
+        assert k == j and len(a.rings) == len(b.rings) and len(a.lines) == len(b.lines)
+        for (_, p), (_, q) in zip(a.rings, b.rings, strict=True):
+            np.testing.assert_array_equal(p, q)
+        for x, y in zip(a.lines, b.lines, strict=True):
+            np.testing.assert_array_equal(x[1], y[1])

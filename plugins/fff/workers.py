@@ -97,40 +97,63 @@ class Worker:
 class Shared:
     """Tasks (layer ranges) shared by this process and ``n`` worker processes, in order.
 
-    Each worker has a feeder thread that takes the lowest untaken task as soon as its
-    worker is free, while fewer than ``ahead`` tasks are taken beyond the one this process
-    needs next (that bounds the answers held in memory). ``result(j, here)`` gives task
-    j's layer features: this process plans tasks itself with ``here`` whenever the one it
-    needs is still with a worker and one is left to take, so no core waits. A task's
-    exception is raised, and a worker's warnings are issued, by ``result`` for that task,
-    in the caller's thread, as planning in this process would.
+    Each worker has a feeder thread that takes a task as soon as its worker is free, while
+    fewer than ``ahead`` tasks are taken beyond the one this process needs next (that
+    bounds the answers held in memory). Each process goes on with the task after its
+    last one while that is free, so it slides its skins' Window and reuses its sections
+    instead of cutting a new margin (``bottom_layers + top_layers`` sections, their regions
+    and interiors); otherwise a worker takes the lowest free task and this process the
+    highest, as far from the workers' runs as the bound allows. ``result(j, here)`` gives
+    task j's layer features: this process plans tasks itself with ``here`` whenever the
+    one it needs is still with a worker and one is left to take, so no core waits. A
+    task's exception is raised, and a worker's warnings are issued, by ``result`` for that
+    task, in the caller's thread, as planning in this process would.
     """
 
     def __init__(self, tasks: list[range], n: int, model: Any, settings: Any, ahead: int):
         self.tasks, self.ahead = tasks, ahead
-        self.taken = 1  # tasks below this are taken; task 0 is this process's
+        self.owner = {0: 0}  # task -> the process that took it (0: this one, i: worker i)
+        self.after = {0: 1}  # process -> the task after its last
         self.wanted = 1  # the task this process needs next
         self.answers: dict[int, tuple[bool, Any, list]] = {}  # j -> (ok, works or error, warnings)
         self.stopped = False
         self.cond = threading.Condition()
         self.workers = [Worker(model, settings) for _ in range(n)]
-        self.feeders = [threading.Thread(target=self._feed, args=(w,)) for w in self.workers]
+        self.feeders = [
+            threading.Thread(target=self._feed, args=(i, w), daemon=True)
+            for i, w in enumerate(self.workers, 1)
+        ]
         for feeder in self.feeders:
-            feeder.daemon = True
             feeder.start()
 
-    def _take(self) -> int | None:
-        """The lowest untaken task, now taken, or None (call with the lock held)."""
-        if self.stopped or self.taken >= len(self.tasks):
-            return None
-        self.taken += 1
-        return self.taken - 1
+    def _free(self, bound: int) -> list[int]:
+        """The untaken tasks below ``wanted + bound`` (call with the lock held)."""
+        stop = min(len(self.tasks), self.wanted + bound)
+        return [j for j in range(self.wanted, stop) if j not in self.owner]
 
-    def _feed(self, worker: Worker) -> None:
+    def _take(self, p: int, bound: int) -> int | None:
+        """The task process ``p`` plans next, now taken (see the class doc), or None
+        (call with the lock held)."""
+        free = [] if self.stopped else self._free(bound)
+        if not free:
+            return None
+        j = self.after.get(p)
+        return self._claim(p, j if j in free else free[-1] if p == 0 else free[0])
+
+    def _claim(self, p: int, j: int) -> int:
+        """Task ``j``, now process ``p``'s (call with the lock held)."""
+        self.owner[j], self.after[p] = p, j + 1
+        return j
+
+    def _feed(self, p: int, worker: Worker) -> None:
+        def ready() -> bool:  # a task to take, or none left to take
+            done = self.stopped or len(self.owner) == len(self.tasks)
+            return done or bool(self._free(self.ahead))
+
         while True:
             with self.cond:
-                self.cond.wait_for(lambda: self.stopped or self.taken - self.wanted < self.ahead)
-                j = self._take()
+                self.cond.wait_for(ready)
+                j = self._take(p, self.ahead)
             if j is None:
                 return
             try:
@@ -149,11 +172,10 @@ class Shared:
             self.wanted = j
             self.cond.notify_all()
             while j not in self.answers:
-                k = j if j >= self.taken else None  # nobody has it: plan it here
-                if k is not None:
-                    self.taken = j + 1
-                elif self.taken - self.wanted <= self.ahead:
-                    k = self._take()  # a later one, here, while a worker has this one
+                if j not in self.owner:  # nobody has it: plan it here
+                    k: int | None = self._claim(0, j)
+                else:  # a later one, here, while a worker has this one
+                    k = self._take(0, self.ahead + 1)
                 if k is None:
                     self.cond.wait()
                     continue
@@ -200,7 +222,10 @@ def _answer(job: dict, layers: range) -> tuple:
             if "job" not in job:
                 job["job"] = FFFTechnology().start(job["model"], job["settings"])
             slicer = job["job"].slicer
-            works = list(layer_features(slicer, job["settings"], layers, process=False))
+            # the Job's store: a task that goes on from this process's last one slides
+            # its skins' Window and reads its sections instead of cutting them again
+            kept = job["job"].kept
+            works = list(layer_features(slicer, job["settings"], layers, process=False, kept=kept))
             result: tuple = ("ok", works)
         except Exception as exc:  # sent to the parent, which raises it
             try:
