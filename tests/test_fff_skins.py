@@ -4,9 +4,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from lipro_fff.clip import Region, to_region
+from lipro_fff.clip import Region, intersect_all, to_region
 from lipro_fff.planner import layer_features
-from lipro_fff.skins import classify, small_to_solid, sparse_width
+from lipro_fff.skins import Window, classify, small_to_solid, sparse_width
 from meshes import box, loft, ngon
 
 from lipro_core import model as model_mod
@@ -167,3 +167,33 @@ def test_a_window_slid_up_is_a_fresh_window_on_the_helical_worm_gear():
         ((_, _, fresh),) = layer_features(job.slicer, settings, range(k, k + 1))
         same_features(slid[k], fresh)
     assert {q[0] for q in slid[70].lines} >= {"infill", "solid_infill"}
+
+
+def square(x0, y0, a):
+    return np.array([[x0, y0], [x0 + a, y0], [x0 + a, y0 + a], [x0, y0 + a]], float)
+
+
+def test_a_window_moved_down_keeps_what_it_built_of_the_regions_it_holds_again(monkeypatch):
+    """A preview's slider moved down: the Window holds the layers one lower, keeps the
+    shapes and folds of those it held, and gives a fresh Window's value (the same Booleans)."""
+    from lipro_fff import skins
+
+    calls = []
+    real = skins.boolean
+    monkeypatch.setattr(skins, "boolean", lambda *a: calls.append(1) or real(*a))
+    regions = [to_region([square(i, i % 3, 20)]) for i in range(30)]  # each window its own
+    win = Window(7, first=12)
+    for r in regions[12:19]:
+        win.push(r)
+    before, parts = win.value(), win.parts(regions[14])
+    assert len(calls) == 6  # 13 down to 12, 14 up to 18, the two
+    win.refill(11, regions[11:18])
+    assert win.value() is not None and len(calls) == 8  # 12 down to 11, and the two
+    assert len(win) == 7 and win.parts(regions[14])[0] is parts[0]  # kept, not built again
+    assert set(win._shapes) == {id(r) for r in regions[14:15]}  # none of the one dropped
+    fresh = Window(7, first=11)
+    for r in regions[11:18]:
+        fresh.push(r)
+    assert win.value() == fresh.value() and win.value() != before
+    win.refill(20, regions[20:27])  # far away: nothing kept
+    assert not win._shapes and win.value() == intersect_all(regions[20:27])

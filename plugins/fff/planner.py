@@ -324,15 +324,16 @@ def layer_features(
     resolution = settings["resolution"]
     cache: MutableMapping[tuple[int, bool], tuple[Section, Region]] = {} if kept is None else kept
     inside = shell_depth(settings) if settings["ensure_vertical_shell_thickness"] else 0.0
-    interiors: dict[int, Region] = {}
+    interiors: MutableMapping = {} if kept is None else kept  # by (k, process, "interior")
 
     def interior(k: int) -> Region:
         """What the skins' window holds for layer k: its section, or its interior."""
         if not inside:
             return region(k)
-        if k not in interiors:
-            interiors[k] = offset(region(k), -inside) if region(k) else region(k)
-        return interiors[k]
+        if (k, process, "interior") not in interiors:
+            found = offset(region(k), -inside) if region(k) else region(k)
+            interiors[k, process, "interior"] = found
+        return interiors[k, process, "interior"]
 
     def region(k: int) -> Region:
         if k < 0 or k >= n:
@@ -344,7 +345,7 @@ def layer_features(
             cache[k, process] = (section, section_region(section, resolution))
         return cache[k, process][1]
 
-    window, last = Window(), None  # the sections of layers k - bottom .. k + top
+    window, last = Window(bottom + top + 1), None  # the sections of layers k - bottom .. k + top
     if kept is not None and ("window", process) in kept:  # where the Job's last call ended
         window, last = kept["window", process]
         del kept["window", process]  # this call's alone while it runs
@@ -352,15 +353,13 @@ def layer_features(
         for k in todo:
             for old in [key for key in cache if key[0] < k - down] if kept is None else ():
                 del cache[old]
-            for old in [key for key in interiors if key < k - down]:
+            for old in [key for key in interiors if key[0] < k - down] if kept is None else ():
                 del interiors[old]
             if last is not None and k == last + 1:
                 window.pop()
                 window.push(interior(k + top))
             else:  # numbered from layer -bottom: its blocks are the same from any k
-                window = Window(bottom + top + 1, first=k)
-                for i in range(k - bottom, k + top + 1):
-                    window.push(interior(i))
+                window.refill(k, [interior(i) for i in range(k - bottom, k + top + 1)])
             last = k
             above = [region(k + i) for i in range(1, up + 1)]
             below = [region(k - i) for i in range(1, down + 1)]

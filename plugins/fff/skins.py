@@ -21,6 +21,8 @@ covers the fill region, which is so on most layers of a part.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 import shapely
 from lipro_fff import flow
@@ -73,6 +75,22 @@ class Window:
         self._first += 1
         if all(r is not gone for r in self._items.values()):
             self._shapes.pop(id(gone), None)
+
+    def refill(self, first: int, regions: Sequence[Region]) -> None:
+        """Hold ``regions``, numbered from ``first`` on, instead (the window moved anywhere,
+        as a preview's slider moves it). What was built of the regions held before is kept
+        where they are held again, the same objects at the same numbers: their shapes, and
+        the folds over runs of them."""
+        old, self._items = self._items, dict(enumerate(regions, first))
+        self._first, self._next = first, first + len(self._items)
+        same = {i for i, r in self._items.items() if old.get(i) is r}
+        end, down = self._down
+        kept = {i: v for i, v in down.items() if same.issuperset(range(i, end + 1))}
+        self._down = (end, kept)
+        start, up = self._up
+        self._up = (start, {i: v for i, v in up.items() if same.issuperset(range(start, i + 1))})
+        held = {id(r) for r in self._items.values()}
+        self._shapes = {key: shape for key, shape in self._shapes.items() if key in held}
 
     def value(self) -> Region:
         """The intersection of everything in the window."""
