@@ -312,9 +312,10 @@ def layer_features(
 
     Keeps only the sections the skins need (``bottom_layers`` below to
     ``top_layers`` above); ``process`` applies the ``lipro_process_section`` hooks.
-    ``kept`` (a Job's bounded ``kept`` store, for these settings) keeps them for the
-    Job's next calls instead, and the skins' window where this call ended: the Job's
-    ``layer(k + 1)`` after ``layer(k)`` goes on from it as a whole plan does.
+    ``kept`` (a Job's bounded ``kept`` store, for these settings) keeps them and their
+    interiors for the Job's next calls instead, and the skins' window where this call
+    ended: the Job's ``layer(k + 1)`` after ``layer(k)`` slides it on as a whole plan does,
+    any other layer refills it (``Window.refill``); the result is the same either way.
     """
     n = len(slicer)
     top, bottom = settings["top_layers"], settings["bottom_layers"]
