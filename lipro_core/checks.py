@@ -53,8 +53,9 @@ def is_empty(layer: LayerPlan) -> bool:
     an image (DLP), else no material."""
     if layer.paths:
         return not any(p.kind not in NOT_PART and len(p.points) for p in layer.paths)
-    if layer.image is not None:
-        return not np.any(layer.image)
+    if layer.image is not None:  # a uint8 image's maximum: one fast pass (np.any is slower)
+        image = layer.image
+        return image.max(initial=0) == 0 if image.dtype == np.uint8 else not np.any(image)
     return not layer.material > 0
 
 

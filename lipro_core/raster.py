@@ -132,34 +132,65 @@ def coverage_runs(u0, v0, u1, v1, rows: int, cols: int, samples: int):
     h, width = int(i.max()) + 1 - r0, int(m.max()) + 2 - c0
     at = (i - r0) * width + (m - c0)
     # the shares in the order a dense accumulator would receive them: all 1 - frac, then frac
-    pos, inverse = _unique(np.concatenate([at, at + 1]))
+    pos, inverse = _touched(at)
     acc = np.zeros(len(pos), np.float32)
-    np.add.at(acc, inverse, np.concatenate([w * (1.0 - frac), w * frac]))
+    shares = np.concatenate([w * (1.0 - frac), w * frac])
+    np.add.at(acc, np.concatenate([inverse, inverse + 1]), shares)
     row = pos // width
-    first = np.searchsorted(row, row, "left")  # index of the row's first entry
-    k = np.arange(len(pos)) - first
+    first = np.flatnonzero(_changes(row))  # each row's first entry
+    k = np.arange(len(pos)) - np.repeat(first, np.diff(first, append=len(pos)))
     grid = np.zeros((h, int(k.max()) + 1), np.float32)
     grid[row, k] = acc
     np.cumsum(grid, axis=1, out=grid)  # each row's running sum, in float32, left to right
-    starts, values = pos, grid[row, k]
-    row_start = np.arange(h) * width  # every row begins at 0 before its first share
-    where = np.searchsorted(starts, row_start, "left")
-    starts = np.insert(starts, where, row_start)
-    values = np.insert(values, where, np.float32(0.0))
+    # every row begins with a run at 0 before its first share: one more entry per row
+    where = np.searchsorted(pos, np.arange(h) * width, "left") + np.arange(h)
+    shared = np.ones(len(pos) + h, bool)
+    shared[where] = False
+    starts = np.empty(len(shared), np.int64)
+    starts[where] = np.arange(h) * width
+    starts[shared] = pos
+    values = np.zeros(len(shared), np.float32)
+    values[shared] = grid[row, k]
     return r0, c0, (h, width), starts, values
 
 
-def _unique(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``np.unique(keys, return_inverse=True)`` by a stable sort: the crossings come edge by
-    edge, in runs of rising or falling keys, which a merge sort takes whole."""
-    order = np.argsort(keys, kind="stable")
-    ordered = keys[order]
-    new = np.empty(len(keys), bool)
+def _changes(a: np.ndarray) -> np.ndarray:
+    """Where a sorted array takes a new value (its first entry included)."""
+    new = np.empty(len(a), bool)
     new[:1] = True
-    np.not_equal(ordered[1:], ordered[:-1], out=new[1:])
-    inverse = np.empty(len(keys), np.int64)
-    inverse[order] = np.cumsum(new) - 1
-    return ordered[new], inverse
+    np.not_equal(a[1:], a[:-1], out=new[1:])
+    return new
+
+
+def _touched(at: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The pixels that get a crossing's share: the sorted distinct values of ``at`` and
+    ``at + 1``, and the index of each ``at`` among them (``at + 1``'s is the next one).
+
+    One stable sort of ``at`` (the crossings come edge by edge, in runs of rising or falling
+    keys, which a merge sort takes whole); for its distinct values u the list u, u + 1, u',
+    u' + 1... is already in order, so the union is that list without repeats.
+    """
+    order = np.argsort(at, kind="stable")
+    ordered = at[order]
+    new = _changes(ordered)
+    distinct = ordered[new]
+    both = np.empty(2 * len(distinct), at.dtype)
+    both[0::2] = distinct
+    both[1::2] = distinct + 1
+    keep = _changes(both)
+    index = np.cumsum(keep) - 1  # of each entry of ``both`` in the union
+    inverse = np.empty(len(at), np.int64)
+    inverse[order] = index[0::2][np.cumsum(new) - 1]
+    return both[keep], inverse
+
+
+def run_total(starts: np.ndarray, values: np.ndarray, shape: tuple[int, int]) -> int:
+    """The sum of ``expand(starts, values, shape)``'s pixels, from the runs (without the
+    spare column: it is the last pixel of each row's last run)."""
+    h, w = shape
+    lengths = np.diff(starts, append=h * w)
+    lengths[np.searchsorted(starts, np.arange(1, h + 1) * w, "left") - 1] -= 1
+    return int(np.dot(values.astype(np.int64), lengths))
 
 
 def expand(starts: np.ndarray, values: np.ndarray, shape: tuple[int, int]) -> np.ndarray:

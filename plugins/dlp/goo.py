@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import ClassVar
 
 import numpy as np
-from lipro_dlp.pipeline import ImageSink, lit_rows
+from lipro_dlp.pipeline import ImageSink, lit_span
 from lipro_dlp.settings import pixel_pitch
 
 from lipro_core import __version__
@@ -66,18 +66,18 @@ HEADER_SIZE = (
 _LAYER = ">Hffff fff ffffffff H".replace(" ", "")
 
 
-def image_runs(image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def image_runs(image: np.ndarray, rows: slice | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The (values, lengths) of the maximal runs of equal pixels, rows read one after another.
 
-    Only the rows between the first and the last lit one are compared; the black above and
-    below joins the first and last run.
+    Only the rows between the first and the last lit one (``rows``: ``lit_span(image)``,
+    found if not given) are compared; the black above and below joins the first and last run.
     """
     h, w = image.shape
     n = h * w
-    lit = lit_rows(image)
-    if not len(lit):
+    rows = lit_span(image) if rows is None else rows
+    if rows.start == rows.stop:
         return np.zeros(1, np.uint8), np.array([n], np.int64)
-    a, b = int(lit[0]) * w, (int(lit[-1]) + 1) * w
+    a, b = rows.start * w, rows.stop * w
     seg = image.reshape(-1)[a:b]
     starts = np.concatenate(([0], changes(seg)))
     values = seg[starts]
@@ -164,9 +164,9 @@ def _split(values: np.ndarray, lengths: np.ndarray) -> tuple[np.ndarray, np.ndar
     return out_values, out_lengths
 
 
-def encode_image(image: np.ndarray) -> bytes:
-    """An (H, W) uint8 layer image as .goo image data."""
-    return encode_runs(*image_runs(image))
+def encode_image(image: np.ndarray, rows: slice | None = None) -> bytes:
+    """An (H, W) uint8 layer image as .goo image data (``rows`` as for ``image_runs``)."""
+    return encode_runs(*image_runs(image, rows))
 
 
 def rgb565(rgb: np.ndarray) -> bytes:
@@ -224,7 +224,7 @@ class GooSink(ImageSink):
         self.file.write(bytes(HEADER_SIZE))
         self.volume = 0.0
 
-    def encode(self, image: np.ndarray, layer: LayerPlan) -> bytes:
+    def encode(self, image: np.ndarray, layer: LayerPlan, rows: slice) -> bytes:
         s = self.settings
         lift, up, down, settle = _motion(s)
         definition = struct.pack(
@@ -247,7 +247,7 @@ class GooSink(ImageSink):
             0.0,
             255,
         )
-        data = encode_image(image)
+        data = encode_image(image, rows)
         return definition + DELIMITER + struct.pack(">I", len(data)) + data + DELIMITER
 
     def store(self, k: int, data: bytes) -> None:

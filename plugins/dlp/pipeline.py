@@ -79,17 +79,23 @@ def imap(
 
 
 def lit_rows(image: np.ndarray) -> np.ndarray:
-    """The indices of the rows with a non-zero pixel (read eight pixels at a time if rows allow)."""
-    if image.shape[1] % 8 == 0 and image.flags.c_contiguous:
-        return np.flatnonzero(image.view(np.uint64).any(axis=1))
-    return np.flatnonzero(image.any(axis=1))
+    """The indices of the rows with a non-zero pixel of a uint8 image (one pass: each row's
+    maximum)."""
+    return np.flatnonzero(image.max(axis=1))
+
+
+def lit_span(image: np.ndarray) -> slice:
+    """The rows from the first to the last one with a non-zero pixel (empty if none is)."""
+    lit = lit_rows(image)
+    return slice(int(lit[0]), int(lit[-1]) + 1) if len(lit) else slice(0, 0)
 
 
 class ImageSink(Sink):
     """A file of layer images: each layer encoded on the pipeline's threads, stored in order.
 
     Subclasses give ``begin`` (create the output), ``encode`` (a layer's image -> bytes, run
-    on a worker thread, so it must not touch ``self`` state that ``store`` changes),
+    on a worker thread, so it must not touch ``self`` state that ``store`` changes; ``rows``
+    is ``lit_span(image)``: the image is dark above and below them),
     ``store`` (write one encoded layer, in layer order), ``finish`` (complete the file after
     the last layer) and ``discard`` (remove an unfinished file). The counts and totals the
     summaries need (``count``, ``print_time``, ``material``, ``slow``) are kept here.
@@ -125,7 +131,8 @@ class ImageSink(Sink):
         self.material += layer.material
 
     def _encode(self, image: np.ndarray, layer: LayerPlan) -> tuple[bytes, int]:
-        return self.encode(image, layer), np.count_nonzero(image)
+        rows = lit_span(image)
+        return self.encode(image, layer, rows), np.count_nonzero(image[rows])
 
     def _store(self, k: int, done: tuple[bytes, int]) -> None:
         data, lit = done
@@ -158,7 +165,7 @@ class ImageSink(Sink):
     def begin(self) -> None:
         raise NotImplementedError
 
-    def encode(self, image: np.ndarray, layer: LayerPlan) -> bytes:
+    def encode(self, image: np.ndarray, layer: LayerPlan, rows: slice) -> bytes:
         raise NotImplementedError
 
     def store(self, k: int, data: bytes) -> None:

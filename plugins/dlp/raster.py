@@ -20,7 +20,7 @@ import numpy as np
 from lipro_dlp.settings import pixel_pitch
 
 from lipro_core.errors import SettingsError
-from lipro_core.raster import coverage_runs, expand, section_edges, winding_block
+from lipro_core.raster import coverage_runs, expand, run_total, section_edges, winding_block
 from lipro_core.section import Section
 from lipro_core.settings import Settings
 
@@ -107,6 +107,8 @@ class Rasterizer:
             if self.gamma != 1.0:
                 grey = np.take(self.lut, grey)
             block = expand(starts, grey, shape)
+            if self.mask is None:  # the block's sum from its runs, not its pixels
+                return r0, c0, block, np.float64(run_total(starts, grey, shape)) / 255.0
         else:
             r0, c0, block = found
             block = block.view(np.uint8) * np.uint8(255)

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import ClassVar
 
 import numpy as np
-from lipro_dlp.pipeline import ImageSink, lit_rows
+from lipro_dlp.pipeline import ImageSink, lit_span
 from lipro_dlp.raster import orient
 from lipro_dlp.settings import pixel_pitch
 
@@ -33,21 +33,22 @@ def _chunk(kind: bytes, data: bytes) -> bytes:
     return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
 
 
-def encode_png(image: np.ndarray) -> bytes:
+def encode_png(image: np.ndarray, rows: slice | None = None) -> bytes:
     """An (H, W) uint8 image as an 8-bit greyscale PNG (filter type 0 on every row).
 
     Written with zlib directly: about twice as fast as Pillow's adaptive filtering for
     these mostly-black layers, and zlib releases the GIL, so encoder threads overlap.
     Deflating zeros is most of the work (~5 ms for an empty 2560×1440 layer), so only
-    the rows between the first and last lit one are compressed; the black rows above
-    and below are spliced in as cached pieces of compressed zeros (``_zeros``).
+    the rows between the first and last lit one (``rows``: ``lit_span(image)``, found if
+    not given) are compressed; the black rows above and below are spliced in as cached
+    pieces of compressed zeros (``_zeros``).
     """
     h, w = image.shape
-    lit = lit_rows(image)
-    r0, r1 = (int(lit[0]), int(lit[-1]) + 1) if len(lit) else (0, 0)
-    rows = np.zeros((r1 - r0, w + 1), np.uint8)  # each scanline starts with its filter byte
-    rows[:, 1:] = image[r0:r1]
-    body = rows.data
+    rows = lit_span(image) if rows is None else rows
+    r0, r1 = rows.start, rows.stop
+    lines = np.zeros((r1 - r0, w + 1), np.uint8)  # each scanline starts with its filter byte
+    lines[:, 1:] = image[r0:r1]
+    body = lines.data
     before, after = r0 * (w + 1), (h - r1) * (w + 1)
     z = zlib.compressobj(PNG_LEVEL, zlib.DEFLATED, -15)
     deflated = _zeros(before) + z.compress(body) + z.flush(zlib.Z_SYNC_FLUSH) + _zeros(after)
@@ -110,8 +111,8 @@ class PngZipSink(ImageSink):
         """The archive member of layer k (0-based)."""
         return f"{self.job}{k:05d}.png"
 
-    def encode(self, image: np.ndarray, layer: LayerPlan) -> bytes:
-        return encode_png(image)
+    def encode(self, image: np.ndarray, layer: LayerPlan, rows: slice) -> bytes:
+        return encode_png(image, rows)
 
     def store(self, k: int, data: bytes) -> None:
         self.zip.writestr(self.layer_name(k), data)
