@@ -5,11 +5,12 @@ import zlib
 
 import numpy as np
 import pytest
+from lipro_dlp.pipeline import lit_rows, lit_span
 from lipro_dlp.raster import Rasterizer
 from lipro_dlp.sl1 import _adler_zeros, _zeros, encode_png
 from PIL import Image
 
-from lipro_core.raster import coverage_runs, crossings, expand, winding_block
+from lipro_core.raster import _touched, coverage_runs, crossings, expand, run_total, winding_block
 
 
 def dense_winding(u0, v0, u1, v1, rows, cols):
@@ -80,6 +81,63 @@ def test_run_length_coverage_is_bit_identical_to_the_dense_sum(seed, samples):
     assert got[:2] == (r0, c0)
     np.testing.assert_array_equal(got[2], want)  # exactly, not approximately
     assert want.max() > 0
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_touched_pixels_are_numpys_unique_of_both_shares(seed):
+    rng = np.random.default_rng(seed)
+    at = rng.integers(0, 40, int(rng.integers(1, 60)))  # repeats and neighbours
+    want, inverse = np.unique(np.concatenate([at, at + 1]), return_inverse=True)
+    got, index = _touched(at)
+    np.testing.assert_array_equal(got, want)
+    np.testing.assert_array_equal(index, inverse[: len(at)])
+    np.testing.assert_array_equal(index + 1, inverse[len(at) :])
+
+
+def test_run_total_is_the_sum_of_the_block_without_the_spare_column():
+    # rows of 4 (3 + the spare one): [3, 3, 5 | 5] and [0, 0, 0 | 9]
+    starts, values = np.array([0, 2, 4, 7]), np.array([3, 5, 0, 9], np.uint8)
+    np.testing.assert_array_equal(expand(starts, values, (2, 4)), [[3, 3, 5], [0, 0, 0]])
+    assert run_total(starts, values, (2, 4)) == 11
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_run_total_of_coverage_runs_is_the_block_sum(seed):
+    rng = np.random.default_rng(seed)
+    rows, cols, samples = 29, 41, 4
+    rings = [rng.uniform(-3, 45, (int(rng.integers(3, 9)), 2)) for _ in range(3)]
+    u0, v0, u1, v1 = edges_of(rings)
+    r0, c0, shape, starts, values = coverage_runs(u0, v0 * 4, u1, v1 * 4, rows, cols, samples)
+    cover = np.minimum(np.abs(values), np.float32(1))
+    grey = (cover * np.float32(255) + np.float32(0.5)).astype(np.uint8)
+    assert run_total(starts, grey, shape) == int(expand(starts, grey, shape).sum()) > 0
+
+
+@pytest.mark.parametrize("sets", [["antialias=4"], ["antialias=4", "gamma=1.7"], ["antialias=1"]])
+def test_block_lit_is_the_image_sum(sets):
+    from lipro_dlp.technology import DlpTechnology
+
+    from lipro_core import profiles
+    from lipro_core.section import Section
+
+    s = profiles.resolve(DlpTechnology(), "generic-dlp", sets)
+    ras = Rasterizer(s)
+    w = ras.width * ras.pixel_size
+    t = np.linspace(0, 2 * np.pi, 41)[:-1]
+    disc = np.c_[3 + 1.3 * np.cos(t), 2 + 1.3 * np.sin(3 * t) * 0.5 + 0.4 * np.sin(t)]
+    edge = np.array([[w - 1.03, 1.0], [w + 2.0, 1.0], [w + 2.0, 2.52], [w - 1.03, 2.52]])
+    image, lit = ras.render(Section.from_rings([disc, edge], 0.0))
+    want = float(np.count_nonzero(image)) if sets == ["antialias=1"] else image.sum() / 255.0
+    assert lit == want and type(lit) is type(want) and lit > 0
+    assert image[:, -1].any()  # the part runs off the image's right edge
+
+
+def test_lit_rows_and_span():
+    image = np.zeros((7, 13), np.uint8)
+    assert len(lit_rows(image)) == 0 and lit_span(image) == slice(0, 0)
+    image[2, 12], image[5, 0] = 1, 255
+    assert list(lit_rows(image)) == [2, 5] and lit_span(image) == slice(2, 6)
+    assert list(lit_rows(image[:, ::-1])) == [2, 5]  # a view that is not contiguous
 
 
 def test_antialiased_image_is_the_grey_of_the_dense_coverage():

@@ -279,4 +279,7 @@ def test_a_layer_is_empty_when_it_makes_nothing_of_the_part():
     dark, lit = np.zeros((4, 4), np.uint8), np.zeros((4, 4), np.uint8)
     lit[1, 2] = 255
     assert is_empty(lp(0, 0.2, 0.2, image=dark)) and not is_empty(lp(0, 0.2, 0.2, image=lit))
+    lit[1, 2], signed = 1, np.zeros((4, 4), np.int16)  # the faintest grey; an image not uint8
+    signed[3, 0] = -1
+    assert not is_empty(lp(0, 0.2, 0.2, image=lit)) and not is_empty(lp(0, 0.2, 0.2, image=signed))
     assert is_empty(lp(0, 0.2, 0.2)) and not is_empty(lp(0, 0.2, 0.2, material=0.1))
