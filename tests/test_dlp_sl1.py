@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from lipro_dlp.raster import orient
 from lipro_dlp.settings import SCHEMA
-from lipro_dlp.sl1 import PngZipSink, Sl1Sink, encode_png, prusa_display
+from lipro_dlp.sl1 import PngZipSink, Sl1Sink, Spool, encode_png, prusa_display
 from lipro_dlp.technology import DlpTechnology
 from PIL import Image
 
@@ -128,6 +128,32 @@ def test_abort_removes_the_unfinished_archive(tmp_path):
     sink.write(layers(s, 1)[0])
     sink.abort("test")
     assert not path.exists()
+
+
+@pytest.mark.parametrize("limit", [0, 50, 1 << 20])
+def test_spooled_archive_has_the_bytes_of_a_zip_written_to_disk(tmp_path, limit):
+    members = [(f"m{k}.png", bytes(range(k, 40 + 7 * k))) for k in range(6)]
+    members.append(("config.ini", b"a = 1\n" * 40))
+
+    def fill(archive, drain=lambda: None):
+        for name, data in members:
+            info = zipfile.ZipInfo(name, (2026, 12, 17, 22, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED if name.endswith("ini") else 0
+            archive.writestr(info, data)
+            drain()
+
+    with zipfile.ZipFile(tmp_path / "disk.zip", "w") as archive:
+        fill(archive)
+    with open(tmp_path / "spool.zip", "wb") as file:
+        spool = Spool(file)
+        with zipfile.ZipFile(spool, "w") as archive:
+            fill(archive, lambda: spool.drain(limit))
+        assert len(spool.buf) > 0  # the end records: held until the last drain
+        spool.drain()
+    assert (tmp_path / "spool.zip").read_bytes() == (tmp_path / "disk.zip").read_bytes()
+    if limit == 0:  # drained after every member: a seek back before them is refused
+        with pytest.raises(OSError, match="cannot seek to 0"):
+            spool.seek(0)
 
 
 def test_unwritable_target_is_one_clear_error(tmp_path):

@@ -9,6 +9,7 @@ threads (``lipro_dlp.pipeline``: zlib releases the GIL); the archive is written 
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import re
 import struct
@@ -16,7 +17,7 @@ import time
 import zipfile
 import zlib
 from pathlib import Path
-from typing import ClassVar
+from typing import BinaryIO, ClassVar
 
 import numpy as np
 from lipro_dlp.pipeline import ImageSink, lit_span
@@ -93,6 +94,55 @@ def job_name(target: str) -> str:
     return re.sub(r"[^A-Za-z0-9._-]", "_", Path(target).stem) or "job"
 
 
+class Spool:
+    """A file for ``zipfile`` to write and seek in memory; ``drain`` appends what it holds to
+    the file on disk.
+
+    ``ZipFile`` makes about six system calls per member (seeks, tell, the header written
+    twice, the data); each lets go of the GIL, and on a busy interpreter getting it back can
+    take a switch interval (5 ms), so the thread writing the archive falls behind the planner.
+    Here those are memory copies, and the disk sees one write per ``LIMIT`` bytes. ``zipfile``
+    only seeks back into the member it is writing, so draining between members is safe; the
+    archive's bytes are those a real file gets.
+    """
+
+    #: bytes held before ``drain`` writes them out
+    LIMIT = 1 << 20
+
+    def __init__(self, file: BinaryIO):
+        self.file = file
+        self.base = 0  # offset of buf[0] in the file
+        self.buf = bytearray()
+        self.pos = 0
+
+    def write(self, data: bytes) -> int:
+        at = self.pos - self.base
+        n = len(data)
+        self.buf[at : at + n] = data
+        self.pos += n
+        return n
+
+    def tell(self) -> int:
+        return self.pos
+
+    def seek(self, offset: int, whence: int = 0) -> int:
+        if whence != 0 or not self.base <= offset <= self.base + len(self.buf):
+            raise OSError(f"cannot seek to {offset} (whence {whence}) in the spooled archive")
+        self.pos = offset
+        return offset
+
+    def flush(self) -> None:
+        """Nothing: ``drain`` writes (``zipfile`` calls this once, on closing)."""
+
+    def drain(self, limit: int = 0) -> None:
+        """Write the held bytes to the file once there are more than ``limit``."""
+        if len(self.buf) > limit:
+            self.file.write(self.buf)
+            self.base += len(self.buf)
+            self.pos = self.base
+            self.buf.clear()
+
+
 class PngZipSink(ImageSink):
     """A zip of layer PNGs named job00000.png, job00001.png, ... in layer order."""
 
@@ -103,9 +153,11 @@ class PngZipSink(ImageSink):
     def begin(self) -> None:
         self.job = job_name(self.target)
         try:
-            self.zip = zipfile.ZipFile(self.target, "w", zipfile.ZIP_STORED)
+            self.file = open(self.target, "wb")  # noqa: SIM115 - closed by finish/discard
         except OSError as exc:
             raise LiproError(f"cannot write {self.target!r}: {exc.strerror or exc}") from None
+        self.spool = Spool(self.file)
+        self.zip = zipfile.ZipFile(self.spool, "w", zipfile.ZIP_STORED)
 
     def layer_name(self, k: int) -> str:
         """The archive member of layer k (0-based)."""
@@ -116,6 +168,7 @@ class PngZipSink(ImageSink):
 
     def store(self, k: int, data: bytes) -> None:
         self.zip.writestr(self.layer_name(k), data)
+        self.spool.drain(Spool.LIMIT)
 
     def extra_files(self) -> dict[str, str]:
         """Text files added after the layers (the SL1 sink's ini files)."""
@@ -125,11 +178,15 @@ class PngZipSink(ImageSink):
         for name, text in self.extra_files().items():
             self.zip.writestr(name, text, compress_type=zipfile.ZIP_DEFLATED)
         self.zip.close()
+        self.spool.drain()
+        self.file.close()
 
     def discard(self) -> None:
-        archive = getattr(self, "zip", None)
-        if archive is not None:
-            archive.close()
+        file = getattr(self, "file", None)
+        if file is not None:
+            with contextlib.suppress(ValueError):  # a member half written: nothing to end
+                self.zip.close()
+            file.close()
             Path(self.target).unlink(missing_ok=True)
 
 
