@@ -82,6 +82,33 @@ def die_with_parent(parent_pid: int) -> None:
     ).start()
 
 
+#: What a worker interpreter runs first, with the standard library alone: it asks the
+#: kernel for SIGKILL when its parent goes (or exits if the parent has already gone) before
+#: the worker module's own imports, which take seconds on a loaded machine, then runs the
+#: module as ``__main__`` with the parent's pid as its argument.
+_BOOT = """\
+import ctypes, os, runpy, signal, sys
+parent = int(sys.argv[2])
+if sys.platform.startswith("linux") and os.getppid() == parent:
+    try:
+        ctypes.CDLL(None).prctl(1, signal.SIGKILL, 0, 0, 0)
+    except (OSError, AttributeError):
+        pass
+    if os.getppid() != parent:
+        os._exit(1)
+del sys.argv[0]
+runpy.run_module(sys.argv[0], run_name="__main__", alter_sys=True)
+"""
+
+
+def worker_command(module: str) -> list[str]:
+    """The command that starts ``module`` as a worker of this process: its ``main`` gets
+    this process's pid as ``sys.argv[1]`` (for ``die_with_parent``), and the process is
+    tied to this one from its first statement. ``-P``: no module from the current folder
+    (a ``pyclipper.py`` there) is imported."""
+    return [sys.executable, "-P", "-c", _BOOT, module, str(os.getpid())]
+
+
 def end_child(proc: subprocess.Popen, timeout: float = 5.0) -> None:
     """End a child process now (SIGTERM, then SIGKILL after ``timeout`` s; what it is
     doing is not waited for) and close its pipes."""

@@ -16,7 +16,7 @@ from lipro_core.checks import ABSENT
 from lipro_core.errors import Cancelled, LiproError, MachineError, ModelError, SettingsError
 from lipro_core.hookspecs import hookimpl
 from lipro_core.job import Job
-from lipro_core.lifeline import die_with_parent, end_child
+from lipro_core.lifeline import die_with_parent, end_child, worker_command
 from lipro_core.machine import MACHINE, machine_schema, machine_setting, with_machine_settings
 from lipro_core.overhangs import Island, islands, overhang_distance, overhang_layers, overhangs
 from lipro_core.plugins import has_hook, process_section, technology
@@ -64,4 +64,5 @@ __all__ = [
     "render",
     "technology",
     "with_machine_settings",
+    "worker_command",
 ]

@@ -112,3 +112,42 @@ def test_planning_workers_end_with_lipro(tmp_path: Path, signum: int) -> None:
     if signum == signal.SIGTERM:
         assert proc.returncode == 128 + signum
         assert err.startswith("lipro: error: stopped by SIGTERM after "), err
+
+
+def test_a_worker_is_tied_to_its_parent_before_its_own_imports(tmp_path: Path) -> None:
+    """``worker_command``: a parent SIGKILLed while its worker still imports (seconds on a
+    loaded machine) leaves no worker behind; the worker gets the parent's pid."""
+    (tmp_path / "slowworker.py").write_text(
+        "import os, sys, time\n"
+        "open(os.path.join(os.path.dirname(__file__), 'argv'), 'w').write(sys.argv[1])\n"
+        "time.sleep(30)  # its imports\n"
+    )
+    parent = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            "import sys, time\n"
+            "from lipro_core.lifeline import worker_command\n"
+            "import subprocess\n"
+            "subprocess.Popen(worker_command('slowworker'))\n"
+            "print(flush=True); time.sleep(60)\n",
+        ],  # fmt: skip
+        env={**os.environ, "PYTHONPATH": str(tmp_path)},
+        stdout=subprocess.PIPE,
+    )
+    parent.stdout.readline()
+    end = time.monotonic() + 60
+    while not (tmp_path / "argv").exists() and time.monotonic() < end:
+        time.sleep(0.02)
+    assert (tmp_path / "argv").read_text() == str(parent.pid)
+    kids = _children(parent.pid)
+    assert len(kids) == 1 and "slowworker" in _cmdline(kids[0])
+    parent.kill()
+    parent.wait()
+    end = time.monotonic() + 2.0
+    while _alive(kids) and time.monotonic() < end:
+        time.sleep(0.02)
+    left = _alive(kids)
+    for pid in left:
+        os.kill(pid, signal.SIGKILL)
+    assert left == [], "the worker outlived its parent by 2 s"

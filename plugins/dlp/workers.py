@@ -32,7 +32,7 @@ from typing import TYPE_CHECKING, Any
 
 from lipro_dlp.pipeline import Ordered
 
-from lipro_core.plugin import LiproError, Settings, die_with_parent, end_child
+from lipro_core.plugin import LiproError, Settings, die_with_parent, end_child, worker_command
 
 if TYPE_CHECKING:
     from lipro_dlp.raster import Rasterizer
@@ -95,7 +95,7 @@ class Worker:
 
     def __init__(self, job: Job):
         self.proc = subprocess.Popen(
-            [sys.executable, "-P", "-m", "lipro_dlp.workers", str(os.getpid())],
+            worker_command("lipro_dlp.workers"),
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
             process_group=0,  # a Ctrl-C at the terminal is not sent to it

@@ -27,7 +27,7 @@ import warnings
 from collections.abc import Callable
 from typing import Any, BinaryIO
 
-from lipro_core.plugin import LiproError, die_with_parent, end_child
+from lipro_core.plugin import LiproError, die_with_parent, end_child, worker_command
 
 _HEAD = struct.Struct("<Q")  # the length of the pickle that follows
 
@@ -63,8 +63,7 @@ class Worker:
 
     def __init__(self, model: Any, settings: Any):
         self.proc = subprocess.Popen(
-            # -P: not the current folder
-            [sys.executable, "-P", "-m", "lipro_fff.workers", str(os.getpid())],
+            worker_command("lipro_fff.workers"),
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
             process_group=0,  # a Ctrl-C at the terminal is not sent to it, even while it starts
