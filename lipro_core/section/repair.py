@@ -4,7 +4,17 @@ from __future__ import annotations
 
 import numpy as np
 
-from lipro_core.geometry.polygons import UNION, clip, signed_area, to_paths, to_rings, tree_rings
+from lipro_core.geometry.polygons import (
+    SCALE,
+    UNION,
+    clip,
+    shoelace,
+    signed_area,
+    spans,
+    stack,
+    to_paths,
+    tree_rings,
+)
 from lipro_core.section.types import ExPolygon, Section
 
 #: Polygons smaller than this (mm²) left over by a repair are dropped.
@@ -27,52 +37,89 @@ def fast_section(subject: list, other: list, op: int, z: float, index: int) -> S
     Two different rings touching vertex-to-edge can stay without the inserted
     vertex: the same region, valid either way.
     """
-    fast = _walk(clip(subject, other, op, tree=True, strict=False), z, index)
-    if not repeats_vertex(fast) and _is_valid(fast):
-        return fast
+    fast = _Walk(clip(subject, other, op, tree=True, strict=False), z, index)
+    if not fast.repeats() and fast.valid():
+        return fast.section
     return tree_section(clip(subject, other, op, tree=True), z, index)
 
 
 def repeats_vertex(sec: Section) -> bool:
     """Whether any two vertices of the Section's rings are equal."""
     rings = sec.rings()
-    if not rings:
-        return False
-    pts = np.concatenate(rings)
-    order = np.lexsort((pts[:, 1], pts[:, 0]))
-    d = np.diff(pts[order], axis=0)
-    return bool(np.any((d[:, 0] == 0) & (d[:, 1] == 0)))
+    return bool(rings) and _repeats(np.concatenate(rings))
+
+
+def _repeats(pts: np.ndarray) -> bool:
+    """Whether two rows of the (n, 2) float array ``pts`` are equal: one sort of the points
+    as complex numbers (ordered by x, then y)."""
+    z = np.sort(np.ascontiguousarray(pts, dtype=np.float64).view(np.complex128).ravel())
+    return bool(np.any(z[1:] == z[:-1]))
 
 
 def tree_section(tree, z: float, index: int) -> Section:
     """The Section of a pyclipper PolyTree, made shapely-valid."""
-    sec = _walk(tree, z, index)
-    if _is_valid(sec):
-        return sec
+    walk = _Walk(tree, z, index)
+    if walk.valid():
+        return walk.section
     # Clipper 1 now and then leaves two pieces sharing an edge, or a sub-unit
     # self-crossing; a second union pass usually merges them ...
-    again = _walk(clip(to_paths(sec.rings()), [], UNION, tree=True), z, index)
-    if _is_valid(again):
-        return again
-    return from_valid_polygons(_make_valid(again), z, index)  # ... else GEOS repairs it
+    again = _Walk(clip(to_paths(walk.section.rings()), [], UNION, tree=True), z, index)
+    if again.valid():
+        return again.section
+    return from_valid_polygons(_make_valid(again.section), z, index)  # ... else GEOS repairs it
 
 
-def _walk(tree, z: float, index: int) -> Section:
-    """Outer nodes become ExPolygons with their hole children; holes' children go deeper."""
-    groups, depth, parent = tree_rings(tree)
-    rings = iter(to_rings([c for g in groups for c in g]))
-    expolys = []
-    for g in groups:
-        outer = _oriented(next(rings), ccw=True)
-        holes = tuple(_oriented(next(rings), ccw=False) for _ in g[1:])
-        expolys.append(ExPolygon(outer, holes))
-    return Section(float(z), int(index), tuple(expolys), tuple(depth), tuple(parent))
+class _Walk:
+    """A PolyTree as a Section: outer nodes become ExPolygons with their hole children,
+    holes' children go deeper (``tree_rings``).
 
+    Every ring is converted, measured and oriented (outer contours counter-clockwise,
+    holes clockwise) in one pass over all of them; the same stacked points answer
+    ``repeats`` and ``valid`` without building the rings again.
+    """
 
-def _is_valid(sec: Section) -> bool:
-    import shapely
+    def __init__(self, tree, z: float, index: int):
+        groups, depth, parent = tree_rings(tree)
+        pts, counts = stack([c for g in groups for c in g])
+        pts = pts / SCALE  # as to_rings
+        start = np.cumsum(counts) - counts
+        nxt = np.arange(1, len(pts) + 1)
+        nxt[start + counts - 1] = start
+        outer = np.zeros(len(counts), dtype=bool)
+        outer[np.cumsum([0] + [len(g) for g in groups[:-1]], dtype=np.int64)[: len(groups)]] = True
+        area = shoelace(pts, pts.take(nxt, axis=0), start) if len(counts) else np.zeros(0)
+        self.flip = (area > 0) != outer  # outer rings must be CCW, holes CW
+        rings = [
+            pts[a:b][::-1].copy() if f else pts[a:b]
+            for (a, b), f in zip(spans(counts), self.flip.tolist(), strict=True)
+        ]
+        at, expolys = 0, []
+        for g in groups:
+            expolys.append(ExPolygon(rings[at], tuple(rings[at + 1 : at + len(g)])))
+            at += len(g)
+        self.section = Section(float(z), int(index), tuple(expolys), tuple(depth), tuple(parent))
+        self.pts, self.counts, self.start = pts, counts, start
+        self.sizes = [len(g) for g in groups]
 
-    return not sec.expolygons or bool(shapely.is_valid(sec.to_shapely()))
+    def repeats(self) -> bool:
+        """Whether any two vertices of the Section's rings are equal (``repeats_vertex``)."""
+        return len(self.pts) > 0 and _repeats(self.pts)
+
+    def valid(self) -> bool:
+        """shapely's validity of the Section's MultiPolygon (``Section.to_shapely``), built
+        from the oriented rings at once."""
+        import shapely
+
+        if not self.sizes:
+            return True
+        n = len(self.pts)
+        ring = np.repeat(np.arange(len(self.counts)), self.counts)
+        pos = np.arange(n)
+        back = self.start[ring] * 2 + self.counts[ring] - 1 - pos  # the point a flip puts here
+        coords = self.pts.take(np.where(self.flip[ring], back, pos), axis=0)
+        loops = shapely.linearrings(coords, indices=ring)
+        polys = shapely.polygons(loops, indices=np.repeat(np.arange(len(self.sizes)), self.sizes))
+        return bool(shapely.is_valid(shapely.multipolygons(polys)))
 
 
 def _make_valid(sec: Section) -> list:
