@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import struct
+
 import numpy as np
 
 from lipro_core.geometry.polygons import (
@@ -106,20 +108,27 @@ class _Walk:
         return len(self.pts) > 0 and _repeats(self.pts)
 
     def valid(self) -> bool:
-        """shapely's validity of the Section's MultiPolygon (``Section.to_shapely``), built
-        from the oriented rings at once."""
+        """shapely's validity of the Section's MultiPolygon (``Section.to_shapely``), read from
+        WKB written here: the same rings, closed as shapely closes them, without building a
+        shapely object per ring."""
         import shapely
 
-        if not self.sizes:
+        expolys = self.section.expolygons
+        if not expolys:
             return True
-        n = len(self.pts)
-        ring = np.repeat(np.arange(len(self.counts)), self.counts)
-        pos = np.arange(n)
-        back = self.start[ring] * 2 + self.counts[ring] - 1 - pos  # the point a flip puts here
-        coords = self.pts.take(np.where(self.flip[ring], back, pos), axis=0)
-        loops = shapely.linearrings(coords, indices=ring)
-        polys = shapely.polygons(loops, indices=np.repeat(np.arange(len(self.sizes)), self.sizes))
-        return bool(shapely.is_valid(shapely.multipolygons(polys)))
+        wkb = [_MULTI.pack(1, 6, len(expolys))]
+        for e in expolys:
+            wkb.append(_MULTI.pack(1, 3, 1 + len(e.holes)))
+            for r in (e.contour, *e.holes):
+                closed = r[0, 0] == r[-1, 0] and r[0, 1] == r[-1, 1]
+                wkb += (_COUNT.pack(len(r) + (not closed)), r.tobytes())
+                if not closed:
+                    wkb.append(r[0].tobytes())
+        return bool(shapely.is_valid(shapely.from_wkb(b"".join(wkb))))
+
+
+#: WKB (little-endian) headers: byte order, geometry type, count; a ring's point count
+_MULTI, _COUNT = struct.Struct("<BII"), struct.Struct("<I")
 
 
 def _make_valid(sec: Section) -> list:
