@@ -106,14 +106,20 @@ class _Index:
     One component's vertices and faces are used as they are (no copy); several are joined
     into one vertex array, each one's faces offset by its first vertex, in PL order. The
     faces themselves are never reordered. ``layer(k)`` (the cut planes ``heights``) takes
-    layer k's triangles from a table sorted once: ``members`` lists, layer by layer
-    (from ``first[k]`` to ``first[k + 1]``, int32), the faces with zmin < h <= zmax, each
-    layer's stably sorted by zmin, so each component's faces keep their own order and its
-    rings come out exactly as a cut of that component alone would give them; a face's
-    component is found from ``starts`` (its first face). The table waits for the second
-    layer: the first (a model just changed, its first layer shown) takes its triangles from
-    a scan of all of them, in the same order. ``at(h)`` does the same for any plane.
+    layer k's triangles from a table of faces sorted once by zmin (``order``): the table
+    lists, layer by layer, the faces with zmin < h <= zmax, each layer's stably sorted by
+    zmin, so each component's faces keep their own order and its rings come out exactly
+    as a cut of that component alone would give them; a face's component is found from
+    ``starts`` (its first face). The table is built ``chunk`` layers at a time, when one
+    of them is first asked for (``chunks``: per chunk, its faces int32 and where each
+    layer's start), so a far layer pays for its own chunk, not for the whole model's. The
+    sort waits for the second layer: the first (a model just changed, its first layer
+    shown) takes its triangles from a scan of all of them, in the same order. ``at(h)``
+    does the same for any plane.
     """
+
+    #: layers whose part of the table is built at once
+    chunk = 32
 
     def __init__(self, meshes: list, heights: Sequence[float] = ()):
         if len(meshes) == 1:
@@ -131,15 +137,14 @@ class _Index:
         #: each component's lowest and highest z (inf and -inf without faces)
         self.lo = [float(self.zmin[i:j].min()) if j > i else math.inf for i, j in spans]
         self.hi = [float(self.zmax[i:j].max()) if j > i else -math.inf for i, j in spans]
-        self.order: np.ndarray | None = None  # at(h)'s: faces by zmin
+        self.order: np.ndarray | None = None  # faces by zmin (then zmin, zmax are in its order)
         self.scanned = False
         self.planes(heights)
 
     def planes(self, heights: Sequence[float]) -> None:
         """Set the cut planes of ``layer(k)`` (increasing heights)."""
         self.heights = np.asarray(heights, dtype=np.float64)
-        self.members: np.ndarray | None = None  # layer(k)'s table
-        self.first = np.zeros(len(self.heights) + 1, dtype=np.int64)
+        self.chunks: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
     def _ranges(self) -> tuple[np.ndarray, np.ndarray]:
         """Each face's lowest and highest z."""
@@ -155,7 +160,7 @@ class _Index:
     @property
     def sorted(self) -> bool:
         """Whether the sort by zmin was paid (not after the first layer alone)."""
-        return self.order is not None or self.members is not None
+        return self.order is not None
 
     def labels(self, faces: np.ndarray) -> np.ndarray:
         """The component of each of the face numbers ``faces``."""
@@ -173,53 +178,53 @@ class _Index:
         hit = np.flatnonzero((self.zmin < c) & (self.zmax >= c))
         return hit[np.argsort(self.zmin[hit], kind="stable")]
 
+    def _first(self) -> bool:
+        """Whether this is the first plane asked for before the sort (it is scanned)."""
+        if self.order is not None or self.scanned:
+            if self.order is None:
+                order = np.argsort(self.zmin, kind="stable")
+                self.zmin, self.zmax = self.zmin[order], self.zmax[order]
+                self.order = order.astype(np.int32) if len(order) < 1 << 31 else order
+            return False
+        self.scanned = True
+        return True
+
     def at(self, h: float) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         """(faces, labels, loose shells) of the triangles that can cross the plane h, in zmin
         order (``_taken``)."""
         c = h - EPS
-        if self.zmin is None:
-            self.zmin, self.zmax = self._ranges()
-        if self.order is None:
-            if not self.scanned:
-                self.scanned = True
-                return self._taken(self._scan(c))
-            order = np.argsort(self.zmin, kind="stable")
-            self.zmin, self.zmax = self.zmin[order], self.zmax[order]
-            self.order = order.astype(np.int32) if len(order) < 1 << 31 else order
+        if self._first():
+            return self._taken(self._scan(c))
         n = int(np.searchsorted(self.zmin, c, "left"))
         return self._taken(self.order[np.flatnonzero(self.zmax[:n] >= c)])
 
     def layer(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-        """``at(heights[k])`` from the table (built on the second layer asked for)."""
-        if self.members is None:
-            if not self.scanned:
-                self.scanned = True
-                return self._taken(self._scan(self.heights[k] - EPS))
-            self._table()
-        return self._taken(self.members[self.first[k] : self.first[k + 1]])
+        """``at(heights[k])`` from the table (its chunk built when first asked for)."""
+        if self._first():
+            return self._taken(self._scan(self.heights[k] - EPS))
+        i, j = divmod(k, self.chunk)
+        if i not in self.chunks:
+            self.chunks[i] = self._table(i * self.chunk)
+        members, first = self.chunks[i]
+        return self._taken(members[first[j] : first[j + 1]])
 
-    def _table(self) -> None:
-        """``members`` and ``first``: each face listed under every layer it can cross."""
-        c = self.heights - EPS
-        order = np.argsort(self.zmin, kind="stable")
-        lo = np.searchsorted(c, self.zmin[order], "right")  # first layer with zmin < c
-        hi = np.searchsorted(c, self.zmax[order], "right")  # first layer with zmax < c
-        self.zmin = self.zmax = None  # at(h) computes them again if it is called
+    def _table(self, k0: int) -> tuple[np.ndarray, np.ndarray]:
+        """The table of layers ``k0 .. k0 + chunk - 1``: each face listed under every one of
+        them it can cross, in zmin order; and where each layer's faces start."""
+        c = self.heights[k0 : k0 + self.chunk] - EPS
+        n = int(np.searchsorted(self.zmin, c[-1], "left"))  # the faces below the last plane
+        lo = np.searchsorted(c, self.zmin[:n], "right")  # first layer with zmin < c
+        hi = np.searchsorted(c, self.zmax[:n], "right")  # first layer with zmax < c
         count = hi - lo
-        some = count > 0
-        face, lo, count = order[some], lo[some], count[some]
-        del order, hi, some
-        size = len(face) < 1 << 31 and int(count.sum()) < 1 << 31
-        kind = np.int32 if size else np.int64
-        face = face.astype(kind)
+        some = np.flatnonzero(count > 0)
+        face, lo, count = self.order[some], lo[some], count[some]
         # entry e of face i is layer lo_i + (e - first entry of i), faces in zmin order
-        layer = np.repeat((lo - (np.cumsum(count) - count)).astype(kind), count)
-        layer += np.arange(len(layer), dtype=kind)
-        by_layer = np.argsort(
-            layer.astype(np.uint16) if len(c) <= 1 << 16 else layer, kind="stable"
-        )
-        self.members = np.repeat(face, count)[by_layer]
-        self.first[1:] = np.cumsum(np.bincount(layer, minlength=len(c)))
+        layer = np.repeat(lo - (np.cumsum(count) - count), count)
+        layer += np.arange(len(layer))
+        by_layer = np.argsort(layer.astype(np.uint8), kind="stable")  # chunk <= 256 layers
+        first = np.zeros(len(c) + 1, dtype=np.int64)
+        first[1:] = np.cumsum(np.bincount(layer, minlength=len(c)))
+        return np.repeat(face, count)[by_layer], first
 
 
 def _loose(meshes: list, starts: np.ndarray) -> np.ndarray | None:

@@ -61,9 +61,27 @@ def test_the_layer_table_gives_each_layer_the_scans_faces_in_order():
         tz = table.vertices[faces][:, :, 2]
         assert ((tz.min(axis=1) < h - EPS) & (tz.max(axis=1) >= h - EPS)).all()
         sizes.append(len(faces))
-    assert table.sorted and table.members.dtype == np.int32
-    assert sizes[-1] == 0 and min(sizes[:-1]) > 0
-    assert table.first[-1] == sum(sizes) == len(table.members)
+    assert table.sorted and sizes[-1] == 0 and min(sizes[:-1]) > 0
+    # built a chunk of layers at a time: 45 layers are chunks 0 (32 layers) and 1 (13)
+    assert sorted(table.chunks) == [0, 1]
+    for i, (members, first) in table.chunks.items():
+        assert members.dtype == np.int32
+        mine = sizes[i * table.chunk : (i + 1) * table.chunk]
+        assert first.tolist() == np.cumsum([0, *mine]).tolist() and first[-1] == len(members)
+
+
+def test_a_far_layer_builds_only_its_own_chunk_of_the_table():
+    meshes = [m for m, _ in parts()]
+    heights = [0.05 + 0.1 * k for k in range(99)]
+    table, scan = _Index(meshes, heights), _Index(meshes, heights)
+    table.layer(0)  # the scan
+    for k in (70, 64, 95, 31):
+        faces, labels, _ = table.layer(k)
+        want_faces, want_labels, _ = scan.at(heights[k])
+        np.testing.assert_array_equal(faces, want_faces)
+        np.testing.assert_array_equal(labels, want_labels)
+    assert sorted(table.chunks) == [0, 2]  # 31 is in chunk 0, the others in chunk 2
+    assert len(table.chunks[2][1]) == 33 and len(table.chunks[0][1]) == 33
 
 
 def test_slicer_sections_equal_xsect_of_the_component_meshes():

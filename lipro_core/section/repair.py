@@ -82,6 +82,7 @@ class _Walk:
 
     def __init__(self, tree, z: float, index: int):
         groups, depth, parent = tree_rings(tree)
+        _release(tree)
         pts, counts = stack([c for g in groups for c in g])
         pts = pts / SCALE  # as to_rings
         start = np.cumsum(counts) - counts
@@ -125,6 +126,17 @@ class _Walk:
                 if not closed:
                     wkb.append(r[0].tobytes())
         return bool(shapely.is_valid(shapely.from_wkb(b"".join(wkb))))
+
+
+def _release(tree) -> None:
+    """Break the PolyTree's node <-> parent cycles, so it is freed at once: a tree left to the
+    cyclic garbage collector keeps its nodes and contours alive until a collection, and
+    those collections (of the whole heap, every few dozen layers) cost more than the walk."""
+    level = [tree] if tree is not None else []
+    while level:
+        for node in level:
+            node.Parent = None
+        level = [c for node in level for c in node.Childs]
 
 
 #: WKB (little-endian) headers: byte order, geometry type, count; a ring's point count
