@@ -90,53 +90,6 @@ def cut_labelled(
     return rings, labels[seg_face[ring_seg]], labels[seg_face[open_seg]]
 
 
-def cut_planes(
-    vertices: np.ndarray,
-    faces: np.ndarray,
-    labels: np.ndarray,
-    heights: np.ndarray,
-    counts: np.ndarray,
-    eps: float = EPS,
-    shells: np.ndarray | None = None,
-) -> list[tuple[list[np.ndarray], np.ndarray, np.ndarray]]:
-    """``cut_labelled`` of several planes in one pass: ``faces`` (with their ``labels`` and
-    ``shells``) are each plane's triangles one after the other, ``counts[j]`` of them for
-    the plane ``heights[j]``. Returns, per plane, what ``cut_labelled`` gives for it alone.
-
-    Each edge id is offset by its plane's number times the ids of one plane, so no chain
-    mixes planes, and a plane's segments keep their order among themselves: its rings come
-    out exactly as a cut of it alone gives them, in the same order.
-    """
-    faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
-    labels = np.asarray(labels)
-    heights = np.asarray(heights, dtype=np.float64)
-    counts = np.asarray(counts, dtype=np.int64)
-    nv, m = len(vertices), len(heights)
-    if m < 2 or nv * nv * m >= 1 << 62:  # one plane, or its edge ids would overflow
-        out, at = [], 0
-        for h, c in zip(heights.tolist(), counts.tolist(), strict=True):
-            cut = None if shells is None else shells[at : at + c]
-            out.append(cut_labelled(vertices, faces[at : at + c], labels[at : at + c], h, eps, cut))
-            at += c
-        return out
-    plane = np.repeat(np.arange(m), counts)
-    if shells is not None:  # a loose shell's number, per plane: its rings nest per plane
-        shells = np.asarray(shells)
-        shells = np.where(shells >= 0, shells + plane * (int(shells.max()) + 1), -1)
-    rings, ring_seg, open_seg, seg_face = _cut(vertices, faces, heights, eps, shells, plane)
-    ring_face, open_face = seg_face[ring_seg], seg_face[open_seg]
-    by_plane = np.argsort(plane[ring_face], kind="stable")
-    open_by = np.argsort(plane[open_face], kind="stable")
-    ring_at = spans(np.bincount(plane[ring_face], minlength=m))
-    open_at = spans(np.bincount(plane[open_face], minlength=m))
-    ring_label, open_label = labels[ring_face[by_plane]], labels[open_face[open_by]]
-    order = by_plane.tolist()
-    return [
-        ([rings[i] for i in order[a:b]], ring_label[a:b], open_label[c:d])
-        for (a, b), (c, d) in zip(ring_at, open_at, strict=True)
-    ]
-
-
 def _edge_tables() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """For each above-pattern ``a0 + 2 a1 + 4 a2`` of a triangle's vertices: the first edge j
     (v_j -> v_j+1) leaving the upper side, its end vertex, and the same for the edge entering it.
@@ -152,21 +105,19 @@ def _edge_tables() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
 _DOWN, _DOWN_END, _UP, _UP_END = _edge_tables()
 
 
-def _cut(vertices, faces, h, eps: float, shells=None, plane=None):
+def _cut(vertices, faces, h: float, eps: float, shells=None):
     """The crossed triangles' segments, chained.
 
     Returns (rings, first segment of each ring, one segment of each open chain,
     the face index of each segment). Segments of faces with ``shells >= 0`` are
-    chained orientation-free after the others (``_loose``). ``h`` is the plane's height,
-    or with ``plane`` (each face's index into it) the heights of several (``cut_planes``).
+    chained orientation-free after the others (``_loose``).
     """
     faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
     none = np.zeros(0, dtype=np.int64)
     if not len(faces):
         return [], none, none, none
     zv = vertices[:, 2]
-    low = h - eps if plane is None else (h - eps)[plane][:, None]
-    above = (zv[faces] >= low).view(np.uint8)  # (m, 3), 0 or 1
+    above = (zv[faces] >= h - eps).view(np.uint8)  # (m, 3), 0 or 1
     code = above[:, 0] | (above[:, 1] << 1) | (above[:, 2] << 2)  # a0 + 2 a1 + 4 a2
     crossed = np.flatnonzero((code != 0) & (code != 7))
     if not len(crossed):
@@ -180,11 +131,6 @@ def _cut(vertices, faces, h, eps: float, shells=None, plane=None):
     nv = len(vertices)
     start = np.minimum(hi_s, lo_s) * nv + np.maximum(hi_s, lo_s)
     end = np.minimum(hi_e, lo_e) * nv + np.maximum(hi_e, lo_e)
-    if plane is not None:  # each plane's edges apart; h per segment
-        plane = plane[crossed]
-        start += plane * (nv * nv)
-        end += plane * (nv * nv)
-        h = h[plane]
     # the start point of each segment, on the crossed edge lo_s -> hi_s
     z_lo, z_hi = zv[lo_s], zv[hi_s]
     t = np.clip((h - z_lo) / (z_hi - z_lo), 0.0, 1.0)[:, None]
@@ -198,7 +144,6 @@ def _cut(vertices, faces, h, eps: float, shells=None, plane=None):
     rings, first, open_seg = link(start[tight], end[tight], pts[tight])
     # the end point of each loose segment, on the crossed edge lo_e -> hi_e
     lo_e, hi_e = lo_e[free], hi_e[free]
-    h = h if plane is None else h[free]
     t = np.clip((h - zv[lo_e]) / (zv[hi_e] - zv[lo_e]), 0.0, 1.0)[:, None]
     xy_lo = vertices.take(lo_e, axis=0)[:, :2]
     ends = xy_lo + t * (vertices.take(hi_e, axis=0)[:, :2] - xy_lo)
