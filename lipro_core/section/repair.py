@@ -77,7 +77,7 @@ class _Walk:
 
     Every ring is converted, measured and oriented (outer contours counter-clockwise,
     holes clockwise) in one pass over all of them; the same stacked points answer
-    ``repeats`` and ``valid`` without building the rings again.
+    ``repeats``, and ``valid`` reads the Section from WKB.
     """
 
     def __init__(self, tree, z: float, index: int):
@@ -91,18 +91,17 @@ class _Walk:
         outer = np.zeros(len(counts), dtype=bool)
         outer[np.cumsum([0] + [len(g) for g in groups[:-1]], dtype=np.int64)[: len(groups)]] = True
         area = shoelace(pts, pts.take(nxt, axis=0), start) if len(counts) else np.zeros(0)
-        self.flip = (area > 0) != outer  # outer rings must be CCW, holes CW
+        flip = (area > 0) != outer  # outer rings must be CCW, holes CW
         rings = [
             pts[a:b][::-1].copy() if f else pts[a:b]
-            for (a, b), f in zip(spans(counts), self.flip.tolist(), strict=True)
+            for (a, b), f in zip(spans(counts), flip.tolist(), strict=True)
         ]
         at, expolys = 0, []
         for g in groups:
             expolys.append(ExPolygon(rings[at], tuple(rings[at + 1 : at + len(g)])))
             at += len(g)
         self.section = Section(float(z), int(index), tuple(expolys), tuple(depth), tuple(parent))
-        self.pts, self.counts, self.start = pts, counts, start
-        self.sizes = [len(g) for g in groups]
+        self.pts = pts
 
     def repeats(self) -> bool:
         """Whether any two vertices of the Section's rings are equal (``repeats_vertex``)."""
