@@ -117,8 +117,8 @@ def _cut(vertices, faces, h: float, eps: float, shells=None):
     if not len(faces):
         return [], none, none, none
     zv = vertices[:, 2]
-    above = zv[faces] >= h - eps  # (m, 3)
-    code = np.packbits(above, axis=1, bitorder="little")[:, 0]  # a0 + 2 a1 + 4 a2
+    above = (zv[faces] >= h - eps).view(np.uint8)  # (m, 3), 0 or 1
+    code = above[:, 0] | (above[:, 1] << 1) | (above[:, 2] << 2)  # a0 + 2 a1 + 4 a2
     crossed = np.flatnonzero((code != 0) & (code != 7))
     if not len(crossed):
         return [], none, none, none
@@ -257,7 +257,9 @@ def link(start: np.ndarray, end: np.ndarray, pts: np.ndarray):
     for _ in range(steps):  # list ranking: distance to the chain's last segment
         dist = dist + dist[p]
         p = p[p]
-    order = np.lexsort((-dist, p))
+    # chains by their last segment, each from its first: (p, -dist) as one unique key (a
+    # chain's segments have distinct distances), so one sort gives lexsort's order
+    order = np.argsort(p * (n + 1) + (n - dist))
     last = p[order]
     new_chain = np.empty(n, dtype=bool)
     new_chain[0] = True
