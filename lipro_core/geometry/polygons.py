@@ -62,7 +62,12 @@ def stack(rings: Sequence) -> tuple[np.ndarray, np.ndarray]:
     if isinstance(rings[0], np.ndarray):
         return np.concatenate(rings).astype(np.float64, copy=False)[:, :2], counts
     flat = chain.from_iterable(chain.from_iterable(rings))
-    return np.fromiter(flat, np.float64, 2 * int(counts.sum())).reshape(-1, 2), counts
+    n = 2 * int(counts.sum())
+    if not n:
+        return np.zeros((0, 2)), counts
+    if isinstance(next(r for r in rings if len(r))[0][0], int):  # int64, then float: faster
+        return np.fromiter(flat, np.int64, n).astype(np.float64).reshape(-1, 2), counts
+    return np.fromiter(flat, np.float64, n).reshape(-1, 2), counts
 
 
 def ring_arrays(rings: Sequence) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -131,17 +136,31 @@ def to_paths(rings: Iterable[np.ndarray], scale: float = SCALE) -> list:
     """Float rings (mm) as Clipper integer paths, one rounding pass for all; rings of fewer
     than 3 points are dropped. A point beyond ±MAX_COORD is a ModelError (Clipper would
     abort the process)."""
+    return on_grid(rings, scale, False)[0]
+
+
+def on_grid(
+    rings: Iterable[np.ndarray], scale: float = SCALE, mm: bool = True
+) -> tuple[list, list[np.ndarray]]:
+    """(``to_paths`` of the rings, and with ``mm`` the same points in mm: what ``to_rings``
+    of those paths gives, without reading the integers back)."""
     rings = [a for a in (np.asarray(r, dtype=np.float64)[:, :2] for r in rings) if len(a) >= 3]
     if not rings:
-        return []
+        return [], []
     pts = np.concatenate(rings)
     if not np.abs(pts).max() <= MAX_COORD:
         bad = pts[np.argmax(np.abs(pts).max(axis=1))].tolist()
         raise ModelError(
             f"section point {bad} is outside ±{MAX_COORD:g} mm; scale or move the model"
         )
-    flat = np.rint(pts * scale).astype(np.int64).tolist()
-    return [flat[a:b] for a, b in spans([len(r) for r in rings])]
+    grid = np.rint(pts * scale)
+    flat = grid.astype(np.int64).tolist()
+    bounds = spans([len(r) for r in rings])
+    paths = [flat[a:b] for a, b in bounds]
+    if not mm:
+        return paths, []
+    grid /= scale  # an integer below 2**53 is exact as a float: the same division as to_rings
+    return paths, [grid[a:b] for a, b in bounds]
 
 
 def to_rings(paths: Sequence, scale: float = SCALE) -> list[np.ndarray]:

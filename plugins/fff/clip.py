@@ -15,7 +15,15 @@ import numpy as np
 from lipro_core.geometry import polygons as kernel
 from lipro_core.geometry.polygons import intersect_all
 
-__all__ = ["RESOLUTION", "Region", "intersect_all", "polygons", "simplified", "to_region"]
+__all__ = [
+    "RESOLUTION",
+    "Region",
+    "intersect_all",
+    "polygons",
+    "simplified",
+    "simplified_rings",
+    "to_region",
+]
 
 #: default largest distance (mm) a simplified outline strays from the section's
 #: (Douglas-Peucker; PrusaSlicer's gcode_resolution); the ``resolution`` setting
@@ -32,7 +40,15 @@ class Region(kernel.Region):
 def simplified(rings: Sequence[np.ndarray], resolution: float = RESOLUTION) -> Region:
     """Rings that already form a normalised region (a Section's: disjoint, oriented),
     simplified within ``resolution`` mm, on the grid; no union."""
-    return Region(kernel.to_paths(kernel.simplify_rings(rings, resolution), Region.scale))
+    return simplified_rings(rings, resolution, False)[0]
+
+
+def simplified_rings(
+    rings: Sequence[np.ndarray], resolution: float = RESOLUTION, mm: bool = True
+) -> tuple[Region, list[np.ndarray]]:
+    """``simplified``, and with ``mm`` its rings in mm (the same as its ``rings()``)."""
+    paths, out = kernel.on_grid(kernel.simplify_rings(rings, resolution), Region.scale, mm)
+    return Region(paths), out
 
 
 def to_region(rings: Iterable[np.ndarray], resolution: float = RESOLUTION) -> Region:

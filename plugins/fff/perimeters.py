@@ -29,7 +29,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from lipro_fff.clip import Region, simplified
+from lipro_fff.clip import Region, simplified_rings
 
 from lipro_core.geometry.polygons import (
     DIFFERENCE,
@@ -85,18 +85,22 @@ def _event(measures: Measures, t: float, shrunk: Region, tol: float) -> bool:
     return abs(shrunk.area - predicted) > tol
 
 
-def _keep(region: Region, min_width: float) -> tuple[Region, list[np.ndarray], bool, Measures]:
+def _keep(
+    region: Region, min_width: float, rings: list[np.ndarray] | None = None
+) -> tuple[Region, list[np.ndarray], bool, Measures]:
     """(rings kept, the same in mm, whether any was dropped, their ``ring_measures``):
-    drops outer slivers."""
+    drops outer slivers. ``rings``: the region's rings in mm, if known."""
     if not region:
         return Region(), [], False, (np.zeros(0),) * 3
-    rings = region.rings()
+    rings = region.rings() if rings is None else rings
     area, length, tans = ring_measures(rings)
     keep = (area < 0) | (2 * area >= min_width * length)  # holes always
+    if keep.all():
+        return region, rings, False, (area, length, tans)
     flags = keep.tolist()
     kept = Region(r for r, k in zip(region, flags, strict=True) if k)
     mm = [r for r, k in zip(rings, flags, strict=True) if k]
-    return kept, mm, not all(flags), (area[keep], length[keep], tans[keep])
+    return kept, mm, True, (area[keep], length[keep], tans[keep])
 
 
 def shells(
@@ -142,8 +146,8 @@ def shells(
             # erosion: clip the opening to the loop it came from (w/2 + i·s inside, exactly)
             # (simplified at 1 µm: the mitres of a fine curve cross the loop every few nm)
             opened = boolean(offset(offset(kept, -r), r), kept, INTERSECTION)
-            opened = simplified(opened.rings(), MICRON)
-            kept, rings, dropped, _ = _keep(opened, spacing / 2)
+            opened, mm = simplified_rings(opened.rings(), MICRON)
+            kept, rings, dropped, _ = _keep(opened, spacing / 2, mm)
             flags.add(i)
             if before - kept.area > tol:  # the opening cut something off
                 flags.add(i - 1)
