@@ -55,8 +55,10 @@ def test_window_parts_are_the_islands_kept_while_in_the_window():
     parts = win.parts(two)
     assert [p.equals(q) for p, q in zip(parts, part_geometry(two), strict=True)] == [True, True]
     assert win.parts(two)[0] is parts[0]  # built once
-    win.pop()
-    assert win.parts(two)[0] is not parts[0] and win.parts(two)[0].equals(parts[0])
+    win.pop()  # out of the window: the Region itself still keeps the polygons of its rings
+    assert win.parts(two)[0] is parts[0] and two.polygons()[0] is parts[0]
+    same = type(two)(two)  # another Region with the same rings builds its own
+    assert same.polygons()[0] is not parts[0] and same.polygons()[0].equals(parts[0])
 
 
 @pytest.mark.parametrize("x0", [5.0, 25.0])

@@ -6,9 +6,11 @@ import numpy as np
 import pytest
 import shapely
 from lipro_fff import flow
-from lipro_fff.clip import Region, to_region
+from lipro_fff.clip import Region, simplified, simplified_rings, to_region
 from lipro_fff.infill import fill, scan
-from lipro_fff.perimeters import perimeters
+from lipro_fff.perimeters import perimeters, shells
+
+from lipro_core.geometry.polygons import signed_areas
 
 W, H = 0.45, 0.2
 SP = flow.spacing(W, H)
@@ -114,3 +116,24 @@ def test_a_finely_faceted_circle_keeps_its_shape(n):
     outer = loops[0][0]
     assert np.hypot(*outer.T).max() < 20 - W / 2 + 1e-5
     assert np.hypot(*outer.T).min() > 20 - W / 2 - 0.0125 - 1e-4
+
+
+def test_a_neck_that_loop_1_cannot_pass_opens_it_into_two_loops():
+    # two 10 mm squares joined by a 1.35 mm neck: loop 0 runs round both; 1.35 - 0.45 - 0.8
+    # leaves loop 1 a 0.1 mm neck, under half a spacing: the opening cuts it in two
+    a = [[0, 0], [10, 0], [10, 4.325], [14, 4.325], [14, 0], [24, 0], [24, 10], [14, 10]]
+    a += [[14, 5.675], [10, 5.675], [10, 10], [0, 10]]
+    sh = shells(to_region([np.array(a, float)]), 3, 0.45, 0.4, 0.1)
+    areas = [signed_areas(loop).tolist() for loop in sh.loops]
+    assert areas == [[186.41], [76.5625, 76.5625], [63.2025, 63.20249999999999]]
+    assert [len(r) for loop in sh.loops for r in loop] == [12, 4, 4, 4, 4]
+    assert sh.loops[1][0].min(axis=0).tolist() == [14.625, 0.625]  # 0.225 + 0.4 inside
+    assert (sh.fill.area, sh.gaps.area, len(sh.gaps), sh.thin.area) == (108.045, 2.425, 1, 0.0)
+
+
+def test_simplified_rings_are_the_rings_of_simplified():
+    circle = [np.column_stack([np.cos(t), np.sin(t)]) * 5 for t in [np.linspace(0, 6.28, 300)]]
+    region, mm = simplified_rings(circle, 0.01)
+    assert region == simplified(circle, 0.01) and len(region[0]) < 300
+    assert [r.tobytes() for r in mm] == [r.tobytes() for r in region.rings()]
+    assert simplified_rings(circle, 0.01, mm=False)[1] == []

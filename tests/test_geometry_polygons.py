@@ -1,5 +1,7 @@
 """The polygon kernel: Regions on an integer grid, one op vocabulary, one area function."""
 
+import pickle
+
 import numpy as np
 import pytest
 import shapely
@@ -17,9 +19,11 @@ from lipro_core.geometry.polygons import (
     clip,
     intersect_all,
     offset,
+    on_grid,
     opening,
     signed_area,
     signed_areas,
+    stack,
     to_paths,
     to_rings,
 )
@@ -107,3 +111,32 @@ def test_region_to_and_from_section_and_shapely():
     s = r.section(0.5, 3)
     assert (s.z, s.index, s.depth, s.parent) == (0.5, 3, (0, 1), (-1, 0))
     assert s.area == pytest.approx(r.area)
+
+
+def test_polygons_are_built_once_for_the_rings_a_region_holds():
+    region = Region.from_rings(
+        [square(0, 0, 10, 10), square(20, 0, 25, 5), square(2, 2, 6, 6, ccw=False)]
+    )
+    polys = region.polygons()
+    assert region.polygons() is polys and not polys.flags.writeable
+    assert sorted(float(p.area) for p in polys) == [25.0, 84.0]
+    copy = pickle.loads(pickle.dumps(region))  # the rings travel, the polygons do not
+    assert copy == region and not hasattr(copy, "_shapes")
+    assert [p.equals(q) for p, q in zip(copy.polygons(), polys, strict=True)] == [True, True]
+    region.append(Region.from_rings([square(40, 0, 42, 2)])[0])  # other rings: built again
+    assert region.polygons() is not polys
+    assert sorted(float(p.area) for p in region.polygons()) == [4.0, 25.0, 84.0]
+
+
+def test_integer_paths_and_float_rings_stack_to_the_same_floats():
+    rings = [square(0, 0, 2.5, 3), square(-1e-5, 7, 1, 9.75, ccw=False)]
+    paths, mm = on_grid(rings, 1e5)
+    assert paths == to_paths(rings, 1e5)
+    back = to_rings(paths, 1e5)  # the integers read back: the same floats, bit for bit
+    assert [a.tobytes() for a in mm] == [b.tobytes() for b in back]
+    pts, counts = stack(paths)
+    assert pts.dtype == np.float64 and counts.tolist() == [4, 4]
+    assert pts[4].tolist() == [-1.0, 975000.0]  # the hole runs clockwise from (x0, y1)
+    floats = [[[0.5, 1.25], [2.0, 0.0], [1.0, 3.0]]]  # float lists (not arrays) stay floats
+    assert stack(floats)[0].tolist() == [[0.5, 1.25], [2.0, 0.0], [1.0, 3.0]]
+    assert on_grid([], 1e5) == ([], []) and stack([[], []])[0].shape == (0, 2)

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from itertools import chain
+from operator import is_
 from typing import ClassVar, TypeVar
 
 import numpy as np
@@ -236,11 +237,15 @@ class Region(list):
     counter-clockwise, holes clockwise, no overlaps — a pyclipper result.
 
     A list of Clipper paths, so pyclipper reads it directly; every kernel operation
-    returns the type of its first operand.
+    returns the type of its first operand. ``polygons`` is built once for the rings it
+    holds (a layer's fill region is asked for it by the skins and by the infill).
     """
 
-    __slots__ = ()
+    __slots__ = ("_shapes",)  # (the rings, their polygons): see ``polygons``
     scale: ClassVar[float] = SCALE
+
+    def __getstate__(self) -> None:
+        return None  # the rings only (pickle and copy): the polygons are rebuilt if asked
 
     @classmethod
     def from_rings(cls: type[R], rings: Iterable[np.ndarray], fill: int = NONZERO) -> R:
@@ -297,7 +302,17 @@ class Region(list):
         return out
 
     def polygons(self) -> np.ndarray:
-        """The islands as an array of shapely polygons (one outer ring: no Clipper call)."""
+        """The islands as a read-only array of shapely polygons (one outer ring: no Clipper
+        call), built once while the Region holds the same ring objects."""
+        memo = getattr(self, "_shapes", None)
+        if memo is not None and len(memo[0]) == len(self) and all(map(is_, memo[0], self)):
+            return memo[1]
+        polys = self._polygons()
+        polys.flags.writeable = False
+        self._shapes = (tuple(self), polys)
+        return polys
+
+    def _polygons(self) -> np.ndarray:
         import shapely
 
         if not self:
