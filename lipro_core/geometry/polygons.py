@@ -15,7 +15,7 @@ the shortcuts a normalised operand allows (∅ ∪ B = B without a Clipper call)
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
-from itertools import chain
+from itertools import accumulate, chain
 from operator import is_
 from typing import ClassVar, TypeVar
 
@@ -50,7 +50,7 @@ R = TypeVar("R", bound="Region")
 # -- areas and ring arrays -----------------------------------------------------------
 def spans(lengths) -> list[tuple[int, int]]:
     """(start, stop) of consecutive pieces with these lengths."""
-    ends = np.cumsum(lengths, dtype=np.int64).tolist()
+    ends = list(accumulate(map(int, lengths)))  # a few pieces: faster than np.cumsum
     return list(zip([0, *ends[:-1]], ends, strict=True)) if ends else []
 
 

@@ -66,9 +66,8 @@ def ring_measures(rings: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.n
     area = shoelace(pts, q, start)
     length = np.add.reduceat(np.hypot(edge[:, 0], edge[:, 1]), start)
     out = edge.take(nxt, axis=0)  # the edge leaving each edge's end point
-    turn = np.arctan2(
-        edge[:, 0] * out[:, 1] - edge[:, 1] * out[:, 0], np.einsum("ij,ij->i", edge, out)
-    )
+    ex, ey, ox, oy = edge[:, 0], edge[:, 1], out[:, 0], out[:, 1]
+    turn = np.arctan2(ex * oy - ey * ox, ex * ox + ey * oy)
     return area, length, np.add.reduceat(np.tan(turn / 2), start)
 
 
