@@ -3,7 +3,9 @@
 Uses a numpy-built stand-in of about 14k triangles (a lofted hub, 12 twisted
 blades, a central bore), or ``--model PATH`` (a .p3d/.stl, placed on the bed).
 Prints medians of several runs: time to the first layer's G-code, the full
-G-code, the median per layer, and the job's estimates.
+G-code, slicing alone, the layers' features alone (``planner.layer_features`` on sections
+cut before: the per-layer planning without ordering or G-code), the median per layer,
+and the job's estimates.
 
     python bench/bench_fff.py [--runs 3] [--profile ultimaker2go] [--workers 2]
 
@@ -120,6 +122,18 @@ def main() -> None:
         for _section in Slicer(model, s["layer_height"], s["first_layer_height"]):
             pass
         slicing.append(time.process_time() - c0)
+    features = []
+    for _ in range(args.runs):  # the layers' features alone: sections cut first, no G-code
+        from lipro_fff.planner import layer_features
+
+        slicer = fff.start(model, s).slicer
+        slicer.cache_size = len(slicer)
+        for k in range(len(slicer)):
+            slicer.section(k)
+        c0 = time.process_time()
+        for _work in layer_features(slicer, s, range(len(slicer)), fff):
+            pass
+        features.append(time.process_time() - c0)
     tracemalloc.start()
     for _ in fff.start(model, s).plan(range(0, 60)):
         pass
@@ -135,6 +149,10 @@ def main() -> None:
     print(
         f"of which slicing:   CPU {statistics.median(slicing):.2f} s; planning + G-code "
         f"CPU {statistics.median(cpu) - statistics.median(slicing):.2f} s"
+    )
+    print(
+        f"layer features:     CPU {statistics.median(features):.2f} s (shells, gap fill, "
+        "skins, infill of every layer, in this process, sections cut before)"
     )
     print(f"per layer (median): {statistics.median(per_layer) * 1e3:.1f} ms")
     tree.done.set()
