@@ -15,7 +15,8 @@ the shortcuts a normalised operand allows (∅ ∪ B = B without a Clipper call)
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
-from itertools import chain
+from itertools import accumulate, chain
+from operator import is_
 from typing import ClassVar, TypeVar
 
 import numpy as np
@@ -49,7 +50,7 @@ R = TypeVar("R", bound="Region")
 # -- areas and ring arrays -----------------------------------------------------------
 def spans(lengths) -> list[tuple[int, int]]:
     """(start, stop) of consecutive pieces with these lengths."""
-    ends = np.cumsum(lengths, dtype=np.int64).tolist()
+    ends = list(accumulate(map(int, lengths)))  # a few pieces: faster than np.cumsum
     return list(zip([0, *ends[:-1]], ends, strict=True)) if ends else []
 
 
@@ -62,7 +63,12 @@ def stack(rings: Sequence) -> tuple[np.ndarray, np.ndarray]:
     if isinstance(rings[0], np.ndarray):
         return np.concatenate(rings).astype(np.float64, copy=False)[:, :2], counts
     flat = chain.from_iterable(chain.from_iterable(rings))
-    return np.fromiter(flat, np.float64, 2 * int(counts.sum())).reshape(-1, 2), counts
+    n = 2 * int(counts.sum())
+    if not n:
+        return np.zeros((0, 2)), counts
+    if isinstance(next(r for r in rings if len(r))[0][0], int):  # int64, then float: faster
+        return np.fromiter(flat, np.int64, n).astype(np.float64).reshape(-1, 2), counts
+    return np.fromiter(flat, np.float64, n).reshape(-1, 2), counts
 
 
 def ring_arrays(rings: Sequence) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -131,17 +137,31 @@ def to_paths(rings: Iterable[np.ndarray], scale: float = SCALE) -> list:
     """Float rings (mm) as Clipper integer paths, one rounding pass for all; rings of fewer
     than 3 points are dropped. A point beyond ±MAX_COORD is a ModelError (Clipper would
     abort the process)."""
+    return on_grid(rings, scale, False)[0]
+
+
+def on_grid(
+    rings: Iterable[np.ndarray], scale: float = SCALE, mm: bool = True
+) -> tuple[list, list[np.ndarray]]:
+    """(``to_paths`` of the rings, and with ``mm`` the same points in mm: what ``to_rings``
+    of those paths gives, without reading the integers back)."""
     rings = [a for a in (np.asarray(r, dtype=np.float64)[:, :2] for r in rings) if len(a) >= 3]
     if not rings:
-        return []
+        return [], []
     pts = np.concatenate(rings)
     if not np.abs(pts).max() <= MAX_COORD:
         bad = pts[np.argmax(np.abs(pts).max(axis=1))].tolist()
         raise ModelError(
             f"section point {bad} is outside ±{MAX_COORD:g} mm; scale or move the model"
         )
-    flat = np.rint(pts * scale).astype(np.int64).tolist()
-    return [flat[a:b] for a, b in spans([len(r) for r in rings])]
+    grid = np.rint(pts * scale)
+    flat = grid.astype(np.int64).tolist()
+    bounds = spans([len(r) for r in rings])
+    paths = [flat[a:b] for a, b in bounds]
+    if not mm:
+        return paths, []
+    grid /= scale  # an integer below 2**53 is exact as a float: the same division as to_rings
+    return paths, [grid[a:b] for a, b in bounds]
 
 
 def to_rings(paths: Sequence, scale: float = SCALE) -> list[np.ndarray]:
@@ -217,11 +237,15 @@ class Region(list):
     counter-clockwise, holes clockwise, no overlaps — a pyclipper result.
 
     A list of Clipper paths, so pyclipper reads it directly; every kernel operation
-    returns the type of its first operand.
+    returns the type of its first operand. ``polygons`` is built once for the rings it
+    holds (a layer's fill region is asked for it by the skins and by the infill).
     """
 
-    __slots__ = ()
+    __slots__ = ("_shapes",)  # (the rings, their polygons): see ``polygons``
     scale: ClassVar[float] = SCALE
+
+    def __getstate__(self) -> None:
+        return None  # the rings only (pickle and copy): the polygons are rebuilt if asked
 
     @classmethod
     def from_rings(cls: type[R], rings: Iterable[np.ndarray], fill: int = NONZERO) -> R:
@@ -278,7 +302,17 @@ class Region(list):
         return out
 
     def polygons(self) -> np.ndarray:
-        """The islands as an array of shapely polygons (one outer ring: no Clipper call)."""
+        """The islands as a read-only array of shapely polygons (one outer ring: no Clipper
+        call), built once while the Region holds the same ring objects."""
+        memo = getattr(self, "_shapes", None)
+        if memo is not None and len(memo[0]) == len(self) and all(map(is_, memo[0], self)):
+            return memo[1]
+        polys = self._polygons()
+        polys.flags.writeable = False
+        self._shapes = (tuple(self), polys)
+        return polys
+
+    def _polygons(self) -> np.ndarray:
         import shapely
 
         if not self:
