@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from lipro_core.errors import ModelError
@@ -237,6 +237,10 @@ def test_bad_scale():
 def star_profiles(draw):
     n = draw(st.integers(3, 24))
     gaps = np.array(draw(st.lists(st.floats(0.2, 1.0), min_size=n, max_size=n)))
+    # star-shaped about the origin: no gap of half a turn or more (three points at 0, 60
+    # and 300 degrees make a triangle beside the origin, and a loft from a profile round
+    # the origin to it crosses itself, which sweep returns as is)
+    assume(gaps.max() < gaps.sum() / 2)
     ang = np.cumsum(gaps) / gaps.sum() * 2 * np.pi
     r = np.array(draw(st.lists(st.floats(0.3, 1.0), min_size=n, max_size=n)))
     p = np.column_stack([r * np.cos(ang), r * np.sin(ang)])
