@@ -160,11 +160,17 @@ def _raise_terminated(signum: int, frame: object) -> None:
 @contextlib.contextmanager
 def termination_stops() -> Iterator[None]:
     """In the main thread: SIGTERM and SIGHUP raise Terminated for the block, as SIGINT
-    raises KeyboardInterrupt; the previous handlers come back after it."""
+    raises KeyboardInterrupt; the previous handlers come back after it.
+
+    A shell starts a background job (``lipro run … &``, a script, nohup) with SIGINT
+    ignored, and Python keeps that; in the block SIGINT raises KeyboardInterrupt again, so
+    ``kill -INT`` stops a job (a printer made safe) as Ctrl-C does."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
     before = {}
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        before[signal.SIGINT] = signal.signal(signal.SIGINT, signal.default_int_handler)
     for name in ("SIGTERM", "SIGHUP"):
         signum = getattr(signal, name, None)
         if signum is not None:

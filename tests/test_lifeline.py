@@ -151,3 +151,19 @@ def test_a_worker_is_tied_to_its_parent_before_its_own_imports(tmp_path: Path) -
     for pid in left:
         os.kill(pid, signal.SIGKILL)
     assert left == [], "the worker outlived its parent by 2 s"
+
+
+def test_sigint_stops_a_job_started_with_it_ignored() -> None:
+    """A shell starts a background job with SIGINT ignored (inherited across exec); in
+    ``termination_stops`` it raises KeyboardInterrupt, and is ignored again after."""
+    from lipro_core.lifeline import termination_stops
+
+    before = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        with pytest.raises(KeyboardInterrupt), termination_stops():
+            assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(5)  # interrupted at once
+        assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGINT, before)
