@@ -166,6 +166,10 @@ def run_command(args: Any) -> int:
     printer = VirtualMarlin(Faults.from_query(args.faults.lstrip("?")))
     server = PtyServer(printer).start()
     signal.signal(signal.SIGTERM, _stop_on_sigterm)  # `kill PID` stops it cleanly too
+    # A shell starts a background job (`lipro sim-printer &`) with SIGINT ignored, and Python
+    # keeps that: restore Ctrl-C / `kill -INT PID` (before the path is printed), also when
+    # the command runs outside `lipro`'s own termination_stops block.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         print(server.path, flush=True)
         while True:
