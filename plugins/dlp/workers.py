@@ -1,4 +1,4 @@
-"""Slicing and rasterising in worker processes for ``workers`` > 1: ``python -m lipro_dlp.workers``.
+"""Slicing and rasterising in worker processes for ``workers`` > 1: this module as a worker.
 
 On two cores the planner thread's slicing (Python and pyclipper, holding the GIL) is the
 bottleneck of a resin export: the threads that rasterise and encode wait for it. So the
@@ -12,9 +12,9 @@ islands over the layer below it, sliced again by whoever takes the task.
 
 A worker gets the job (pickled, on its input) with its first task, answers each task with
 ``("ok", exposed)`` or ``("error", exception)``, exits when its input closes and dies with
-its parent (``die_with_parent``); it runs with ``-P`` (no module from the current folder),
-ignores SIGINT (a Ctrl-C reaches only the parent) and drops warnings (the parent has
-issued those of the same job already).
+its parent (``worker_command``, ``die_with_parent``); it runs with ``-P`` (no module from
+the current folder), ignores SIGINT (a Ctrl-C reaches only the parent) and drops warnings
+(the parent has issued those of the same job already).
 """
 
 from __future__ import annotations

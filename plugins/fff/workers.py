@@ -1,4 +1,4 @@
-"""Planning processes for ``workers`` > 1: ``python -m lipro_fff.workers``, pickles over pipes.
+"""Planning processes for ``workers`` > 1: this module as a worker, pickles over pipes.
 
 A worker is a fresh interpreter started on this module, not a multiprocessing child: it
 never imports the caller's main module, so a plain script or a notebook that plans needs
@@ -10,7 +10,8 @@ in the thread that takes the result.
 It runs with ``-P``: a module file in the current folder (a ``pyclipper.py``) is not imported.
 A worker runs in a process group of its own and ignores SIGINT, so a Ctrl-C reaches only the
 parent, which decides; a worker exits when its input closes, and dies with the parent
-(``die_with_parent``: it gets the parent's pid as its argument).
+(``worker_command`` ties it to the parent in its first statement, before its imports;
+``die_with_parent``: it gets the parent's pid as its argument).
 """
 
 from __future__ import annotations
