@@ -119,19 +119,20 @@ def test_a_worker_is_tied_to_its_parent_before_its_own_imports(tmp_path: Path) -
     loaded machine) leaves no worker behind; the worker gets the parent's pid."""
     (tmp_path / "slowworker.py").write_text(
         "import os, sys, time\n"
-        "open(os.path.join(os.path.dirname(__file__), 'argv'), 'w').write(sys.argv[1])\n"
+        "here = os.path.dirname(__file__)\n"
+        "open(os.path.join(here, 'argv.part'), 'w').write(sys.argv[1])\n"
+        "os.replace(os.path.join(here, 'argv.part'), os.path.join(here, 'argv'))  # whole\n"
         "time.sleep(30)  # its imports\n"
     )
     parent = subprocess.Popen(
         [
             sys.executable,
             "-c",
-            "import sys, time\n"
+            "import subprocess, time\n"
             "from lipro_core.lifeline import worker_command\n"
-            "import subprocess\n"
             "subprocess.Popen(worker_command('slowworker'))\n"
             "print(flush=True); time.sleep(60)\n",
-        ],  # fmt: skip
+        ],
         env={**os.environ, "PYTHONPATH": str(tmp_path)},
         stdout=subprocess.PIPE,
     )
